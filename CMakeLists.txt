@@ -15,7 +15,8 @@ nanobind_add_module(_core NB_STATIC
   src/core/bindings.cpp
   src/core/ess.cpp
   src/core/plan.cpp
-  src/core/cpu_render.cpp)
+  src/core/cpu_render.cpp
+  src/core/simd_run.cpp)
 target_include_directories(_core PRIVATE src/lfdvr/kernels src/core)
 # -ffp-contract=off: the CPU is the reference; no fused multiply-adds, so the
 # CUDA software path (compiled with --fmad=false) takes the same roundings.

@@ -12,6 +12,7 @@
 
 #include "big_buffer.h"
 #include "core.h"
+#include "simd_run.h"
 
 namespace nb = nanobind;
 using namespace lfdvr;
@@ -304,4 +305,8 @@ NB_MODULE(_core, m) {
         if (n < 1) throw std::invalid_argument("threads must be at least 1");
         omp_set_num_threads(n);
     }, nb::arg("n"));
+    m.def("simd_isa", []() { return std::string(simd_isa()); },
+          "The instruction set of the CPU's sample runs: 'avx2' or 'none'.");
+    m.def("set_simd", [](bool on) { set_simd(on); }, nb::arg("on"),
+          "Switch the SIMD sample runs on or off (off: the scalar loop; the results are bitwise the same).");
 }

@@ -9,6 +9,7 @@
 
 #include "big_buffer.h"
 #include "dispatch.h"
+#include "simd_run.h"
 
 namespace lfdvr {
 
@@ -36,17 +37,21 @@ i64 for_each_pixel(const CameraParams& c, PerPixel&& per_pixel) {
     return samples;
 }
 
+i64 voxel_count(const GridParams& g) { return (i64)g.nx * g.ny * g.nz; }
+
 template <typename T>
 i64 naive(const T* data, const RenderInputs& in, float* image) {
     const GridParams& g = in.volume.grid;
     const CameraParams& c = in.camera;
     VoxelBlock<T> vol = whole_volume(data, g);
     DomainOwner owner{g};
+    SimdRun storage;
+    const SimdRun* simd = simd_params(storage, g, in.tf, in.march, std::is_same_v<T, float>, voxel_count(g));
     return for_each_pixel(c, [&](int view, int x, int y) -> i64 {
         V3 o, d;
         view_ray(c, view % c.nu, view / c.nu, x, y, o, d);
         IndexRay r = index_ray(g, in.march, o, d);
-        IntegrateBody<T> body{&vol, &g, &in.tf, &in.march, d, {0, 0, 0, 0}};
+        auto body = cpu_body(&vol, &g, &in.tf, &in.march, d, {0, 0, 0, 0}, simd);
         float kmin, kmax;
         int taken = 0;
         if (box_range(r, kZero, domain_hi(g), kmin, kmax)) taken = march_owned(r, kmin, kmax, owner, body);
@@ -60,11 +65,13 @@ i64 octree(const T* data, const RenderInputs& in, const OctreeParams& op, float*
     const GridParams& g = in.volume.grid;
     const CameraParams& c = in.camera;
     VoxelBlock<T> vol = whole_volume(data, g);
+    SimdRun storage;
+    const SimdRun* simd = simd_params(storage, g, in.tf, in.march, std::is_same_v<T, float>, voxel_count(g));
     return for_each_pixel(c, [&](int view, int x, int y) -> i64 {
         V3 o, d;
         view_ray(c, view % c.nu, view / c.nu, x, y, o, d);
         IndexRay r = index_ray(g, in.march, o, d);
-        IntegrateBody<T> body{&vol, &g, &in.tf, &in.march, d, {0, 0, 0, 0}};
+        auto body = cpu_body(&vol, &g, &in.tf, &in.march, d, {0, 0, 0, 0}, simd);
         int taken = march_octree(r, g, op, body);
         store(image, c, view, x, y, body.acc);
         return taken;
@@ -77,6 +84,7 @@ template <typename T>
 struct BrickPool {
     BigBuffer<T> voxels;  // every voxel is copied in
     i64 size = 0;
+    i64 largest = 0;  // voxels of the largest block
     std::vector<VoxelBlock<T>> blocks;  // by render position
 };
 
@@ -130,6 +138,7 @@ BrickPool<T> make_pool(const T* data, const GridParams& g, const Plan& plan, int
         offset[k + 1] = offset[k] + (i64)(r.hi[0] - r.lo[0] + 1) * (r.hi[1] - r.lo[1] + 1) * (r.hi[2] - r.lo[2] + 1);
     }
     pool.size = offset[n];
+    for (size_t k = 0; k < n; ++k) pool.largest = std::max(pool.largest, offset[k + 1] - offset[k]);
     pool.voxels = BigBuffer<T>((size_t)pool.size);
     pool.blocks.resize(n);
 #pragma omp parallel for schedule(dynamic, 1)
@@ -148,7 +157,8 @@ BrickPool<T> make_pool(const T* data, const GridParams& g, const Plan& plan, int
 }
 
 // Brick-major rendering: each brick, in render order, to every view that
-// sees it, all threads on the same brick (its rows are the work items).
+// sees it, all threads on the same brick (its entries, one rectangle of one
+// view each, are the work items).
 template <typename T>
 i64 render_bricks(const BrickPool<T>& pool, const RenderInputs& in, const Plan& plan,
                   const std::vector<std::vector<i64>>& brick_entries, const LeafMask& mask, float* subbuffers,
@@ -156,55 +166,85 @@ i64 render_bricks(const BrickPool<T>& pool, const RenderInputs& in, const Plan& 
     const GridParams& g = in.volume.grid;
     const CameraParams& c = in.camera;
     const BrickGrid& bg = plan.bricks;
+    const float ert = in.march.ert;
     i64 samples = 0;
-    std::vector<i64> row_start;
+    SimdRun storage;
+    const SimdRun* simd = simd_params(storage, g, in.tf, in.march, std::is_same_v<T, float>, pool.largest);
+    std::vector<RayPacket> packets(omp_get_max_threads());
 #pragma omp parallel reduction(+ : samples)
     for (size_t k = 0; k < plan.render_order.size(); ++k) {
         const std::vector<i64>& entries = brick_entries[k];
-#pragma omp single
-        {
-            row_start.assign(entries.size() + 1, 0);
-            for (size_t e = 0; e < entries.size(); ++e) {
-                const PixelRect& r = plan.entries[entries[e]].rect;
-                row_start[e + 1] = row_start[e] + (r.y1 - r.y0);
-            }
-        }  // implicit barrier: row_start ready
-        int id = plan.render_order[k];
         int bc[3];
-        bg.coords(id, bc);
-        BrickOwner owner{g, (float)bg.size, bg.nb[0], bg.nb[1], bg.nb[2], bc[0], bc[1], bc[2]};
+        bg.coords(plan.render_order[k], bc);
+        BrickOwner owner{g, (float)bg.size, exact_inverse((float)bg.size), bg.nb[0], bg.nb[1], bg.nb[2], bc[0], bc[1], bc[2]};
         V3 lo = v3((float)(bc[0] * bg.size), (float)(bc[1] * bg.size), (float)(bc[2] * bg.size));
         V3 hi = v3(fminf((float)((bc[0] + 1) * bg.size), (float)(g.nx - 1)),
                    fminf((float)((bc[1] + 1) * bg.size), (float)(g.ny - 1)),
                    fminf((float)((bc[2] + 1) * bg.size), (float)(g.nz - 1)));
         const VoxelBlock<T>& block = pool.blocks[k];
-        const i64 rows = row_start.back();
-#pragma omp for schedule(dynamic, 2)
-        for (i64 row = 0; row < rows; ++row) {
-            size_t e = std::upper_bound(row_start.begin(), row_start.end(), row) - row_start.begin() - 1;
+#pragma omp for schedule(dynamic, 1)
+        for (size_t e = 0; e < entries.size(); ++e) {
             const PlanEntry& pe = plan.entries[entries[e]];
             const SubBuffer& sb = plan.buffers[pe.buffer];
-            const int y = pe.rect.y0 + (int)(row - row_start[e]);
             const int bw = sb.rect.x1 - sb.rect.x0;
-            float* line = subbuffers + sb.offset + 4 * ((i64)(y - sb.rect.y0) * bw - sb.rect.x0);
-            unsigned* ended_line = ended ? ended + ((i64)pe.view * c.height + y) * c.width : nullptr;
-            for (int x = pe.rect.x0; x < pe.rect.x1; ++x) {
-                float* px = line + 4 * x;
-                if (px[3] >= in.march.ert) continue;
-                // A sub-buffer in front of this one already saturated the ray.
-                if (ended_line && ended_line[x] < (unsigned)pe.buffer) continue;
-                V3 o, d;
-                view_ray(c, pe.view % c.nu, pe.view / c.nu, x, y, o, d);
-                IndexRay r = index_ray(g, in.march, o, d);
-                float kmin, kmax;
-                if (!box_range(r, lo, hi, kmin, kmax)) continue;
-                IntegrateBody<T> body{&block, &g, &in.tf, &in.march, d, {px[0], px[1], px[2], px[3]}};
-                samples += mask.empty ? march_leaves(r, kmin, kmax, owner, g, mask, body)
-                                      : march_owned(r, kmin, kmax, owner, body);
-                px[0] = body.acc.r, px[1] = body.acc.g, px[2] = body.acc.b, px[3] = body.acc.a;
-                if (ended_line && body.acc.a >= in.march.ert && (unsigned)pe.buffer < ended_line[x])
-                    ended_line[x] = (unsigned)pe.buffer;
-            }
+            float* const buffer = subbuffers + sb.offset;
+            unsigned* const view_ended = ended ? ended + (i64)pe.view * c.height * c.width : nullptr;
+            auto pixel = [&](int x, int y) { return buffer + 4 * ((i64)(y - sb.rect.y0) * bw + (x - sb.rect.x0)); };
+            // The ray of pixel (x, y) ends its piece in this brick with acc.
+            auto finish = [&](int x, int y, const Rgba& acc) {
+                float* px = pixel(x, y);
+                px[0] = acc.r, px[1] = acc.g, px[2] = acc.b, px[3] = acc.a;
+                if (view_ended && acc.a >= ert) {
+                    unsigned& first = view_ended[(i64)y * c.width + x];
+                    if ((unsigned)pe.buffer < first) first = (unsigned)pe.buffer;
+                }
+            };
+            // With SIMD, the rectangle's rays go eight at a time, row after row.
+            RayPacket& packet = packets[omp_get_thread_num()];
+            packet.lanes = 0;
+            int lane_x[8], lane_y[8];
+            auto flush = [&]() {
+                if constexpr (std::is_same_v<T, float>) samples += sample_packet_avx2(*simd, block, packet);
+                for (int l = 0; l < packet.lanes; ++l)
+                    finish(lane_x[l], lane_y[l], Rgba{packet.r[l], packet.g[l], packet.b[l], packet.a[l]});
+                packet.lanes = 0;
+            };
+            for (int y = pe.rect.y0; y < pe.rect.y1; ++y)
+                for (int x = pe.rect.x0; x < pe.rect.x1; ++x) {
+                    const float* px = pixel(x, y);
+                    if (px[3] >= ert) continue;
+                    // A sub-buffer in front of this one already saturated the ray.
+                    if (view_ended && view_ended[(i64)y * c.width + x] < (unsigned)pe.buffer) continue;
+                    V3 o, d;
+                    view_ray(c, pe.view % c.nu, pe.view / c.nu, x, y, o, d);
+                    IndexRay r = index_ray(g, in.march, o, d);
+                    float kmin, kmax;
+                    if (!box_range(r, lo, hi, kmin, kmax)) continue;
+                    if (simd) {
+                        const int k0 = run_start(r, kmin, kmax, owner);
+                        if (k0 < 0) continue;
+                        const int k1 = run_end(r, k0, kmax, owner);
+                        const int l = packet.lanes;
+                        packet.len[l] = 0;
+                        packet.reserve(k1 - k0);
+                        ListBody list{&packet, l};
+                        int listed = 0;
+                        if (mask.empty) march_leaves_run(r, k0, k1, g, mask, list);
+                        else list.run(r, k0, k1, listed);
+                        if (packet.len[l] == 0) continue;  // every sample in empty leaves
+                        packet.q0x[l] = r.q0.x, packet.q0y[l] = r.q0.y, packet.q0z[l] = r.q0.z;
+                        packet.dqx[l] = r.dq.x, packet.dqy[l] = r.dq.y, packet.dqz[l] = r.dq.z;
+                        packet.r[l] = px[0], packet.g[l] = px[1], packet.b[l] = px[2], packet.a[l] = px[3];
+                        lane_x[l] = x, lane_y[l] = y;
+                        if (++packet.lanes == 8) flush();
+                        continue;
+                    }
+                    auto body = cpu_body(&block, &g, &in.tf, &in.march, d, {px[0], px[1], px[2], px[3]}, simd);
+                    samples += mask.empty ? march_leaves(r, kmin, kmax, owner, g, mask, body)
+                                          : march_owned(r, kmin, kmax, owner, body);
+                    finish(x, y, body.acc);
+                }
+            if (packet.lanes) flush();
         }  // implicit barrier: the next brick may share these sub-buffers
     }
     return samples;

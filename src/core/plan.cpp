@@ -280,6 +280,7 @@ struct BrickTrace {
         last = id;
         return true;
     }
+    bool run(const IndexRay& r, int k0, int k1, int& taken) { return run_each(*this, r, k0, k1, taken); }
 };
 
 }  // namespace

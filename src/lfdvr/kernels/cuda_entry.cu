@@ -192,7 +192,7 @@ LFDVR_DEV int brick_pixel(const Context& c, const BrickLaunch& b, const EntryLau
     IndexRay r = index_ray(g, c.m, o, d);
     float kmin, kmax;
     if (!box_range(r, lo, hi, kmin, kmax)) return 0;
-    BrickOwner owner{g, (float)b.size, b.nbx, b.nby, b.nbz, b.bx, b.by, b.bz};
+    BrickOwner owner{g, (float)b.size, exact_inverse((float)b.size), b.nbx, b.nby, b.nbz, b.bx, b.by, b.bz};
     VoxelBlock<Sampler> block = block_of(pool, tex, b.pool_offset, b.x0, b.y0, b.z0, b.sx, b.sy, b.ax, b.ay, b.az);
     IntegrateBody<Sampler> body{&block, &g, &c.tf, &c.m, d, {px[0], px[1], px[2], px[3]}};
     int taken = leaves.empty ? march_leaves(r, kmin, kmax, owner, g, leaves, body)

@@ -52,6 +52,17 @@ LFDVR_HD bool in_domain(const GridParams& g, V3 q) {
 // axis cut into `count` regions (the last one closed), as DESIGN.md fixes.
 LFDVR_HD int region_index(float c, float size, int count) { return mini((int)floorf(c / size), count - 1); }
 
+// 1 / size where that is exact (size a power of two), else 0. With it,
+// region_index multiplies instead of dividing: the same number (scaling by a
+// power of two rounds once, as the division does) at a fraction of the cost.
+LFDVR_HD float exact_inverse(float size) {
+    const int n = (int)size;
+    return (float)n == size && n > 0 && (n & (n - 1)) == 0 ? 1.0f / size : 0.0f;
+}
+LFDVR_HD int region_index(float c, float size, float inv, int count) {
+    return mini((int)floorf(inv != 0.0f ? c * inv : c / size), count - 1);
+}
+
 struct DomainOwner {
     GridParams g;
     LFDVR_HD bool operator()(V3 q) const { return in_domain(g, q); }
@@ -60,11 +71,11 @@ struct DomainOwner {
 // Owner of samples in brick (bx, by, bz) of a grid of nb bricks of size B.
 struct BrickOwner {
     GridParams g;
-    float size;
+    float size, inv;  // inv: exact_inverse(size)
     int nbx, nby, nbz, bx, by, bz;
     LFDVR_HD bool operator()(V3 q) const {
-        return in_domain(g, q) && region_index(q.x, size, nbx) == bx &&
-               region_index(q.y, size, nby) == by && region_index(q.z, size, nbz) == bz;
+        return in_domain(g, q) && region_index(q.x, size, inv, nbx) == bx &&
+               region_index(q.y, size, inv, nby) == by && region_index(q.z, size, inv, nbz) == bz;
     }
 };
 
@@ -115,19 +126,26 @@ LFDVR_HD int run_start(const IndexRay& r, float kmin, float kmax, const Owner& o
     return k;
 }
 
-// Calls body(k, q) front to back for every sample the owner owns, inside the
-// estimated range [kmin, kmax]; body returns false to stop (early ray
-// termination). Returns the number of samples taken.
+// Samples k0 .. k1 - 1 through body(k, q) in order, each counted in `taken`;
+// false once body returns false (early ray termination). A body's
+// run(r, k0, k1, taken) is this, or a faster equal (the CPU's SIMD runs).
+template <class Body>
+LFDVR_HD bool run_each(Body& body, const IndexRay& r, int k0, int k1, int& taken) {
+    for (int k = k0; k < k1; ++k) {
+        ++taken;
+        if (!body(k, r.at(k))) return false;
+    }
+    return true;
+}
+
+// Runs body front to back over every sample the owner owns, inside the
+// estimated range [kmin, kmax]. Returns the number of samples taken.
 template <class Owner, class Body>
 LFDVR_HD int march_owned(const IndexRay& r, float kmin, float kmax, const Owner& owns, Body& body) {
     int k = run_start(r, kmin, kmax, owns);
     if (k < 0) return 0;
-    const int kn = run_end(r, k, kmax, owns);
     int taken = 0;
-    for (; k < kn; ++k) {
-        ++taken;
-        if (!body(k, r.at(k))) break;
-    }
+    body.run(r, k, run_end(r, k, kmax, owns), taken);
     return taken;
 }
 
@@ -141,6 +159,7 @@ struct IntegrateBody {
     V3 dir;
     Rgba acc;
     LFDVR_HD bool operator()(int, V3 q) { return integrate_sample(*block, *grid, *tf, *march, q, dir, acc); }
+    LFDVR_HD bool run(const IndexRay& r, int k0, int k1, int& taken) { return run_each(*this, r, k0, k1, taken); }
 };
 
 }  // namespace lfdvr

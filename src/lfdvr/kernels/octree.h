@@ -25,12 +25,12 @@ LFDVR_HD bool node_empty(const OctreeParams& o, int level, int x, int y, int z) 
 // leaf owner, shifted.
 struct NodeOwner {
     GridParams g;
-    float leaf;
+    float leaf, inv;  // inv: exact_inverse(leaf)
     int nlx, nly, nlz, shift, x, y, z;
     LFDVR_HD bool operator()(V3 q) const {
-        return in_domain(g, q) && (region_index(q.x, leaf, nlx) >> shift) == x &&
-               (region_index(q.y, leaf, nly) >> shift) == y &&
-               (region_index(q.z, leaf, nlz) >> shift) == z;
+        return in_domain(g, q) && (region_index(q.x, leaf, inv, nlx) >> shift) == x &&
+               (region_index(q.y, leaf, inv, nly) >> shift) == y &&
+               (region_index(q.z, leaf, inv, nlz) >> shift) == z;
     }
 };
 
@@ -54,7 +54,7 @@ LFDVR_HD float box_exit(const IndexRay& r, V3 lo, V3 hi) {
     return t;
 }
 
-// One ray through the octree; body(k, q) as in march_owned. Returns samples taken.
+// One ray through the octree; body as in march_owned. Returns samples taken.
 template <class Body>
 LFDVR_HD int march_octree(const IndexRay& r, const GridParams& g, const OctreeParams& o, Body& body) {
     float kmin, kmax;
@@ -65,7 +65,7 @@ LFDVR_HD int march_octree(const IndexRay& r, const GridParams& g, const OctreePa
     int k = (int)maxf(ceilf(kmin) - 2.0f, 0.0f);
     int kend = (int)minf(floorf(kmax) + 2.0f, 2.0e9f);
     while (k > 0 && inside(r.at(k - 1))) --k;
-    const float leaf = (float)o.leaf;
+    const float leaf = (float)o.leaf, inv = exact_inverse(leaf);
     const int nlx = o.dims[0][0], nly = o.dims[0][1], nlz = o.dims[0][2];
     int taken = 0;
     bool seen = false;
@@ -77,8 +77,8 @@ LFDVR_HD int march_octree(const IndexRay& r, const GridParams& g, const OctreePa
             continue;
         }
         seen = true;
-        int lx = region_index(q.x, leaf, nlx), ly = region_index(q.y, leaf, nly),
-            lz = region_index(q.z, leaf, nlz);
+        int lx = region_index(q.x, leaf, inv, nlx), ly = region_index(q.y, leaf, inv, nly),
+            lz = region_index(q.z, leaf, inv, nlz);
         int level = -1;
         for (int l = o.levels - 1; l >= 0; --l) {
             if (node_empty(o, l, lx >> l, ly >> l, lz >> l)) { level = l; break; }
@@ -89,19 +89,17 @@ LFDVR_HD int march_octree(const IndexRay& r, const GridParams& g, const OctreePa
             int nx = lx >> level, ny = ly >> level, nz = lz >> level;
             V3 lo, hi;
             node_box(leaf, level, nx, ny, nz, dhi, lo, hi);
-            NodeOwner node = {g, leaf, nlx, nly, nlz, level, nx, ny, nz};
+            NodeOwner node = {g, leaf, inv, nlx, nly, nlz, level, nx, ny, nz};
             k = run_end(r, k, box_exit(r, lo, hi), node);
             continue;
         }
         // A non-empty leaf: its run of samples, without per-sample tests.
-        NodeOwner cell = {g, leaf, nlx, nly, nlz, 0, lx, ly, lz};
+        NodeOwner cell = {g, leaf, inv, nlx, nly, nlz, 0, lx, ly, lz};
         V3 lo, hi;
         node_box(leaf, 0, lx, ly, lz, dhi, lo, hi);
         const int kn = run_end(r, k, box_exit(r, lo, hi), cell);
-        for (; k < kn; ++k) {
-            ++taken;
-            if (!body(k, r.at(k))) return taken;
-        }
+        if (!body.run(r, k, kn, taken)) return taken;
+        k = kn;
     }
     return taken;
 }
@@ -120,35 +118,30 @@ struct LeafMask {
     int nx2, ny2;
 };
 
-// The samples of `owns` (a brick) in [kmin, kmax] as march_owned takes
-// them, less those in empty leaves: the samples skipped there are
-// transparent, so the integral is the same. Returns samples taken.
-template <class Owner, class Body>
-LFDVR_HD int march_leaves(const IndexRay& r, float kmin, float kmax, const Owner& owns, const GridParams& g,
-                          const LeafMask& m, Body& body) {
-    int k = run_start(r, kmin, kmax, owns);
-    if (k < 0) return 0;
-    const int kend = run_end(r, k, kmax, owns);  // the brick's run
-    const float leaf = (float)m.leaf;
+// The brick's run k .. kend - 1 (from run_start, run_end) less the samples in
+// empty leaves, through body. Returns samples taken.
+template <class Body>
+LFDVR_HD int march_leaves_run(const IndexRay& r, int k, int kend, const GridParams& g, const LeafMask& m, Body& body) {
+    const float leaf = (float)m.leaf, inv = exact_inverse(leaf);
     const V3 dhi = v3((float)(g.nx - 1), (float)(g.ny - 1), (float)(g.nz - 1));
     int taken = 0;
     while (k < kend) {
         V3 q = r.at(k);
-        int lx = region_index(q.x, leaf, m.nx), ly = region_index(q.y, leaf, m.ny),
-            lz = region_index(q.z, leaf, m.nz);
+        int lx = region_index(q.x, leaf, inv, m.nx), ly = region_index(q.y, leaf, inv, m.ny),
+            lz = region_index(q.z, leaf, inv, m.nz);
         if (m.empty2) {
             const int gx = lx >> 1, gy = ly >> 1, gz = lz >> 1;
             if (m.empty2[((i64)gz * m.ny2 + gy) * m.nx2 + gx]) {
                 // A wholly empty group of leaves: skip its run (the octree's
                 // level-1 node, owned through the same leaf indices).
-                NodeOwner group = {g, leaf, m.nx, m.ny, m.nz, 1, gx, gy, gz};
+                NodeOwner group = {g, leaf, inv, m.nx, m.ny, m.nz, 1, gx, gy, gz};
                 V3 glo, ghi;
                 node_box(leaf, 1, gx, gy, gz, dhi, glo, ghi);
                 k = mini(run_end(r, k, box_exit(r, glo, ghi), group), kend);
                 continue;
             }
         }
-        NodeOwner cell = {g, leaf, m.nx, m.ny, m.nz, 0, lx, ly, lz};
+        NodeOwner cell = {g, leaf, inv, m.nx, m.ny, m.nz, 0, lx, ly, lz};
         V3 lo, hi;
         node_box(leaf, 0, lx, ly, lz, dhi, lo, hi);
         // Brick and leaf runs both start at k: the samples of both are the shorter.
@@ -157,12 +150,21 @@ LFDVR_HD int march_leaves(const IndexRay& r, float kmin, float kmax, const Owner
             k = kn;  // transparent samples: skipped
             continue;
         }
-        for (; k < kn; ++k) {
-            ++taken;
-            if (!body(k, r.at(k))) return taken;
-        }
+        if (!body.run(r, k, kn, taken)) return taken;
+        k = kn;
     }
     return taken;
+}
+
+// The samples of `owns` (a brick) in [kmin, kmax] as march_owned takes
+// them, less those in empty leaves: the samples skipped there are
+// transparent, so the integral is the same. Returns samples taken.
+template <class Owner, class Body>
+LFDVR_HD int march_leaves(const IndexRay& r, float kmin, float kmax, const Owner& owns, const GridParams& g,
+                          const LeafMask& m, Body& body) {
+    int k = run_start(r, kmin, kmax, owns);
+    if (k < 0) return 0;
+    return march_leaves_run(r, k, run_end(r, k, kmax, owns), g, m, body);
 }
 
 }  // namespace lfdvr

@@ -1,0 +1,75 @@
+"""The CPU's SIMD sample runs and ray packets give bitwise the scalar kernel's images and sample counts.
+
+The SIMD code repeats the scalar kernel's operations in its order (no fused
+multiply-adds), so equality is exact, not a tolerance; any reordering,
+masking slip or lane mix-up shows as a difference here.
+"""
+
+import numpy as np
+import pytest
+from hypothesis import given, note
+from hypothesis import strategies as st
+
+import lfdvr
+from lfdvr import _core, scenes
+from strategies import BRICK_SIZES, rigs, transfer_functions, volumes
+
+pytestmark = pytest.mark.skipif(_core.simd_isa() == "none", reason="this CPU has no AVX2: only the scalar path runs")
+
+RENDERERS = {"naive": dict(method="naive"), "octree": dict(method="octree"),
+             "bricked": dict(method="bricked"), "bricked-paper": dict(method="bricked", leaf_skip=False)}
+
+
+def scalar_and_simd(*args, **kw):
+    """The render with the SIMD paths off, then on; SIMD is left on."""
+    try:
+        _core.set_simd(False)
+        scalar = lfdvr.render(*args, **kw)
+    finally:
+        _core.set_simd(True)
+    return scalar, lfdvr.render(*args, **kw)
+
+
+def assert_same(scalar, simd):
+    assert simd.stats["samples"] == scalar.stats["samples"]
+    np.testing.assert_array_equal(simd.images, scalar.images)
+
+
+@st.composite
+def float_scenes(draw):
+    vol, scale = draw(volumes())
+    vol = lfdvr.Volume(np.asarray(vol.data, dtype=np.float32), spacing=vol.spacing, origin=vol.origin)
+    tf = draw(transfer_functions(scale))
+    cam = draw(rigs(vol))
+    brick = draw(st.sampled_from(BRICK_SIZES))
+    # None: the default step (opacity exponent 1/2, the sqrt path); ref_step = step: exponent 1.
+    same_ref = draw(st.booleans())
+    ert = draw(st.sampled_from([1.0, 0.9, 0.3]))
+    renderer = draw(st.sampled_from(sorted(RENDERERS)))
+    return vol, tf, cam, brick, same_ref, ert, renderer
+
+
+@given(float_scenes())
+def test_simd_is_bitwise_scalar(scene):
+    vol, tf, cam, brick, same_ref, ert, renderer = scene
+    note(f"{vol!r} {tf!r} {cam!r} brick={brick} same_ref={same_ref} ert={ert} {renderer}")
+    step = float(min(vol.spacing)) * 0.5
+    kw = dict(step=step, ref_step=step if same_ref else None, ert=ert, brick_size=brick, **RENDERERS[renderer])
+    assert_same(*scalar_and_simd(vol, cam, tf, **kw))
+
+
+@pytest.mark.parametrize("renderer", sorted(RENDERERS))
+def test_simd_on_a_shell_with_nan_voxels(renderer):
+    # A scene with long runs, empty leaves inside bricks, packets of eight
+    # full lanes and partial ones, and NaN/Inf voxels in the visible shell.
+    vol = scenes.supernova(48, t=0.5)
+    data = np.array(vol.data)
+    data[24, 10:14, 5] = np.nan
+    data[20, 30, 8:12] = np.inf
+    vol = lfdvr.Volume(data)
+    tf = lfdvr.TransferFunction.preset("fire", (0.0, 1.0))
+    cam = lfdvr.LightFieldCamera.orbit(vol, step=3, views=(3, 2), view_size=(37, 29))
+    for ert in (1.0, 0.95):
+        scalar, simd = scalar_and_simd(vol, cam, tf, ert=ert, brick_size=16, **RENDERERS[renderer])
+        assert scalar.stats["samples"] > 10_000
+        assert_same(scalar, simd)
