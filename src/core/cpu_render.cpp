@@ -156,9 +156,18 @@ BrickPool<T> make_pool(const T* data, const GridParams& g, const Plan& plan, int
     return pool;
 }
 
+// Where a ray's piece in a brick goes: its pixel of a sub-buffer, and the
+// view pixel's entry of the early-termination map (or null).
+struct RayOut {
+    float* px;
+    unsigned* ended;
+    unsigned buffer;
+};
+
 // Brick-major rendering: each brick, in render order, to every view that
 // sees it, all threads on the same brick (its entries, one rectangle of one
-// view each, are the work items).
+// view each, are the work items). With SIMD, each thread gathers the rays
+// of its entries in a batch and marches them in packets of eight.
 template <typename T>
 i64 render_bricks(const BrickPool<T>& pool, const RenderInputs& in, const Plan& plan,
                   const std::vector<std::vector<i64>>& brick_entries, const LeafMask& mask, float* subbuffers,
@@ -170,82 +179,78 @@ i64 render_bricks(const BrickPool<T>& pool, const RenderInputs& in, const Plan& 
     i64 samples = 0;
     SimdRun storage;
     const SimdRun* simd = simd_params(storage, g, in.tf, in.march, std::is_same_v<T, float>, pool.largest);
-    std::vector<RayPacket> packets(omp_get_max_threads());
+    auto finish = [ert](const RayOut& o, const Rgba& acc) {
+        o.px[0] = acc.r, o.px[1] = acc.g, o.px[2] = acc.b, o.px[3] = acc.a;
+        if (o.ended && acc.a >= ert && o.buffer < *o.ended) *o.ended = o.buffer;
+    };
 #pragma omp parallel reduction(+ : samples)
-    for (size_t k = 0; k < plan.render_order.size(); ++k) {
-        const std::vector<i64>& entries = brick_entries[k];
-        int bc[3];
-        bg.coords(plan.render_order[k], bc);
-        BrickOwner owner{g, (float)bg.size, exact_inverse((float)bg.size), bg.nb[0], bg.nb[1], bg.nb[2], bc[0], bc[1], bc[2]};
-        V3 lo = v3((float)(bc[0] * bg.size), (float)(bc[1] * bg.size), (float)(bc[2] * bg.size));
-        V3 hi = v3(fminf((float)((bc[0] + 1) * bg.size), (float)(g.nx - 1)),
-                   fminf((float)((bc[1] + 1) * bg.size), (float)(g.ny - 1)),
-                   fminf((float)((bc[2] + 1) * bg.size), (float)(g.nz - 1)));
-        const VoxelBlock<T>& block = pool.blocks[k];
-#pragma omp for schedule(dynamic, 1)
-        for (size_t e = 0; e < entries.size(); ++e) {
-            const PlanEntry& pe = plan.entries[entries[e]];
-            const SubBuffer& sb = plan.buffers[pe.buffer];
-            const int bw = sb.rect.x1 - sb.rect.x0;
-            float* const buffer = subbuffers + sb.offset;
-            unsigned* const view_ended = ended ? ended + (i64)pe.view * c.height * c.width : nullptr;
-            auto pixel = [&](int x, int y) { return buffer + 4 * ((i64)(y - sb.rect.y0) * bw + (x - sb.rect.x0)); };
-            // The ray of pixel (x, y) ends its piece in this brick with acc.
-            auto finish = [&](int x, int y, const Rgba& acc) {
-                float* px = pixel(x, y);
-                px[0] = acc.r, px[1] = acc.g, px[2] = acc.b, px[3] = acc.a;
-                if (view_ended && acc.a >= ert) {
-                    unsigned& first = view_ended[(i64)y * c.width + x];
-                    if ((unsigned)pe.buffer < first) first = (unsigned)pe.buffer;
-                }
-            };
-            // With SIMD, the rectangle's rays go eight at a time, row after row.
-            RayPacket& packet = packets[omp_get_thread_num()];
-            packet.lanes = 0;
-            int lane_x[8], lane_y[8];
+    {
+        RayBatch batch;
+        RayOut out[RayBatch::kRays];
+        for (size_t k = 0; k < plan.render_order.size(); ++k) {
+            const std::vector<i64>& entries = brick_entries[k];
+            int bc[3];
+            bg.coords(plan.render_order[k], bc);
+            BrickOwner owner{g, (float)bg.size, exact_inverse((float)bg.size), bg.nb[0], bg.nb[1], bg.nb[2],
+                             bc[0], bc[1], bc[2]};
+            V3 lo = v3((float)(bc[0] * bg.size), (float)(bc[1] * bg.size), (float)(bc[2] * bg.size));
+            V3 hi = v3(fminf((float)((bc[0] + 1) * bg.size), (float)(g.nx - 1)),
+                       fminf((float)((bc[1] + 1) * bg.size), (float)(g.ny - 1)),
+                       fminf((float)((bc[2] + 1) * bg.size), (float)(g.nz - 1)));
+            const VoxelBlock<T>& block = pool.blocks[k];
             auto flush = [&]() {
-                if constexpr (std::is_same_v<T, float>) samples += sample_packet_avx2(*simd, block, packet);
-                for (int l = 0; l < packet.lanes; ++l)
-                    finish(lane_x[l], lane_y[l], Rgba{packet.r[l], packet.g[l], packet.b[l], packet.a[l]});
-                packet.lanes = 0;
+                if constexpr (std::is_same_v<T, float>) {
+                    int order[RayBatch::kRays];
+                    batch.packing_order(order);
+                    for (int p = 0; p < batch.rays; p += 8)
+                        samples += sample_packet_avx2(*simd, block, batch, order + p, std::min(8, batch.rays - p));
+                }
+                for (int i = 0; i < batch.rays; ++i) finish(out[i], Rgba{batch.r[i], batch.g[i], batch.b[i], batch.a[i]});
+                batch.rays = 0;
             };
-            for (int y = pe.rect.y0; y < pe.rect.y1; ++y)
-                for (int x = pe.rect.x0; x < pe.rect.x1; ++x) {
-                    const float* px = pixel(x, y);
-                    if (px[3] >= ert) continue;
-                    // A sub-buffer in front of this one already saturated the ray.
-                    if (view_ended && view_ended[(i64)y * c.width + x] < (unsigned)pe.buffer) continue;
-                    V3 o, d;
-                    view_ray(c, pe.view % c.nu, pe.view / c.nu, x, y, o, d);
-                    IndexRay r = index_ray(g, in.march, o, d);
-                    float kmin, kmax;
-                    if (!box_range(r, lo, hi, kmin, kmax)) continue;
-                    if (simd) {
+#pragma omp for schedule(dynamic, 1) nowait
+            for (size_t e = 0; e < entries.size(); ++e) {
+                const PlanEntry& pe = plan.entries[entries[e]];
+                const SubBuffer& sb = plan.buffers[pe.buffer];
+                const int bw = sb.rect.x1 - sb.rect.x0;
+                for (int y = pe.rect.y0; y < pe.rect.y1; ++y)
+                    for (int x = pe.rect.x0; x < pe.rect.x1; ++x) {
+                        float* px = subbuffers + sb.offset + 4 * ((i64)(y - sb.rect.y0) * bw + (x - sb.rect.x0));
+                        if (px[3] >= ert) continue;
+                        unsigned* first = ended ? ended + ((i64)pe.view * c.height + y) * c.width + x : nullptr;
+                        // A sub-buffer in front of this one already saturated the ray.
+                        if (first && *first < (unsigned)pe.buffer) continue;
+                        V3 o, d;
+                        view_ray(c, pe.view % c.nu, pe.view / c.nu, x, y, o, d);
+                        IndexRay r = index_ray(g, in.march, o, d);
+                        float kmin, kmax;
+                        if (!box_range(r, lo, hi, kmin, kmax)) continue;
+                        const RayOut ray_out{px, first, (unsigned)pe.buffer};
+                        if (!simd) {
+                            auto body = cpu_body(&block, &g, &in.tf, &in.march, d, {px[0], px[1], px[2], px[3]}, simd);
+                            samples += mask.empty ? march_leaves(r, kmin, kmax, owner, g, mask, body)
+                                                  : march_owned(r, kmin, kmax, owner, body);
+                            finish(ray_out, body.acc);
+                            continue;
+                        }
                         const int k0 = run_start(r, kmin, kmax, owner);
                         if (k0 < 0) continue;
                         const int k1 = run_end(r, k0, kmax, owner);
-                        const int l = packet.lanes;
-                        packet.len[l] = 0;
-                        packet.reserve(k1 - k0);
-                        ListBody list{&packet, l};
-                        int listed = 0;
-                        if (mask.empty) march_leaves_run(r, k0, k1, g, mask, list);
-                        else list.run(r, k0, k1, listed);
-                        if (packet.len[l] == 0) continue;  // every sample in empty leaves
-                        packet.q0x[l] = r.q0.x, packet.q0y[l] = r.q0.y, packet.q0z[l] = r.q0.z;
-                        packet.dqx[l] = r.dq.x, packet.dqy[l] = r.dq.y, packet.dqz[l] = r.dq.z;
-                        packet.r[l] = px[0], packet.g[l] = px[1], packet.b[l] = px[2], packet.a[l] = px[3];
-                        lane_x[l] = x, lane_y[l] = y;
-                        if (++packet.lanes == 8) flush();
-                        continue;
+                        const int i = batch.rays;
+                        batch.reserve(k1 - k0);
+                        batch.len[i] = list_samples_avx2(mask, r, k0, k1, batch.list(i));
+                        if (batch.len[i] == 0) continue;  // every sample in empty leaves
+                        batch.q0x[i] = r.q0.x, batch.q0y[i] = r.q0.y, batch.q0z[i] = r.q0.z;
+                        batch.dqx[i] = r.dq.x, batch.dqy[i] = r.dq.y, batch.dqz[i] = r.dq.z;
+                        batch.r[i] = px[0], batch.g[i] = px[1], batch.b[i] = px[2], batch.a[i] = px[3];
+                        out[i] = ray_out;
+                        if (++batch.rays == RayBatch::kRays) flush();
                     }
-                    auto body = cpu_body(&block, &g, &in.tf, &in.march, d, {px[0], px[1], px[2], px[3]}, simd);
-                    samples += mask.empty ? march_leaves(r, kmin, kmax, owner, g, mask, body)
-                                          : march_owned(r, kmin, kmax, owner, body);
-                    finish(x, y, body.acc);
-                }
-            if (packet.lanes) flush();
-        }  // implicit barrier: the next brick may share these sub-buffers
+            }
+            if (batch.rays) flush();
+#pragma omp barrier
+            // (the next brick may share these sub-buffers)
+        }
     }
     return samples;
 }
@@ -351,8 +356,11 @@ void execute_bricked(const RenderInputs& in, const PreparedBricks& prepared, flo
         st.t_transfer = t2 - t1;
         BigBuffer<float> subbuffers = sub_buffer_cache.take(plan.pool_floats);  // zero: transparent
         LeafMask mask{nullptr, 0, 0, 0, 0, nullptr, 0, 0};
+        // The flags with 3 bytes of padding, for the packets' 32-bit gathers.
+        std::vector<u8> leaf_flags(prepared.leaf_empty);
+        leaf_flags.resize(leaf_flags.size() + 3, 0);
         if (!prepared.leaf_empty.empty())
-            mask = LeafMask{prepared.leaf_empty.data(), prepared.leaves.size, prepared.leaves.nb[0],
+            mask = LeafMask{leaf_flags.data(), prepared.leaves.size, prepared.leaves.nb[0],
                             prepared.leaves.nb[1], prepared.leaves.nb[2],
                             prepared.group_empty.empty() ? nullptr : prepared.group_empty.data(),
                             prepared.groups[0], prepared.groups[1]};

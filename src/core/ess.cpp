@@ -40,26 +40,52 @@ VoxelRange brick_voxels(const GridParams& g, const BrickGrid& bg, int id, int ap
     return r;
 }
 
+// The finite value range of every brick in the row of bricks (., by, bz):
+// first per voxel column x over the row's (y, z) rows, which vectorises
+// (contiguous loads, elementwise min/max), then per brick over its columns.
+// Bricks share their boundary voxels, as brick_voxels() gives them.
 template <typename T>
-static MinMax range_minmax(const T* data, const GridParams& g, const VoxelRange& r) {
-    VoxelBlock<T> b = whole_volume(data, g);
-    float lo = std::numeric_limits<float>::infinity(), hi = -lo;
+static void row_minmax(const T* data, const GridParams& g, const BrickGrid& bg, int by, int bz, MinMax* out,
+                       std::vector<float>& lo, std::vector<float>& hi) {
+    const VoxelRange r = brick_voxels(g, bg, bg.id(0, by, bz), 0);
+    const float inf = std::numeric_limits<float>::infinity();
+    lo.assign(g.nx, inf);
+    hi.assign(g.nx, -inf);
+    float* __restrict l = lo.data();
+    float* __restrict h = hi.data();
     for (int k = r.lo[2]; k <= r.hi[2]; ++k)
-        for (int j = r.lo[1]; j <= r.hi[1]; ++j)
-            for (int i = r.lo[0]; i <= r.hi[0]; ++i) {
-                float v = voxel(b, i, j, k);
-                if (not_finite(v)) continue;
-                lo = std::min(lo, v);
-                hi = std::max(hi, v);
+        for (int j = r.lo[1]; j <= r.hi[1]; ++j) {
+            const T* __restrict row = data + ((i64)k * g.ny + j) * g.nx;
+            for (int i = 0; i < g.nx; ++i) {
+                const float v = load_voxel(row, i);
+                const bool finite = fabsf(v) <= 3.402823466e38f;  // NaN and +-Inf are left out
+                l[i] = finite && v < l[i] ? v : l[i];
+                h[i] = finite && v > h[i] ? v : h[i];
             }
-    return MinMax{lo, hi};
+        }
+    for (int bx = 0; bx < bg.nb[0]; ++bx) {
+        const VoxelRange b = brick_voxels(g, bg, bg.id(bx, by, bz), 0);
+        MinMax m{inf, -inf};
+        for (int i = b.lo[0]; i <= b.hi[0]; ++i) {
+            m.lo = std::min(m.lo, l[i]);
+            m.hi = std::max(m.hi, h[i]);
+        }
+        out[bx] = m;
+    }
 }
 
 std::vector<MinMax> brick_minmax(const VolumeRef& v, const BrickGrid& bg) {
     std::vector<MinMax> out(bg.count());
     with_voxels(v, [&](auto data) {
-#pragma omp parallel for schedule(dynamic, 1)
-        for (int id = 0; id < bg.count(); ++id) out[id] = range_minmax(data, v.grid, brick_voxels(v.grid, bg, id, 0));
+        const int rows = bg.nb[1] * bg.nb[2];
+#pragma omp parallel
+        {
+            std::vector<float> lo, hi;  // per thread: one value per voxel column
+#pragma omp for schedule(dynamic, 1)
+            for (int row = 0; row < rows; ++row)
+                row_minmax(data, v.grid, bg, row % bg.nb[1], row / bg.nb[1], &out[bg.id(0, row % bg.nb[1], row / bg.nb[1])],
+                           lo, hi);
+        }
         return 0;
     });
     return out;

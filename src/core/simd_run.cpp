@@ -178,28 +178,97 @@ __attribute__((target("avx2"))) bool integrate_run_avx2(const SimdRun& s, const 
     return true;
 }
 
-__attribute__((target("avx2"))) i64 sample_packet_avx2(const SimdRun& s, const VoxelBlock<float>& b, RayPacket& P) {
+namespace {
+
+// For each 8-bit lane mask, the permutation that moves the set lanes to the
+// front in order: AVX2's stand-in for a compressing store.
+struct CompressTable {
+    alignas(32) int index[256][8];
+    CompressTable() {
+        for (int bits = 0; bits < 256; ++bits) {
+            int n = 0;
+            for (int l = 0; l < 8; ++l)
+                if (bits & (1 << l)) index[bits][n++] = l;
+            for (; n < 8; ++n) index[bits][n] = 0;
+        }
+    }
+};
+const CompressTable compress_table;
+
+}  // namespace
+
+__attribute__((target("avx2"))) int list_samples_avx2(const LeafMask& m, const IndexRay& r, int k0, int k1, int* out) {
+    const __m256i iota = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+    if (!m.empty) {
+        for (int k = k0; k < k1; k += 8)
+            _mm256_storeu_si256((__m256i*)(out + (k - k0)), _mm256_add_epi32(_mm256_set1_epi32(k), iota));
+        return k1 - k0;
+    }
+    const __m256 q0x = _mm256_set1_ps(r.q0.x), q0y = _mm256_set1_ps(r.q0.y), q0z = _mm256_set1_ps(r.q0.z);
+    const __m256 dqx = _mm256_set1_ps(r.dq.x), dqy = _mm256_set1_ps(r.dq.y), dqz = _mm256_set1_ps(r.dq.z);
+    // region_index(c, leaf, count) of each axis, as march_leaves computes it.
+    const float inv = exact_inverse((float)m.leaf);
+    const __m256 scale = _mm256_set1_ps(inv), size = _mm256_set1_ps((float)m.leaf);
+    const __m256i hix = _mm256_set1_epi32(m.nx - 1), hiy = _mm256_set1_epi32(m.ny - 1),
+                  hiz = _mm256_set1_epi32(m.nz - 1), nx = _mm256_set1_epi32(m.nx), ny = _mm256_set1_epi32(m.ny);
+    const __m256i zero_i = _mm256_setzero_si256(), byte = _mm256_set1_epi32(0xff);
+    int n = 0;
+    for (int k = k0; k < k1; k += 8) {
+        const __m256i kv = _mm256_add_epi32(_mm256_set1_epi32(k), iota);
+        const __m256i in_run = _mm256_cmpgt_epi32(_mm256_set1_epi32(k1), kv);
+        const __m256 kf = _mm256_cvtepi32_ps(kv);
+        const __m256 qx = _mm256_add_ps(q0x, _mm256_mul_ps(kf, dqx));
+        const __m256 qy = _mm256_add_ps(q0y, _mm256_mul_ps(kf, dqy));
+        const __m256 qz = _mm256_add_ps(q0z, _mm256_mul_ps(kf, dqz));
+        const __m256 sx = inv != 0.0f ? _mm256_mul_ps(qx, scale) : _mm256_div_ps(qx, size);
+        const __m256 sy = inv != 0.0f ? _mm256_mul_ps(qy, scale) : _mm256_div_ps(qy, size);
+        const __m256 sz = inv != 0.0f ? _mm256_mul_ps(qz, scale) : _mm256_div_ps(qz, size);
+        const __m256i lx = _mm256_min_epi32(floor_to_int8(sx), hix);
+        const __m256i ly = _mm256_min_epi32(floor_to_int8(sy), hiy);
+        const __m256i lz = _mm256_min_epi32(floor_to_int8(sz), hiz);
+        const __m256i id = _mm256_add_epi32(_mm256_mullo_epi32(_mm256_add_epi32(_mm256_mullo_epi32(lz, ny), ly), nx), lx);
+        const __m256i flag = _mm256_and_si256(
+            _mm256_mask_i32gather_epi32(zero_i, (const int*)m.empty, id, in_run, 1), byte);
+        const __m256i keep = _mm256_andnot_si256(_mm256_cmpgt_epi32(flag, zero_i), in_run);
+        const int bits = _mm256_movemask_ps(_mm256_castsi256_ps(keep));
+        const __m256i perm = _mm256_load_si256((const __m256i*)compress_table.index[bits]);
+        _mm256_storeu_si256((__m256i*)(out + n), _mm256_permutevar8x32_epi32(kv, perm));
+        n += __builtin_popcount((unsigned)bits);
+    }
+    return n;
+}
+
+__attribute__((target("avx2"))) i64 sample_packet_avx2(const SimdRun& s, const VoxelBlock<float>& b, RayBatch& batch,
+                                                        const int* rays, int lanes) {
     const Sampler8 smp(s, b);
     const __m256i iota = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
     const __m256 zero = _mm256_setzero_ps(), one = _mm256_set1_ps(1.0f), ert = _mm256_set1_ps(s.ert);
-    const __m256 q0x = _mm256_load_ps(P.q0x), q0y = _mm256_load_ps(P.q0y), q0z = _mm256_load_ps(P.q0z);
-    const __m256 dqx = _mm256_load_ps(P.dqx), dqy = _mm256_load_ps(P.dqy), dqz = _mm256_load_ps(P.dqz);
-    const __m256i len = _mm256_load_si256((const __m256i*)P.len);
-    __m256 R = _mm256_load_ps(P.r), G = _mm256_load_ps(P.g), B = _mm256_load_ps(P.b), A = _mm256_load_ps(P.a);
+    alignas(32) int ray[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+    for (int l = 0; l < lanes; ++l) ray[l] = rays[l];
+    const __m256i id = _mm256_load_si256((const __m256i*)ray);
+    const __m256i in_packet = _mm256_cmpgt_epi32(_mm256_set1_epi32(lanes), iota);
+#define LFDVR_LANES(field) _mm256_i32gather_ps(batch.field, id, 4)
+    const __m256 q0x = LFDVR_LANES(q0x), q0y = LFDVR_LANES(q0y), q0z = LFDVR_LANES(q0z);
+    const __m256 dqx = LFDVR_LANES(dqx), dqy = LFDVR_LANES(dqy), dqz = LFDVR_LANES(dqz);
+    __m256 R = LFDVR_LANES(r), G = LFDVR_LANES(g), B = LFDVR_LANES(b), A = LFDVR_LANES(a);
+#undef LFDVR_LANES
+    const __m256i len = _mm256_and_si256(_mm256_i32gather_epi32(batch.len, id, 4), in_packet);
     int longest = 0;
-    for (int l = 0; l < P.lanes; ++l) longest = P.len[l] > longest ? P.len[l] : longest;
-    const __m256i lanes = _mm256_cmpgt_epi32(_mm256_set1_epi32(P.lanes), iota);
-    __m256i alive = lanes;
+    for (int l = 0; l < lanes; ++l) longest = batch.len[ray[l]] > longest ? batch.len[ray[l]] : longest;
+    __m256i alive = in_packet;
     __m256i taken = _mm256_setzero_si256();
-    const int* ks = P.ks.data();
+    const int* ks = batch.ks.data();
+    const __m256i list = _mm256_mullo_epi32(id, _mm256_set1_epi32(batch.room));
 
     for (int n = 0; n < longest; ++n) {
         // Lanes with an n-th sample load voxels (whether terminated or not:
         // masking loads by termination would chain each step to the last).
-        const __m256i has = _mm256_and_si256(_mm256_cmpgt_epi32(len, _mm256_set1_epi32(n)), lanes);
+        const __m256i has = _mm256_cmpgt_epi32(len, _mm256_set1_epi32(n));
         const __m256i live = _mm256_and_si256(has, alive);
         if (_mm256_testz_si256(live, live)) break;
-        const __m256 kf = _mm256_cvtepi32_ps(_mm256_load_si256((const __m256i*)(ks + 8 * n)));
+        const __m256i k = _mm256_mask_i32gather_epi32(_mm256_setzero_si256(), ks,
+                                                      _mm256_add_epi32(list, _mm256_set1_epi32(n)), has, 4);
+        const __m256 kf = _mm256_cvtepi32_ps(k);
         // q(k) = q0 + (float)k * dq, as IndexRay::at.
         const __m256 qx = _mm256_add_ps(q0x, _mm256_mul_ps(kf, dqx));
         const __m256 qy = _mm256_add_ps(q0y, _mm256_mul_ps(kf, dqy));
@@ -224,11 +293,16 @@ __attribute__((target("avx2"))) i64 sample_packet_avx2(const SimdRun& s, const V
         const __m256 ended = _mm256_and_ps(visible, _mm256_cmp_ps(A, ert, _CMP_NLT_UQ));
         alive = _mm256_andnot_si256(_mm256_castps_si256(ended), alive);
     }
-    _mm256_store_ps(P.r, R), _mm256_store_ps(P.g, G), _mm256_store_ps(P.b, B), _mm256_store_ps(P.a, A);
+    alignas(32) float r[8], g[8], bl[8], a[8];
     alignas(32) int counts[8];
+    _mm256_store_ps(r, R), _mm256_store_ps(g, G), _mm256_store_ps(bl, B), _mm256_store_ps(a, A);
     _mm256_store_si256((__m256i*)counts, taken);
     i64 total = 0;
-    for (int l = 0; l < P.lanes; ++l) total += counts[l];
+    for (int l = 0; l < lanes; ++l) {
+        const int i = ray[l];
+        batch.r[i] = r[l], batch.g[i] = g[l], batch.b[i] = bl[l], batch.a[i] = a[l];
+        total += counts[l];
+    }
     return total;
 }
 
@@ -238,7 +312,8 @@ __attribute__((target("avx2"))) i64 sample_packet_avx2(const SimdRun& s, const V
 bool integrate_run_avx2(const SimdRun&, const VoxelBlock<float>&, const IndexRay&, int, int, Rgba&, int&) {
     return false;
 }
-i64 sample_packet_avx2(const SimdRun&, const VoxelBlock<float>&, RayPacket&) { return 0; }
+i64 sample_packet_avx2(const SimdRun&, const VoxelBlock<float>&, RayBatch&, const int*, int) { return 0; }
+int list_samples_avx2(const LeafMask&, const IndexRay&, int, int, int*) { return 0; }
 
 #endif
 

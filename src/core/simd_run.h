@@ -6,6 +6,7 @@
 // Every operation is the scalar kernel's, in the same order and without fused
 // multiply-adds, so the result is bitwise the scalar one (tests/test_simd.py).
 #pragma once
+#include <algorithm>
 #include <type_traits>
 #include <vector>
 
@@ -41,42 +42,54 @@ const SimdRun* simd_params(SimdRun& storage, const GridParams& g, const TFParams
 bool integrate_run_avx2(const SimdRun& s, const VoxelBlock<float>& block, const IndexRay& r, int k0, int k1,
                         Rgba& acc, int& taken);
 
-// Up to eight rays through one brick, one per lane: the brick renderer's
-// packets. The march of each ray (march_leaves: which of its samples lie in
-// the brick and outside empty leaves) lists them, lane by lane; the packet
-// then samples lane l's n-th listed sample in every lane at once, so the
-// sampling carries no chain of dependent steps from the walk. Neighbour rays
-// (one rectangle of a view) take about as many samples, keeping lanes busy.
-struct RayPacket {
-    alignas(32) float q0x[8], q0y[8], q0z[8], dqx[8], dqy[8], dqz[8];
-    alignas(32) int len[8];  // samples listed per lane
-    alignas(32) float r[8], g[8], b[8], a[8];
-    int lanes = 0;
-    std::vector<int> ks;  // ks[8 * n + l]: lane l's n-th sample (k)
+// Rays through one brick, marched eight at a time, one per lane: the brick
+// renderer's packets. First each ray lists its samples: those of its run in
+// the brick whose leaf is not TF-empty (march_leaves' samples, found by
+// testing each sample's leaf, eight samples at a time); then a packet of
+// eight rays takes each one's n-th listed sample at once, so the sampling
+// carries no chain of dependent steps from a walk. A batch holds up to 64
+// rays and packs them by their number of samples, keeping the lanes busy.
+struct RayBatch {
+    static constexpr int kRays = 64;
+    alignas(32) float q0x[kRays], q0y[kRays], q0z[kRays], dqx[kRays], dqy[kRays], dqz[kRays];
+    alignas(32) int len[kRays];  // samples listed per ray
+    alignas(32) float r[kRays], g[kRays], b[kRays], a[kRays];
+    int rays = 0;
+    int room = 0;         // samples a ray's list holds
+    std::vector<int> ks;  // ks[room * i + n]: ray i's n-th sample (its k)
 
-    // Makes room for `samples` samples in every lane.
+    // Room for a ray of `samples` samples (and the 8 a vector store may
+    // write past them); lists already made keep their samples.
     void reserve(int samples) {
-        if ((size_t)8 * samples > ks.size()) ks.resize((size_t)8 * samples + 64);
+        if (samples + 8 <= room) return;
+        const int grown = samples + 64;
+        std::vector<int> more((size_t)kRays * grown);
+        for (int i = 0; i < rays; ++i)
+            std::copy(ks.begin() + (size_t)room * i, ks.begin() + (size_t)room * i + len[i],
+                      more.begin() + (size_t)grown * i);
+        ks.swap(more);
+        room = grown;
+    }
+    int* list(int ray) { return ks.data() + (size_t)room * ray; }
+    // The rays in packing order: longest lists first, so that each eight
+    // consecutive ones take about as many samples.
+    void packing_order(int* order) const {
+        for (int i = 0; i < rays; ++i) order[i] = i;
+        std::sort(order, order + rays, [&](int x, int y) { return len[x] > len[y]; });
     }
 };
 
-// The body that lists a lane's samples instead of integrating them.
-struct ListBody {
-    RayPacket* p;
-    int lane;
-    bool run(const IndexRay&, int k0, int k1, int& taken) {
-        int* ks = p->ks.data();
-        int& n = p->len[lane];
-        for (int k = k0; k < k1; ++k) ks[8 * n++ + lane] = k;
-        taken += k1 - k0;
-        return true;
-    }
-};
+// Lists the samples k0 .. k1 - 1 of r that lie outside TF-empty leaves of m
+// (all of them where m.empty is null) at out, which has room for k1 - k0 + 8;
+// returns how many. m.empty must be readable 3 bytes past its last flag.
+int list_samples_avx2(const LeafMask& m, const IndexRay& r, int k0, int k1, int* out);
 
-// Integrates every lane's listed samples, front to back, as IntegrateBody
+// Integrates the listed samples of the batch's rays rays[0 .. lanes - 1]
+// (lanes <= 8) into their accumulators, front to back, as IntegrateBody
 // would one ray after another, bitwise the same. Returns the samples taken
-// (fewer than listed where early ray termination stopped a lane).
-i64 sample_packet_avx2(const SimdRun& s, const VoxelBlock<float>& block, RayPacket& p);
+// (fewer than listed where early ray termination stopped a ray).
+i64 sample_packet_avx2(const SimdRun& s, const VoxelBlock<float>& block, RayBatch& batch, const int* rays,
+                       int lanes);
 
 // IntegrateBody whose runs go through the SIMD kernel where `simd` is set.
 template <typename T>
