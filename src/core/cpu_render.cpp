@@ -168,6 +168,61 @@ struct RayOut {
 // sees it, all threads on the same brick (its entries, one rectangle of one
 // view each, are the work items). With SIMD, each thread gathers the rays
 // of its entries in a batch and marches them in packets of eight.
+// The index-space box of a brick's leaves that are not TF-empty (every
+// leaf that overlaps the brick's closed box is looked at); a ray's samples
+// outside it are in empty leaves. Empty where all its leaves are empty.
+struct Box {
+    V3 lo, hi;
+    bool empty;
+};
+
+Box nonempty_box(const GridParams& g, const LeafMask& m, V3 lo, V3 hi) {
+    const float leaf = (float)m.leaf;
+    const int n[3] = {m.nx, m.ny, m.nz};
+    int l0[3], l1[3];
+    for (int a = 0; a < 3; ++a) {
+        l0[a] = std::min((int)(comp(lo, a) / leaf), n[a] - 1);
+        l1[a] = std::min((int)(comp(hi, a) / leaf), n[a] - 1);
+    }
+    int b0[3] = {n[0], n[1], n[2]}, b1[3] = {-1, -1, -1};
+    for (int z = l0[2]; z <= l1[2]; ++z)
+        for (int y = l0[1]; y <= l1[1]; ++y)
+            for (int x = l0[0]; x <= l1[0]; ++x)
+                if (!m.empty[((i64)z * m.ny + y) * m.nx + x]) {
+                    const int c[3] = {x, y, z};
+                    for (int a = 0; a < 3; ++a) b0[a] = std::min(b0[a], c[a]), b1[a] = std::max(b1[a], c[a]);
+                }
+    if (b1[0] < 0) return Box{lo, hi, true};
+    V3 dhi = domain_hi(g);
+    return Box{v3(b0[0] * leaf, b0[1] * leaf, b0[2] * leaf),
+               v3(std::min((b1[0] + 1) * leaf, dhi.x), std::min((b1[1] + 1) * leaf, dhi.y),
+                  std::min((b1[2] + 1) * leaf, dhi.z)),
+               false};
+}
+
+// Every pixel's index-space ray, for the packets (padded by 8: the tests
+// load eight pixels at a time).
+void pixel_rays(const RenderInputs& in, PixelRays& rays) {
+    const CameraParams& c = in.camera;
+    const i64 pixels = (i64)c.nu * c.nv * c.width * c.height;
+    for (auto* v : {&rays.q0x, &rays.q0y, &rays.q0z, &rays.dqx, &rays.dqy, &rays.dqz, &rays.idqx, &rays.idqy, &rays.idqz})
+        v->assign((size_t)pixels + 8, 0.0f);
+    const i64 rows = (i64)c.nu * c.nv * c.height;
+#pragma omp parallel for schedule(static)
+    for (i64 row = 0; row < rows; ++row) {
+        const int view = (int)(row / c.height), y = (int)(row % c.height);
+        for (int x = 0; x < c.width; ++x) {
+            V3 o, d;
+            view_ray(c, view % c.nu, view / c.nu, x, y, o, d);
+            const IndexRay r = index_ray(in.volume.grid, in.march, o, d);
+            const i64 p = row * c.width + x;
+            rays.q0x[p] = r.q0.x, rays.q0y[p] = r.q0.y, rays.q0z[p] = r.q0.z;
+            rays.dqx[p] = r.dq.x, rays.dqy[p] = r.dq.y, rays.dqz[p] = r.dq.z;
+            rays.idqx[p] = r.inv_dq.x, rays.idqy[p] = r.inv_dq.y, rays.idqz[p] = r.inv_dq.z;
+        }
+    }
+}
+
 template <typename T>
 i64 render_bricks(const BrickPool<T>& pool, const RenderInputs& in, const Plan& plan,
                   const std::vector<std::vector<i64>>& brick_entries, const LeafMask& mask, float* subbuffers,
@@ -179,6 +234,8 @@ i64 render_bricks(const BrickPool<T>& pool, const RenderInputs& in, const Plan& 
     i64 samples = 0;
     SimdRun storage;
     const SimdRun* simd = simd_params(storage, g, in.tf, in.march, std::is_same_v<T, float>, pool.largest);
+    PixelRays rays;
+    if (simd) pixel_rays(in, rays);
     auto finish = [ert](const RayOut& o, const Rgba& acc) {
         o.px[0] = acc.r, o.px[1] = acc.g, o.px[2] = acc.b, o.px[3] = acc.a;
         if (o.ended && acc.a >= ert && o.buffer < *o.ended) *o.ended = o.buffer;
@@ -198,6 +255,10 @@ i64 render_bricks(const BrickPool<T>& pool, const RenderInputs& in, const Plan& 
                        fminf((float)((bc[1] + 1) * bg.size), (float)(g.ny - 1)),
                        fminf((float)((bc[2] + 1) * bg.size), (float)(g.nz - 1)));
             const VoxelBlock<T>& block = pool.blocks[k];
+            // With SIMD, rays are tested against the box of the brick's
+            // non-empty leaves, and their samples listed inside it.
+            const Box tight = simd && mask.empty ? nonempty_box(g, mask, lo, hi) : Box{lo, hi, false};
+            const ListParams listing{owner, mask};
             auto flush = [&]() {
                 if constexpr (std::is_same_v<T, float>) {
                     int order[RayBatch::kRays];
@@ -209,43 +270,69 @@ i64 render_bricks(const BrickPool<T>& pool, const RenderInputs& in, const Plan& 
                 batch.rays = 0;
             };
 #pragma omp for schedule(dynamic, 1) nowait
-            for (size_t e = 0; e < entries.size(); ++e) {
+            for (size_t e = 0; e < (tight.empty ? 0 : entries.size()); ++e) {
                 const PlanEntry& pe = plan.entries[entries[e]];
                 const SubBuffer& sb = plan.buffers[pe.buffer];
                 const int bw = sb.rect.x1 - sb.rect.x0;
-                for (int y = pe.rect.y0; y < pe.rect.y1; ++y)
-                    for (int x = pe.rect.x0; x < pe.rect.x1; ++x) {
-                        float* px = subbuffers + sb.offset + 4 * ((i64)(y - sb.rect.y0) * bw + (x - sb.rect.x0));
-                        if (px[3] >= ert) continue;
-                        unsigned* first = ended ? ended + ((i64)pe.view * c.height + y) * c.width + x : nullptr;
-                        // A sub-buffer in front of this one already saturated the ray.
-                        if (first && *first < (unsigned)pe.buffer) continue;
-                        V3 o, d;
-                        view_ray(c, pe.view % c.nu, pe.view / c.nu, x, y, o, d);
-                        IndexRay r = index_ray(g, in.march, o, d);
-                        float kmin, kmax;
-                        if (!box_range(r, lo, hi, kmin, kmax)) continue;
-                        const RayOut ray_out{px, first, (unsigned)pe.buffer};
-                        if (!simd) {
+                auto pixel = [&](int x, int y) {
+                    return subbuffers + sb.offset + 4 * ((i64)(y - sb.rect.y0) * bw + (x - sb.rect.x0));
+                };
+                auto ended_at = [&](int x, int y) {
+                    return ended ? ended + ((i64)pe.view * c.height + y) * c.width + x : nullptr;
+                };
+                // A pixel whose ray saturated here, or in a sub-buffer in front of this one, is done.
+                auto done = [&](const float* px, const unsigned* first) {
+                    return px[3] >= ert || (first && *first < (unsigned)pe.buffer);
+                };
+                if (!simd) {  // one ray at a time
+                    for (int y = pe.rect.y0; y < pe.rect.y1; ++y)
+                        for (int x = pe.rect.x0; x < pe.rect.x1; ++x) {
+                            float* px = pixel(x, y);
+                            unsigned* first = ended_at(x, y);
+                            if (done(px, first)) continue;
+                            V3 o, d;
+                            view_ray(c, pe.view % c.nu, pe.view / c.nu, x, y, o, d);
+                            IndexRay r = index_ray(g, in.march, o, d);
+                            float kmin, kmax;
+                            if (!box_range(r, lo, hi, kmin, kmax)) continue;
                             auto body = cpu_body(&block, &g, &in.tf, &in.march, d, {px[0], px[1], px[2], px[3]}, simd);
                             samples += mask.empty ? march_leaves(r, kmin, kmax, owner, g, mask, body)
                                                   : march_owned(r, kmin, kmax, owner, body);
-                            finish(ray_out, body.acc);
-                            continue;
+                            finish(RayOut{px, first, (unsigned)pe.buffer}, body.acc);
                         }
-                        const int k0 = run_start(r, kmin, kmax, owner);
-                        if (k0 < 0) continue;
-                        const int k1 = run_end(r, k0, kmax, owner);
-                        const int i = batch.rays;
-                        batch.reserve(k1 - k0);
-                        batch.len[i] = list_samples_avx2(mask, r, k0, k1, batch.list(i));
-                        if (batch.len[i] == 0) continue;  // every sample in empty leaves
-                        batch.q0x[i] = r.q0.x, batch.q0y[i] = r.q0.y, batch.q0z[i] = r.q0.z;
-                        batch.dqx[i] = r.dq.x, batch.dqy[i] = r.dq.y, batch.dqz[i] = r.dq.z;
-                        batch.r[i] = px[0], batch.g[i] = px[1], batch.b[i] = px[2], batch.a[i] = px[3];
-                        out[i] = ray_out;
-                        if (++batch.rays == RayBatch::kRays) flush();
+                    continue;
+                }
+                // Eight pixels of a row at a time are tested against the box of
+                // the brick's non-empty leaves; the rays that reach it list their
+                // samples into the batch.
+                for (int y = pe.rect.y0; y < pe.rect.y1; ++y) {
+                    const i64 row = ((i64)pe.view * c.height + y) * c.width;
+                    for (int x0 = pe.rect.x0; x0 < pe.rect.x1; x0 += 8) {
+                        float kmin[8], kmax[8];
+                        int hits = box_range_avx2(rays, row + x0, std::min(8, pe.rect.x1 - x0), tight.lo, tight.hi,
+                                                  kmin, kmax);
+                        for (; hits; hits &= hits - 1) {
+                            const int l = __builtin_ctz((unsigned)hits), x = x0 + l;
+                            float* px = pixel(x, y);
+                            unsigned* first = ended_at(x, y);
+                            if (done(px, first)) continue;
+                            const IndexRay r = rays.ray(row + x);
+                            // The listing tests every sample: a range two samples wider
+                            // than the box's estimate either way holds all it can take.
+                            const int k0 = (int)maxf(floorf(kmin[l]) - 2.0f, 0.0f);
+                            const int k1 = (int)minf(floorf(kmax[l]) + 3.0f, 2.0e9f);
+                            const int i = batch.rays;
+                            batch.reserve(k1 - k0);
+                            batch.len[i] = list_samples_avx2(listing, r, k0, k1, batch.list(i));
+                            if (batch.len[i] == 0) continue;  // every sample in empty leaves
+                            batch.q0x[i] = r.q0.x, batch.q0y[i] = r.q0.y, batch.q0z[i] = r.q0.z;
+                            batch.dqx[i] = r.dq.x, batch.dqy[i] = r.dq.y, batch.dqz[i] = r.dq.z;
+                            batch.r[i] = px[0], batch.g[i] = px[1], batch.b[i] = px[2], batch.a[i] = px[3];
+                            out[i] = RayOut{px, first, (unsigned)pe.buffer};
+                            if (++batch.rays == RayBatch::kRays) flush();
+                        }
                     }
+                }
             }
             if (batch.rays) flush();
 #pragma omp barrier

@@ -197,45 +197,93 @@ const CompressTable compress_table;
 
 }  // namespace
 
-__attribute__((target("avx2"))) int list_samples_avx2(const LeafMask& m, const IndexRay& r, int k0, int k1, int* out) {
+namespace {
+
+// region_index(c, size, inv, count) of eight coordinates.
+LFDVR_AVX2 __m256i region8(__m256 c, float size, float inv, __m256i last) {
+    const __m256 t = inv != 0.0f ? _mm256_mul_ps(c, _mm256_set1_ps(inv)) : _mm256_div_ps(c, _mm256_set1_ps(size));
+    return _mm256_min_epi32(floor_to_int8(t), last);
+}
+
+}  // namespace
+
+__attribute__((target("avx2"))) int list_samples_avx2(const ListParams& p, const IndexRay& r, int k0, int k1,
+                                                       int* out) {
+    const BrickOwner& o = p.brick;
+    const LeafMask& m = p.m;
     const __m256i iota = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
-    if (!m.empty) {
-        for (int k = k0; k < k1; k += 8)
-            _mm256_storeu_si256((__m256i*)(out + (k - k0)), _mm256_add_epi32(_mm256_set1_epi32(k), iota));
-        return k1 - k0;
-    }
     const __m256 q0x = _mm256_set1_ps(r.q0.x), q0y = _mm256_set1_ps(r.q0.y), q0z = _mm256_set1_ps(r.q0.z);
     const __m256 dqx = _mm256_set1_ps(r.dq.x), dqy = _mm256_set1_ps(r.dq.y), dqz = _mm256_set1_ps(r.dq.z);
-    // region_index(c, leaf, count) of each axis, as march_leaves computes it.
-    const float inv = exact_inverse((float)m.leaf);
-    const __m256 scale = _mm256_set1_ps(inv), size = _mm256_set1_ps((float)m.leaf);
-    const __m256i hix = _mm256_set1_epi32(m.nx - 1), hiy = _mm256_set1_epi32(m.ny - 1),
-                  hiz = _mm256_set1_epi32(m.nz - 1), nx = _mm256_set1_epi32(m.nx), ny = _mm256_set1_epi32(m.ny);
+    const __m256 zero = _mm256_setzero_ps();
+    const __m256 dhx = _mm256_set1_ps((float)(o.g.nx - 1)), dhy = _mm256_set1_ps((float)(o.g.ny - 1)),
+                 dhz = _mm256_set1_ps((float)(o.g.nz - 1));
+    const __m256i bhx = _mm256_set1_epi32(o.nbx - 1), bhy = _mm256_set1_epi32(o.nby - 1),
+                  bhz = _mm256_set1_epi32(o.nbz - 1);
+    const __m256i bx = _mm256_set1_epi32(o.bx), by = _mm256_set1_epi32(o.by), bz = _mm256_set1_epi32(o.bz);
+    const float leaf = (float)m.leaf, leaf_inv = exact_inverse(leaf);
+    const __m256i lhx = _mm256_set1_epi32(m.nx - 1), lhy = _mm256_set1_epi32(m.ny - 1),
+                  lhz = _mm256_set1_epi32(m.nz - 1), lnx = _mm256_set1_epi32(m.nx), lny = _mm256_set1_epi32(m.ny);
     const __m256i zero_i = _mm256_setzero_si256(), byte = _mm256_set1_epi32(0xff);
     int n = 0;
     for (int k = k0; k < k1; k += 8) {
         const __m256i kv = _mm256_add_epi32(_mm256_set1_epi32(k), iota);
-        const __m256i in_run = _mm256_cmpgt_epi32(_mm256_set1_epi32(k1), kv);
         const __m256 kf = _mm256_cvtepi32_ps(kv);
         const __m256 qx = _mm256_add_ps(q0x, _mm256_mul_ps(kf, dqx));
         const __m256 qy = _mm256_add_ps(q0y, _mm256_mul_ps(kf, dqy));
         const __m256 qz = _mm256_add_ps(q0z, _mm256_mul_ps(kf, dqz));
-        const __m256 sx = inv != 0.0f ? _mm256_mul_ps(qx, scale) : _mm256_div_ps(qx, size);
-        const __m256 sy = inv != 0.0f ? _mm256_mul_ps(qy, scale) : _mm256_div_ps(qy, size);
-        const __m256 sz = inv != 0.0f ? _mm256_mul_ps(qz, scale) : _mm256_div_ps(qz, size);
-        const __m256i lx = _mm256_min_epi32(floor_to_int8(sx), hix);
-        const __m256i ly = _mm256_min_epi32(floor_to_int8(sy), hiy);
-        const __m256i lz = _mm256_min_epi32(floor_to_int8(sz), hiz);
-        const __m256i id = _mm256_add_epi32(_mm256_mullo_epi32(_mm256_add_epi32(_mm256_mullo_epi32(lz, ny), ly), nx), lx);
-        const __m256i flag = _mm256_and_si256(
-            _mm256_mask_i32gather_epi32(zero_i, (const int*)m.empty, id, in_run, 1), byte);
-        const __m256i keep = _mm256_andnot_si256(_mm256_cmpgt_epi32(flag, zero_i), in_run);
+        // BrickOwner: in the domain, and in this brick.
+        __m256 owned = _mm256_and_ps(_mm256_and_ps(_mm256_cmp_ps(qx, zero, _CMP_GE_OQ), _mm256_cmp_ps(qy, zero, _CMP_GE_OQ)),
+                                     _mm256_cmp_ps(qz, zero, _CMP_GE_OQ));
+        owned = _mm256_and_ps(owned, _mm256_and_ps(_mm256_and_ps(_mm256_cmp_ps(qx, dhx, _CMP_LE_OQ), _mm256_cmp_ps(qy, dhy, _CMP_LE_OQ)),
+                                                   _mm256_cmp_ps(qz, dhz, _CMP_LE_OQ)));
+        __m256i keep = _mm256_and_si256(_mm256_castps_si256(owned), _mm256_cmpgt_epi32(_mm256_set1_epi32(k1), kv));
+        keep = _mm256_and_si256(keep, _mm256_and_si256(
+            _mm256_and_si256(_mm256_cmpeq_epi32(region8(qx, o.size, o.inv, bhx), bx),
+                             _mm256_cmpeq_epi32(region8(qy, o.size, o.inv, bhy), by)),
+            _mm256_cmpeq_epi32(region8(qz, o.size, o.inv, bhz), bz)));
+        if (m.empty && !_mm256_testz_si256(keep, keep)) {  // and its leaf is not empty
+            const __m256i lx = region8(qx, leaf, leaf_inv, lhx), ly = region8(qy, leaf, leaf_inv, lhy),
+                          lz = region8(qz, leaf, leaf_inv, lhz);
+            const __m256i id = _mm256_add_epi32(_mm256_mullo_epi32(_mm256_add_epi32(_mm256_mullo_epi32(lz, lny), ly), lnx), lx);
+            const __m256i flag = _mm256_and_si256(_mm256_mask_i32gather_epi32(zero_i, (const int*)m.empty, id, keep, 1), byte);
+            keep = _mm256_andnot_si256(_mm256_cmpgt_epi32(flag, zero_i), keep);
+        }
         const int bits = _mm256_movemask_ps(_mm256_castsi256_ps(keep));
         const __m256i perm = _mm256_load_si256((const __m256i*)compress_table.index[bits]);
         _mm256_storeu_si256((__m256i*)(out + n), _mm256_permutevar8x32_epi32(kv, perm));
         n += __builtin_popcount((unsigned)bits);
     }
     return n;
+}
+
+__attribute__((target("avx2"))) int box_range_avx2(const PixelRays& rays, i64 p, int lanes, V3 lo, V3 hi,
+                                                    float* kmin_out, float* kmax_out) {
+    const __m256 zero = _mm256_setzero_ps();
+    const __m256 big = _mm256_set1_ps(3.0e9f);
+    const __m256i in_row = _mm256_cmpgt_epi32(_mm256_set1_epi32(lanes), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
+    __m256 kmin = zero, kmax = big;
+    __m256 miss = _mm256_castsi256_ps(_mm256_xor_si256(in_row, _mm256_set1_epi32(-1)));
+    const float* q0s[3] = {rays.q0x.data(), rays.q0y.data(), rays.q0z.data()};
+    const float* dqs[3] = {rays.dqx.data(), rays.dqy.data(), rays.dqz.data()};
+    const float* idqs[3] = {rays.idqx.data(), rays.idqy.data(), rays.idqz.data()};
+    for (int a = 0; a < 3; ++a) {
+        // Past the row's end the loads read the next pixels' rays (or the padding).
+        const __m256 q0 = _mm256_loadu_ps(q0s[a] + p), dq = _mm256_loadu_ps(dqs[a] + p);
+        const __m256 inv = _mm256_loadu_ps(idqs[a] + p);
+        const __m256 l = _mm256_set1_ps(comp(lo, a)), h = _mm256_set1_ps(comp(hi, a));
+        const __m256 still = _mm256_cmp_ps(dq, zero, _CMP_EQ_OQ);
+        // A ray not moving along the axis misses unless it lies in the slab.
+        const __m256 outside = _mm256_or_ps(_mm256_cmp_ps(q0, l, _CMP_LT_OQ), _mm256_cmp_ps(q0, h, _CMP_GT_OQ));
+        miss = _mm256_or_ps(miss, _mm256_and_ps(still, outside));
+        const __m256 t1 = _mm256_mul_ps(_mm256_sub_ps(l, q0), inv), t2 = _mm256_mul_ps(_mm256_sub_ps(h, q0), inv);
+        // maxf(kmin, minf(t1, t2)) and minf(kmax, maxf(t1, t2)), skipped where still.
+        kmin = _mm256_blendv_ps(_mm256_max_ps(kmin, _mm256_min_ps(t1, t2)), kmin, still);
+        kmax = _mm256_blendv_ps(_mm256_min_ps(kmax, _mm256_max_ps(t1, t2)), kmax, still);
+    }
+    const __m256 hit = _mm256_andnot_ps(miss, _mm256_cmp_ps(kmin, _mm256_add_ps(kmax, _mm256_set1_ps(2.0f)), _CMP_LE_OQ));
+    _mm256_storeu_ps(kmin_out, kmin);
+    _mm256_storeu_ps(kmax_out, kmax);
+    return _mm256_movemask_ps(hit);
 }
 
 __attribute__((target("avx2"))) i64 sample_packet_avx2(const SimdRun& s, const VoxelBlock<float>& b, RayBatch& batch,
@@ -313,7 +361,8 @@ bool integrate_run_avx2(const SimdRun&, const VoxelBlock<float>&, const IndexRay
     return false;
 }
 i64 sample_packet_avx2(const SimdRun&, const VoxelBlock<float>&, RayBatch&, const int*, int) { return 0; }
-int list_samples_avx2(const LeafMask&, const IndexRay&, int, int, int*) { return 0; }
+int list_samples_avx2(const ListParams&, const IndexRay&, int, int, int*) { return 0; }
+int box_range_avx2(const PixelRays&, i64, int, V3, V3, float*, float*) { return 0; }
 
 #endif
 

@@ -79,10 +79,37 @@ struct RayBatch {
     }
 };
 
-// Lists the samples k0 .. k1 - 1 of r that lie outside TF-empty leaves of m
-// (all of them where m.empty is null) at out, which has room for k1 - k0 + 8;
-// returns how many. m.empty must be readable 3 bytes past its last flag.
-int list_samples_avx2(const LeafMask& m, const IndexRay& r, int k0, int k1, int* out);
+// The samples a packet lists for a ray: those its brick owns (BrickOwner)
+// in a leaf that is not TF-empty (m.empty null: every leaf counts).
+struct ListParams {
+    BrickOwner brick;
+    LeafMask m;  // m.empty readable 3 bytes past its last flag (32-bit gathers)
+};
+
+// Lists at out the samples of r in k0 .. k1 - 1 that p takes, in order, and
+// returns how many; out has room for k1 - k0 + 8. Every sample is tested, so
+// any range holding the brick's non-empty samples lists exactly
+// march_leaves' samples.
+int list_samples_avx2(const ListParams& p, const IndexRay& r, int k0, int k1, int* out);
+
+// Every pixel's ray of a light field in index space (index_ray of view_ray),
+// one array per component, pixels in image order: a brick renderer's rays,
+// set up once for all the bricks they cross.
+struct PixelRays {
+    std::vector<float> q0x, q0y, q0z, dqx, dqy, dqz, idqx, idqy, idqz;
+    static constexpr int kBytesPerPixel = 9 * sizeof(float);
+    IndexRay ray(i64 p) const {
+        IndexRay r;
+        r.q0 = v3(q0x[p], q0y[p], q0z[p]), r.dq = v3(dqx[p], dqy[p], dqz[p]);
+        r.inv_dq = v3(idqx[p], idqy[p], idqz[p]);
+        r.dir = v3(0.0f, 0.0f, 0.0f);  // unused: shaded renders are scalar
+        return r;
+    }
+};
+
+// Which of the rays p .. p + 7 (lanes < lanes) box_range(r, lo, hi) keeps,
+// as bits, with each one's estimated [kmin, kmax] (the scalar operations).
+int box_range_avx2(const PixelRays& rays, i64 p, int lanes, V3 lo, V3 hi, float* kmin, float* kmax);
 
 // Integrates the listed samples of the batch's rays rays[0 .. lanes - 1]
 // (lanes <= 8) into their accumulators, front to back, as IntegrateBody
