@@ -200,13 +200,13 @@ Box nonempty_box(const GridParams& g, const LeafMask& m, V3 lo, V3 hi) {
                false};
 }
 
-// Every pixel's index-space ray, for the packets (padded by 8: the tests
+// Every pixel's index-space ray, for the packets (padded by 16: the tests
 // load eight pixels at a time).
 void pixel_rays(const RenderInputs& in, PixelRays& rays) {
     const CameraParams& c = in.camera;
     const i64 pixels = (i64)c.nu * c.nv * c.width * c.height;
     for (auto* v : {&rays.q0x, &rays.q0y, &rays.q0z, &rays.dqx, &rays.dqy, &rays.dqz, &rays.idqx, &rays.idqy, &rays.idqz})
-        v->assign((size_t)pixels + 8, 0.0f);
+        v->assign((size_t)pixels + 16, 0.0f);
     const i64 rows = (i64)c.nu * c.nv * c.height;
 #pragma omp parallel for schedule(static)
     for (i64 row = 0; row < rows; ++row) {
@@ -236,6 +236,7 @@ i64 render_bricks(const BrickPool<T>& pool, const RenderInputs& in, const Plan& 
     const SimdRun* simd = simd_params(storage, g, in.tf, in.march, std::is_same_v<T, float>, pool.largest);
     PixelRays rays;
     if (simd) pixel_rays(in, rays);
+    const int lanes = simd_lanes();
     auto finish = [ert](const RayOut& o, const Rgba& acc) {
         o.px[0] = acc.r, o.px[1] = acc.g, o.px[2] = acc.b, o.px[3] = acc.a;
         if (o.ended && acc.a >= ert && o.buffer < *o.ended) *o.ended = o.buffer;
@@ -263,8 +264,8 @@ i64 render_bricks(const BrickPool<T>& pool, const RenderInputs& in, const Plan& 
                 if constexpr (std::is_same_v<T, float>) {
                     int order[RayBatch::kRays];
                     batch.packing_order(order);
-                    for (int p = 0; p < batch.rays; p += 8)
-                        samples += sample_packet_avx2(*simd, block, batch, order + p, std::min(8, batch.rays - p));
+                    for (int p = 0; p < batch.rays; p += lanes)
+                        samples += sample_packet_simd(*simd, block, batch, order + p, std::min(lanes, batch.rays - p));
                 }
                 for (int i = 0; i < batch.rays; ++i) finish(out[i], Rgba{batch.r[i], batch.g[i], batch.b[i], batch.a[i]});
                 batch.rays = 0;
@@ -307,9 +308,9 @@ i64 render_bricks(const BrickPool<T>& pool, const RenderInputs& in, const Plan& 
                 // samples into the batch.
                 for (int y = pe.rect.y0; y < pe.rect.y1; ++y) {
                     const i64 row = ((i64)pe.view * c.height + y) * c.width;
-                    for (int x0 = pe.rect.x0; x0 < pe.rect.x1; x0 += 8) {
-                        float kmin[8], kmax[8];
-                        int hits = box_range_avx2(rays, row + x0, std::min(8, pe.rect.x1 - x0), tight.lo, tight.hi,
+                    for (int x0 = pe.rect.x0; x0 < pe.rect.x1; x0 += lanes) {
+                        float kmin[16], kmax[16];
+                        int hits = box_range_simd(rays, row + x0, std::min(lanes, pe.rect.x1 - x0), tight.lo, tight.hi,
                                                   kmin, kmax);
                         for (; hits; hits &= hits - 1) {
                             const int l = __builtin_ctz((unsigned)hits), x = x0 + l;
@@ -323,7 +324,7 @@ i64 render_bricks(const BrickPool<T>& pool, const RenderInputs& in, const Plan& 
                             const int k1 = (int)minf(floorf(kmax[l]) + 3.0f, 2.0e9f);
                             const int i = batch.rays;
                             batch.reserve(k1 - k0);
-                            batch.len[i] = list_samples_avx2(listing, r, k0, k1, batch.list(i));
+                            batch.len[i] = list_samples_simd(listing, r, k0, k1, batch.list(i));
                             if (batch.len[i] == 0) continue;  // every sample in empty leaves
                             batch.q0x[i] = r.q0.x, batch.q0y[i] = r.q0.y, batch.q0z[i] = r.q0.z;
                             batch.dqx[i] = r.dq.x, batch.dqy[i] = r.dq.y, batch.dqz[i] = r.dq.z;

@@ -1,8 +1,9 @@
-// Runs of samples eight at a time (AVX2) on the CPU. A run is consecutive
-// samples k0 .. k1 - 1 of one ray inside one region (a leaf, a brick, the
-// domain), as every renderer's march produces them: their reconstruction,
-// transfer function and opacity are independent, so eight lanes compute
-// them together; the compositing stays in order, one sample after another.
+// SIMD on the CPU: W = 16 lanes with AVX-512, 8 with AVX2 (simd_ops.h).
+// - Runs (every renderer): consecutive samples k0 .. k1 - 1 of one ray inside
+//   one region (a leaf, the domain), as the marches produce them; their
+//   reconstruction, transfer function and opacity are independent, so the
+//   lanes compute them together, and the compositing stays in order.
+// - Packets (the brick renderer): W rays through one brick, one per lane.
 // Every operation is the scalar kernel's, in the same order and without fused
 // multiply-adds, so the result is bitwise the scalar one (tests/test_simd.py).
 #pragma once
@@ -25,13 +26,15 @@ struct SimdRun {
 // costs more than the few scalar samples).
 constexpr int kSimdMinRun = 3;
 
-// The instruction set the runs use on this CPU ("avx2" or "none"), and
-// whether they are on (set_simd(false) forces the scalar loop everywhere).
+// The instruction set the SIMD paths use on this CPU ("avx512", "avx2" or
+// "none"), its lanes, and whether they are on (set_simd(false) forces the
+// scalar loops everywhere).
 const char* simd_isa();
+int simd_lanes();
 void set_simd(bool on);
 
 // The SIMD parameters of a render, or nullptr where runs must stay scalar:
-// no AVX2 here, SIMD switched off, voxels other than float32, shading (its
+// no AVX2 or AVX-512 here, SIMD switched off, voxels other than float32, shading (its
 // gradient stencil is scalar), an opacity exponent other than 1 or 1/2, or
 // blocks too big for 32-bit gather offsets (`block_voxels` is the largest).
 const SimdRun* simd_params(SimdRun& storage, const GridParams& g, const TFParams& tf, const MarchParams& m,
@@ -39,16 +42,16 @@ const SimdRun* simd_params(SimdRun& storage, const GridParams& g, const TFParams
 
 // Samples k0 .. k1 - 1 of r from block into acc, as run_each with
 // IntegrateBody; false once the ray is terminated.
-bool integrate_run_avx2(const SimdRun& s, const VoxelBlock<float>& block, const IndexRay& r, int k0, int k1,
+bool integrate_run_simd(const SimdRun& s, const VoxelBlock<float>& block, const IndexRay& r, int k0, int k1,
                         Rgba& acc, int& taken);
 
-// Rays through one brick, marched eight at a time, one per lane: the brick
+// Rays through one brick, marched W at a time, one per lane: the brick
 // renderer's packets. First each ray lists its samples: those of its run in
 // the brick whose leaf is not TF-empty (march_leaves' samples, found by
-// testing each sample's leaf, eight samples at a time); then a packet of
-// eight rays takes each one's n-th listed sample at once, so the sampling
-// carries no chain of dependent steps from a walk. A batch holds up to 64
-// rays and packs them by their number of samples, keeping the lanes busy.
+// testing each sample's leaf, W samples at a time); then a packet of W rays
+// takes each one's n-th listed sample at once, so the sampling carries no
+// chain of dependent steps from a walk. A batch holds up to 64 rays and
+// packs them by their number of samples, keeping the lanes busy.
 struct RayBatch {
     static constexpr int kRays = 64;
     alignas(32) float q0x[kRays], q0y[kRays], q0z[kRays], dqx[kRays], dqy[kRays], dqz[kRays];
@@ -58,10 +61,10 @@ struct RayBatch {
     int room = 0;         // samples a ray's list holds
     std::vector<int> ks;  // ks[room * i + n]: ray i's n-th sample (its k)
 
-    // Room for a ray of `samples` samples (and the 8 a vector store may
+    // Room for a ray of `samples` samples (and the 16 a vector store may
     // write past them); lists already made keep their samples.
     void reserve(int samples) {
-        if (samples + 8 <= room) return;
+        if (samples + 16 <= room) return;
         const int grown = samples + 64;
         std::vector<int> more((size_t)kRays * grown);
         for (int i = 0; i < rays; ++i)
@@ -71,7 +74,7 @@ struct RayBatch {
         room = grown;
     }
     int* list(int ray) { return ks.data() + (size_t)room * ray; }
-    // The rays in packing order: longest lists first, so that each eight
+    // The rays in packing order: longest lists first, so that each W
     // consecutive ones take about as many samples.
     void packing_order(int* order) const {
         for (int i = 0; i < rays; ++i) order[i] = i;
@@ -87,10 +90,10 @@ struct ListParams {
 };
 
 // Lists at out the samples of r in k0 .. k1 - 1 that p takes, in order, and
-// returns how many; out has room for k1 - k0 + 8. Every sample is tested, so
+// returns how many; out has room for k1 - k0 + 16. Every sample is tested, so
 // any range holding the brick's non-empty samples lists exactly
 // march_leaves' samples.
-int list_samples_avx2(const ListParams& p, const IndexRay& r, int k0, int k1, int* out);
+int list_samples_simd(const ListParams& p, const IndexRay& r, int k0, int k1, int* out);
 
 // Every pixel's ray of a light field in index space (index_ray of view_ray),
 // one array per component, pixels in image order: a brick renderer's rays,
@@ -107,15 +110,15 @@ struct PixelRays {
     }
 };
 
-// Which of the rays p .. p + 7 (lanes < lanes) box_range(r, lo, hi) keeps,
+// Which of the rays p .. p + W - 1 (the first `lanes`) box_range(r, lo, hi) keeps,
 // as bits, with each one's estimated [kmin, kmax] (the scalar operations).
-int box_range_avx2(const PixelRays& rays, i64 p, int lanes, V3 lo, V3 hi, float* kmin, float* kmax);
+int box_range_simd(const PixelRays& rays, i64 p, int lanes, V3 lo, V3 hi, float* kmin, float* kmax);
 
 // Integrates the listed samples of the batch's rays rays[0 .. lanes - 1]
-// (lanes <= 8) into their accumulators, front to back, as IntegrateBody
+// (lanes <= W) into their accumulators, front to back, as IntegrateBody
 // would one ray after another, bitwise the same. Returns the samples taken
 // (fewer than listed where early ray termination stopped a ray).
-i64 sample_packet_avx2(const SimdRun& s, const VoxelBlock<float>& block, RayBatch& batch, const int* rays,
+i64 sample_packet_simd(const SimdRun& s, const VoxelBlock<float>& block, RayBatch& batch, const int* rays,
                        int lanes);
 
 // IntegrateBody whose runs go through the SIMD kernel where `simd` is set.
@@ -125,7 +128,7 @@ struct CpuIntegrateBody : IntegrateBody<T> {
     bool run(const IndexRay& r, int k0, int k1, int& taken) {
         if constexpr (std::is_same_v<T, float>) {
             if (simd && k1 - k0 >= kSimdMinRun)
-                return integrate_run_avx2(*simd, *this->block, r, k0, k1, this->acc, taken);
+                return integrate_run_simd(*simd, *this->block, r, k0, k1, this->acc, taken);
         }
         return run_each(*this, r, k0, k1, taken);
     }

@@ -1,0 +1,240 @@
+// The SIMD kernels, written once against an operation set V (simd_ops.h)
+// of V::W lanes. simd_run.cpp includes this file once per instruction set,
+// inside a namespace that defines V and under that set's target pragma.
+// Every kernel repeats the scalar kernels' operations in their order.
+
+typedef V::F F;
+typedef V::I I;
+typedef V::M M;
+constexpr int W = V::W;
+
+#define LFDVR_INLINE static __attribute__((always_inline)) inline
+
+LFDVR_INLINE F lerp(F a, F b, F t) { return V::add(a, V::mul(t, V::sub(b, a))); }
+
+// q(k) = q0 + (float)k * dq, as IndexRay::at.
+LFDVR_INLINE F at(F q0, F k, F dq) { return V::add(q0, V::mul(k, dq)); }
+
+// region_index(c, size, inv, count) of W coordinates.
+LFDVR_INLINE I region(F c, float size, float inv, I last) {
+    const F t = inv != 0.0f ? V::mul(c, V::f(inv)) : V::div(c, V::f(size));
+    return V::min(V::floor_i(t), last);
+}
+
+// W lanes of trilinear() + tf_lookup() + opacity_correct().
+struct Sampler {
+    I hix, hiy, hiz, bx0, by0, bz0, vsy, vsz, o1, oy, oy1, oz, oz1, ozy, ozy1, tf_hi;
+    F lo, inv_range, last;
+    const float* p;
+    const float* t;
+    bool sqrt_opacity;
+
+    __attribute__((always_inline)) Sampler(const SimdRun& s, const VoxelBlock<float>& b) {
+        const int sy = (int)b.stride_y, sz = (int)b.stride_z;
+        hix = V::i(s.nx - 2), hiy = V::i(s.ny - 2), hiz = V::i(s.nz - 2);
+        bx0 = V::i(b.x0), by0 = V::i(b.y0), bz0 = V::i(b.z0);
+        vsy = V::i(sy), vsz = V::i(sz);
+        o1 = V::i(1), oy = V::i(sy), oy1 = V::i(sy + 1), oz = V::i(sz), oz1 = V::i(sz + 1);
+        ozy = V::i(sz + sy), ozy1 = V::i(sz + sy + 1);
+        lo = V::f(s.tf.lo), inv_range = V::f(s.tf.inv_range), last = V::f((float)(s.tf.n - 1));
+        tf_hi = V::i(s.tf.n - 2);
+        p = b.data, t = s.tf.table;
+        sqrt_opacity = s.opacity_exponent == 0.5f;
+    }
+
+    // The value at q: the cell clamped into [0, n - 2], its eight corners.
+    // Lanes outside `m` load nothing (their cells may lie outside the block).
+    __attribute__((always_inline)) F value(F qx, F qy, F qz, M m) const {
+        const I zero = V::i(0);
+        const I i = V::min(V::max(V::floor_i(qx), zero), hix);
+        const I j = V::min(V::max(V::floor_i(qy), zero), hiy);
+        const I l = V::min(V::max(V::floor_i(qz), zero), hiz);
+        const F fx = V::sub(qx, V::to_f(i)), fy = V::sub(qy, V::to_f(j)), fz = V::sub(qz, V::to_f(l));
+        const I cell = V::add(V::add(V::mul(V::sub(l, bz0), vsz), V::mul(V::sub(j, by0), vsy)), V::sub(i, bx0));
+        const F c000 = V::gather(m, p, cell), c100 = V::gather(m, p, V::add(cell, o1));
+        const F c010 = V::gather(m, p, V::add(cell, oy)), c110 = V::gather(m, p, V::add(cell, oy1));
+        const F c001 = V::gather(m, p, V::add(cell, oz)), c101 = V::gather(m, p, V::add(cell, oz1));
+        const F c011 = V::gather(m, p, V::add(cell, ozy)), c111 = V::gather(m, p, V::add(cell, ozy1));
+        const F c00 = lerp(c000, c100, fx), c10 = lerp(c010, c110, fx);
+        const F c01 = lerp(c001, c101, fx), c11 = lerp(c011, c111, fx);
+        return lerp(lerp(c00, c10, fy), lerp(c01, c11, fy), fz);
+    }
+
+    // not_finite(v) is false.
+    __attribute__((always_inline)) static M finite(F v) { return V::le(V::abs(v), V::f(3.402823466e38f)); }
+
+    // tf_lookup's table position of v: u clamped to [0, 1], the entry below
+    // (times 4: its first float) and the blend towards the next.
+    __attribute__((always_inline)) void position(F v, I& e4, F& f) const {
+        const F u = V::min(V::max(V::mul(V::sub(v, lo), inv_range), V::f(0.0f)), V::f(1.0f));
+        const F x = V::mul(u, last);
+        const I e = V::min(V::floor_i(x), tf_hi);
+        f = V::sub(x, V::to_f(e));
+        e4 = V::shl2(e);
+    }
+
+    // Channel c (0..3) of the table at the position.
+    __attribute__((always_inline)) F channel(int c, I e4, F f) const { return lerp(V::gather(t + c, e4), V::gather(t + 4 + c, e4), f); }
+
+    __attribute__((always_inline)) F opacity(F a) const { return sqrt_opacity ? V::sub(V::f(1.0f), V::sqrt(V::sub(V::f(1.0f), a))) : a; }
+};
+
+// Along one ray: W consecutive samples at a time, composited in order.
+bool integrate_run(const SimdRun& s, const VoxelBlock<float>& b, const IndexRay& r, int k0, int k1, Rgba& acc,
+                   int& taken) {
+    const Sampler smp(s, b);
+    const F q0x = V::f(r.q0.x), q0y = V::f(r.q0.y), q0z = V::f(r.q0.z);
+    const F dqx = V::f(r.dq.x), dqy = V::f(r.dq.y), dqz = V::f(r.dq.z);
+    alignas(64) float A[W], R[W], G[W], B[W];
+    for (int k = k0; k < k1; k += W) {
+        const int lanes = k1 - k < W ? k1 - k : W;
+        const M active = V::first(lanes);
+        const F kf = V::to_f(V::add(V::i(k), V::iota()));
+        const F v = smp.value(at(q0x, kf, dqx), at(q0y, kf, dqy), at(q0z, kf, dqz), active);
+        I e4;
+        F f;
+        smp.position(v, e4, f);
+        const F ca = smp.channel(3, e4, f);
+        // Non-finite values and zero opacity are transparent.
+        const unsigned visible = V::bits(V::both(V::both(active, Sampler::finite(v)), V::gt(ca, V::f(0.0f))));
+        if (!visible) {
+            taken += lanes;
+            continue;
+        }
+        V::store(A, smp.opacity(ca));
+        V::store(R, smp.channel(0, e4, f));
+        V::store(G, smp.channel(1, e4, f));
+        V::store(B, smp.channel(2, e4, f));
+        for (int n = 0; n < lanes; ++n) {  // front to back, as integrate_sample
+            ++taken;
+            if (!((visible >> n) & 1)) continue;
+            const float w = (1.0f - acc.a) * A[n];
+            acc.r += w * R[n];
+            acc.g += w * G[n];
+            acc.b += w * B[n];
+            acc.a += w;
+            if (!(acc.a < s.ert)) return false;
+        }
+    }
+    return true;
+}
+
+// Which of the rays p .. p + W - 1 (the first `lanes`) box_range keeps, as
+// bits, with their estimated [kmin, kmax].
+int box_range(const PixelRays& rays, i64 p, int lanes, V3 lo, V3 hi, float* kmin_out, float* kmax_out) {
+    const F zero = V::f(0.0f);
+    F kmin = zero, kmax = V::f(3.0e9f);
+    M miss = V::but_not(V::first(W), V::first(lanes));
+    const float* q0s[3] = {rays.q0x.data(), rays.q0y.data(), rays.q0z.data()};
+    const float* dqs[3] = {rays.dqx.data(), rays.dqy.data(), rays.dqz.data()};
+    const float* idqs[3] = {rays.idqx.data(), rays.idqy.data(), rays.idqz.data()};
+    for (int a = 0; a < 3; ++a) {
+        // Past the row's end the loads read the next pixels' rays (or the padding).
+        const F q0 = V::load(q0s[a] + p), dq = V::load(dqs[a] + p), inv = V::load(idqs[a] + p);
+        const F l = V::f(comp(lo, a)), h = V::f(comp(hi, a));
+        const M still = V::eq(dq, zero);
+        // A ray not moving along the axis misses unless it lies in the slab.
+        miss = V::either(miss, V::both(still, V::either(V::lt(q0, l), V::gt(q0, h))));
+        const F t1 = V::mul(V::sub(l, q0), inv), t2 = V::mul(V::sub(h, q0), inv);
+        kmin = V::select(still, V::max(kmin, V::min(t1, t2)), kmin);
+        kmax = V::select(still, V::min(kmax, V::max(t1, t2)), kmax);
+    }
+    V::store(kmin_out, kmin);
+    V::store(kmax_out, kmax);
+    return (int)V::bits(V::but_not(V::le(kmin, V::add(kmax, V::f(2.0f))), miss));
+}
+
+// The samples k0 .. k1 - 1 of r its brick owns in a non-empty leaf, W at a time.
+int list_samples(const ListParams& p, const IndexRay& r, int k0, int k1, int* out, const int (*compress)[8]) {
+    const BrickOwner& o = p.brick;
+    const LeafMask& m = p.m;
+    const F q0x = V::f(r.q0.x), q0y = V::f(r.q0.y), q0z = V::f(r.q0.z);
+    const F dqx = V::f(r.dq.x), dqy = V::f(r.dq.y), dqz = V::f(r.dq.z);
+    const F zero = V::f(0.0f);
+    const F dhx = V::f((float)(o.g.nx - 1)), dhy = V::f((float)(o.g.ny - 1)), dhz = V::f((float)(o.g.nz - 1));
+    const I bhx = V::i(o.nbx - 1), bhy = V::i(o.nby - 1), bhz = V::i(o.nbz - 1);
+    const I bx = V::i(o.bx), by = V::i(o.by), bz = V::i(o.bz);
+    const float leaf = (float)m.leaf, leaf_inv = exact_inverse(leaf);
+    const I lhx = V::i(m.nx - 1), lhy = V::i(m.ny - 1), lhz = V::i(m.nz - 1), lnx = V::i(m.nx), lny = V::i(m.ny);
+    int n = 0;
+    for (int k = k0; k < k1; k += W) {
+        const I kv = V::add(V::i(k), V::iota());
+        const F kf = V::to_f(kv);
+        const F qx = at(q0x, kf, dqx), qy = at(q0y, kf, dqy), qz = at(q0z, kf, dqz);
+        // BrickOwner: in the domain and in this brick.
+        M keep = V::both(V::both(V::ge(qx, zero), V::ge(qy, zero)), V::ge(qz, zero));
+        keep = V::both(keep, V::both(V::both(V::le(qx, dhx), V::le(qy, dhy)), V::le(qz, dhz)));
+        keep = V::both(keep, V::lt(kv, V::i(k1)));
+        keep = V::both(keep, V::both(V::both(V::eq(region(qx, o.size, o.inv, bhx), bx),
+                                             V::eq(region(qy, o.size, o.inv, bhy), by)),
+                                     V::eq(region(qz, o.size, o.inv, bhz), bz)));
+        if (m.empty && V::any(keep)) {  // and its leaf is not empty
+            const I lx = region(qx, leaf, leaf_inv, lhx), ly = region(qy, leaf, leaf_inv, lhy),
+                    lz = region(qz, leaf, leaf_inv, lhz);
+            const I id = V::add(V::mul(V::add(V::mul(lz, lny), ly), lnx), lx);
+            keep = V::but_not(keep, V::lt(V::i(0), V::gather_u8(keep, m.empty, id)));
+        }
+        n += V::compress(out + n, kv, keep, compress);
+    }
+    return n;
+}
+
+// A packet of up to W rays of the batch, each taking its n-th listed sample
+// at step n; compositing blended into the visible lanes.
+i64 sample_packet(const SimdRun& s, const VoxelBlock<float>& b, RayBatch& batch, const int* rays, int lanes) {
+    const Sampler smp(s, b);
+    const F one = V::f(1.0f), ert = V::f(s.ert);
+    alignas(64) int ray[W] = {};
+    for (int l = 0; l < lanes; ++l) ray[l] = rays[l];
+    const I id = V::load(ray);
+    const M in_packet = V::first(lanes);
+    const F q0x = V::gather(batch.q0x, id), q0y = V::gather(batch.q0y, id), q0z = V::gather(batch.q0z, id);
+    const F dqx = V::gather(batch.dqx, id), dqy = V::gather(batch.dqy, id), dqz = V::gather(batch.dqz, id);
+    F R = V::gather(batch.r, id), G = V::gather(batch.g, id), B = V::gather(batch.b, id), A = V::gather(batch.a, id);
+    const I len = V::select(in_packet, V::i(0), V::gather(batch.len, id));
+    int longest = 0;
+    for (int l = 0; l < lanes; ++l) longest = batch.len[ray[l]] > longest ? batch.len[ray[l]] : longest;
+    M alive = in_packet;
+    I taken = V::i(0);
+    const int* ks = batch.ks.data();
+    const I list = V::mul(id, V::i(batch.room));
+
+    for (int n = 0; n < longest; ++n) {
+        // Lanes with an n-th sample load voxels whether terminated or not:
+        // masking the loads by termination would chain each step to the last.
+        const M has = V::lt(V::i(n), len);
+        const M live = V::both(has, alive);
+        if (!V::any(live)) break;
+        const F kf = V::to_f(V::gather(has, ks, V::add(list, V::i(n))));
+        const F qx = at(q0x, kf, dqx), qy = at(q0y, kf, dqy), qz = at(q0z, kf, dqz);
+        taken = V::count(taken, live);
+        const F v = smp.value(qx, qy, qz, has);
+        I e4;
+        F f;
+        smp.position(v, e4, f);
+        const F ca = smp.channel(3, e4, f);
+        // Non-finite values and zero opacity are transparent.
+        const M visible = V::both(V::both(live, Sampler::finite(v)), V::gt(ca, V::f(0.0f)));
+        if (!V::any(visible)) continue;
+        // integrate_sample's compositing, in the visible lanes.
+        const F w = V::mul(V::sub(one, A), smp.opacity(ca));
+        R = V::select(visible, R, V::add(R, V::mul(w, smp.channel(0, e4, f))));
+        G = V::select(visible, G, V::add(G, V::mul(w, smp.channel(1, e4, f))));
+        B = V::select(visible, B, V::add(B, V::mul(w, smp.channel(2, e4, f))));
+        A = V::select(visible, A, V::add(A, w));
+        // A lane stops at the sample that takes it to the ERT threshold.
+        alive = V::but_not(alive, V::both(visible, V::not_lt(A, ert)));
+    }
+    alignas(64) float r[W], g[W], bl[W], a[W];
+    alignas(64) int counts[W];
+    V::store(r, R), V::store(g, G), V::store(bl, B), V::store(a, A), V::store(counts, taken);
+    i64 total = 0;
+    for (int l = 0; l < lanes; ++l) {
+        const int i = ray[l];
+        batch.r[i] = r[l], batch.g[i] = g[l], batch.b[i] = bl[l], batch.a[i] = a[l];
+        total += counts[l];
+    }
+    return total;
+}
+
+#undef LFDVR_INLINE

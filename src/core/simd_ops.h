@@ -1,0 +1,166 @@
+// The vector operations of the SIMD kernels (simd_kernels.inc), for two
+// instruction sets: AVX2 (8 lanes, masks as vectors) and AVX-512 (16 lanes,
+// mask registers). Each set is compiled for its own target, so this file
+// builds for any x86-64 CPU; the dispatch (simd_run.cpp) calls a set only
+// where the CPU has it. Every operation is the IEEE one the scalar kernels
+// use (no fused multiply-adds; min/max as minf/maxf: a < b ? a : b).
+#pragma once
+#include <immintrin.h>
+
+#include "device.h"
+
+#define LFDVR_OPS static __attribute__((always_inline)) inline
+
+namespace lfdvr {
+
+#pragma GCC push_options
+#pragma GCC target("avx2")
+
+struct Avx2Ops {
+    static constexpr int W = 8;
+    using F = __m256;
+    using I = __m256i;
+    using M = __m256i;  // all ones in the lanes that are set
+
+    LFDVR_OPS F f(float v) { return _mm256_set1_ps(v); }
+    LFDVR_OPS I i(int v) { return _mm256_set1_epi32(v); }
+    LFDVR_OPS I iota() { return _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7); }
+    LFDVR_OPS F add(F a, F b) { return _mm256_add_ps(a, b); }
+    LFDVR_OPS F sub(F a, F b) { return _mm256_sub_ps(a, b); }
+    LFDVR_OPS F mul(F a, F b) { return _mm256_mul_ps(a, b); }
+    LFDVR_OPS F div(F a, F b) { return _mm256_div_ps(a, b); }
+    LFDVR_OPS F sqrt(F a) { return _mm256_sqrt_ps(a); }
+    LFDVR_OPS F min(F a, F b) { return _mm256_min_ps(a, b); }  // a < b ? a : b
+    LFDVR_OPS F max(F a, F b) { return _mm256_max_ps(a, b); }  // a > b ? a : b
+    LFDVR_OPS F abs(F a) { return _mm256_and_ps(a, _mm256_castsi256_ps(_mm256_set1_epi32(0x7fffffff))); }
+    LFDVR_OPS F to_f(I a) { return _mm256_cvtepi32_ps(a); }
+    LFDVR_OPS I floor_i(F a) { return _mm256_cvttps_epi32(_mm256_floor_ps(a)); }
+    LFDVR_OPS I add(I a, I b) { return _mm256_add_epi32(a, b); }
+    LFDVR_OPS I sub(I a, I b) { return _mm256_sub_epi32(a, b); }
+    LFDVR_OPS I mul(I a, I b) { return _mm256_mullo_epi32(a, b); }
+    LFDVR_OPS I min(I a, I b) { return _mm256_min_epi32(a, b); }
+    LFDVR_OPS I max(I a, I b) { return _mm256_max_epi32(a, b); }
+    LFDVR_OPS I shl2(I a) { return _mm256_slli_epi32(a, 2); }
+    // Comparisons (ordered: false where a NaN is involved).
+    LFDVR_OPS M lt(F a, F b) { return _mm256_castps_si256(_mm256_cmp_ps(a, b, _CMP_LT_OQ)); }
+    LFDVR_OPS M le(F a, F b) { return _mm256_castps_si256(_mm256_cmp_ps(a, b, _CMP_LE_OQ)); }
+    LFDVR_OPS M gt(F a, F b) { return _mm256_castps_si256(_mm256_cmp_ps(a, b, _CMP_GT_OQ)); }
+    LFDVR_OPS M ge(F a, F b) { return _mm256_castps_si256(_mm256_cmp_ps(a, b, _CMP_GE_OQ)); }
+    LFDVR_OPS M eq(F a, F b) { return _mm256_castps_si256(_mm256_cmp_ps(a, b, _CMP_EQ_OQ)); }
+    LFDVR_OPS M not_lt(F a, F b) { return _mm256_castps_si256(_mm256_cmp_ps(a, b, _CMP_NLT_UQ)); }
+    LFDVR_OPS M lt(I a, I b) { return _mm256_cmpgt_epi32(b, a); }
+    LFDVR_OPS M eq(I a, I b) { return _mm256_cmpeq_epi32(a, b); }
+    LFDVR_OPS M both(M a, M b) { return _mm256_and_si256(a, b); }
+    LFDVR_OPS M either(M a, M b) { return _mm256_or_si256(a, b); }
+    LFDVR_OPS M but_not(M a, M b) { return _mm256_andnot_si256(b, a); }  // a and not b
+    LFDVR_OPS M none_set() { return _mm256_setzero_si256(); }
+    LFDVR_OPS M first(int n) { return _mm256_cmpgt_epi32(_mm256_set1_epi32(n), iota()); }
+    LFDVR_OPS bool any(M m) { return !_mm256_testz_si256(m, m); }
+    LFDVR_OPS unsigned bits(M m) { return (unsigned)_mm256_movemask_ps(_mm256_castsi256_ps(m)); }
+    LFDVR_OPS F select(M m, F a, F b) { return _mm256_blendv_ps(a, b, _mm256_castsi256_ps(m)); }  // m ? b : a
+    LFDVR_OPS I select(M m, I a, I b) { return _mm256_blendv_epi8(a, b, m); }
+    LFDVR_OPS I count(I n, M m) { return _mm256_sub_epi32(n, m); }  // + 1 where m
+    // Loads: lanes outside the mask read nothing and give 0.
+    LFDVR_OPS F gather(M m, const float* base, I idx) {
+        return _mm256_mask_i32gather_ps(_mm256_setzero_ps(), base, idx, _mm256_castsi256_ps(m), 4);
+    }
+    LFDVR_OPS F gather(const float* base, I idx) { return _mm256_i32gather_ps(base, idx, 4); }
+    LFDVR_OPS I gather(M m, const int* base, I idx) {
+        return _mm256_mask_i32gather_epi32(_mm256_setzero_si256(), base, idx, m, 4);
+    }
+    LFDVR_OPS I gather(const int* base, I idx) { return _mm256_i32gather_epi32(base, idx, 4); }
+    // u8 flags at base[idx], read 32 bits at a time (base is padded by 3 bytes).
+    LFDVR_OPS I gather_u8(M m, const u8* base, I idx) {
+        return _mm256_and_si256(_mm256_mask_i32gather_epi32(_mm256_setzero_si256(), (const int*)base, idx, m, 1),
+                                _mm256_set1_epi32(0xff));
+    }
+    LFDVR_OPS F load(const float* p) { return _mm256_loadu_ps(p); }
+    LFDVR_OPS I load(const int* p) { return _mm256_loadu_si256((const __m256i*)p); }
+    LFDVR_OPS void store(float* p, F v) { _mm256_storeu_ps(p, v); }
+    LFDVR_OPS void store(int* p, I v) { _mm256_storeu_si256((__m256i*)p, v); }
+    // The lanes of v set in m, in order, at out (which has room for W); how many.
+    LFDVR_OPS int compress(int* out, I v, M m, const int (*table)[8]) {
+        const unsigned b = bits(m);
+        _mm256_storeu_si256((__m256i*)out,
+                            _mm256_permutevar8x32_epi32(v, _mm256_load_si256((const __m256i*)table[b])));
+        return __builtin_popcount(b);
+    }
+};
+
+#pragma GCC pop_options
+
+#pragma GCC push_options
+#pragma GCC target("avx512f")
+
+struct Avx512Ops {
+    static constexpr int W = 16;
+    using F = __m512;
+    using I = __m512i;
+    using M = __mmask16;
+
+    LFDVR_OPS F f(float v) { return _mm512_set1_ps(v); }
+    LFDVR_OPS I i(int v) { return _mm512_set1_epi32(v); }
+    LFDVR_OPS I iota() { return _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15); }
+    LFDVR_OPS F add(F a, F b) { return _mm512_add_ps(a, b); }
+    LFDVR_OPS F sub(F a, F b) { return _mm512_sub_ps(a, b); }
+    LFDVR_OPS F mul(F a, F b) { return _mm512_mul_ps(a, b); }
+    LFDVR_OPS F div(F a, F b) { return _mm512_div_ps(a, b); }
+    LFDVR_OPS F sqrt(F a) { return _mm512_sqrt_ps(a); }
+    LFDVR_OPS F min(F a, F b) { return _mm512_min_ps(a, b); }  // a < b ? a : b
+    LFDVR_OPS F max(F a, F b) { return _mm512_max_ps(a, b); }  // a > b ? a : b
+    LFDVR_OPS F abs(F a) { return _mm512_castsi512_ps(_mm512_and_epi32(_mm512_castps_si512(a), _mm512_set1_epi32(0x7fffffff))); }
+    LFDVR_OPS F to_f(I a) { return _mm512_cvtepi32_ps(a); }
+    LFDVR_OPS I floor_i(F a) {
+        return _mm512_cvttps_epi32(_mm512_roundscale_ps(a, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC));
+    }
+    LFDVR_OPS I add(I a, I b) { return _mm512_add_epi32(a, b); }
+    LFDVR_OPS I sub(I a, I b) { return _mm512_sub_epi32(a, b); }
+    LFDVR_OPS I mul(I a, I b) { return _mm512_mullo_epi32(a, b); }
+    LFDVR_OPS I min(I a, I b) { return _mm512_min_epi32(a, b); }
+    LFDVR_OPS I max(I a, I b) { return _mm512_max_epi32(a, b); }
+    LFDVR_OPS I shl2(I a) { return _mm512_slli_epi32(a, 2); }
+    LFDVR_OPS M lt(F a, F b) { return _mm512_cmp_ps_mask(a, b, _CMP_LT_OQ); }
+    LFDVR_OPS M le(F a, F b) { return _mm512_cmp_ps_mask(a, b, _CMP_LE_OQ); }
+    LFDVR_OPS M gt(F a, F b) { return _mm512_cmp_ps_mask(a, b, _CMP_GT_OQ); }
+    LFDVR_OPS M ge(F a, F b) { return _mm512_cmp_ps_mask(a, b, _CMP_GE_OQ); }
+    LFDVR_OPS M eq(F a, F b) { return _mm512_cmp_ps_mask(a, b, _CMP_EQ_OQ); }
+    LFDVR_OPS M not_lt(F a, F b) { return _mm512_cmp_ps_mask(a, b, _CMP_NLT_UQ); }
+    LFDVR_OPS M lt(I a, I b) { return _mm512_cmplt_epi32_mask(a, b); }
+    LFDVR_OPS M eq(I a, I b) { return _mm512_cmpeq_epi32_mask(a, b); }
+    LFDVR_OPS M both(M a, M b) { return (M)(a & b); }
+    LFDVR_OPS M either(M a, M b) { return (M)(a | b); }
+    LFDVR_OPS M but_not(M a, M b) { return (M)(a & ~b); }
+    LFDVR_OPS M none_set() { return 0; }
+    LFDVR_OPS M first(int n) { return (M)(n >= 16 ? 0xffff : (1u << n) - 1); }
+    LFDVR_OPS bool any(M m) { return m != 0; }
+    LFDVR_OPS unsigned bits(M m) { return m; }
+    LFDVR_OPS F select(M m, F a, F b) { return _mm512_mask_blend_ps(m, a, b); }  // m ? b : a
+    LFDVR_OPS I select(M m, I a, I b) { return _mm512_mask_blend_epi32(m, a, b); }
+    LFDVR_OPS I count(I n, M m) { return _mm512_mask_add_epi32(n, m, n, _mm512_set1_epi32(1)); }
+    LFDVR_OPS F gather(M m, const float* base, I idx) {
+        return _mm512_mask_i32gather_ps(_mm512_setzero_ps(), m, idx, base, 4);
+    }
+    LFDVR_OPS F gather(const float* base, I idx) { return _mm512_i32gather_ps(idx, base, 4); }
+    LFDVR_OPS I gather(M m, const int* base, I idx) {
+        return _mm512_mask_i32gather_epi32(_mm512_setzero_si512(), m, idx, base, 4);
+    }
+    LFDVR_OPS I gather(const int* base, I idx) { return _mm512_i32gather_epi32(idx, base, 4); }
+    LFDVR_OPS I gather_u8(M m, const u8* base, I idx) {
+        return _mm512_and_epi32(_mm512_mask_i32gather_epi32(_mm512_setzero_si512(), m, idx, base, 1),
+                                _mm512_set1_epi32(0xff));
+    }
+    LFDVR_OPS F load(const float* p) { return _mm512_loadu_ps(p); }
+    LFDVR_OPS I load(const int* p) { return _mm512_loadu_si512(p); }
+    LFDVR_OPS void store(float* p, F v) { _mm512_storeu_ps(p, v); }
+    LFDVR_OPS void store(int* p, I v) { _mm512_storeu_si512(p, v); }
+    LFDVR_OPS int compress(int* out, I v, M m, const int (*)[8]) {
+        _mm512_mask_compressstoreu_epi32(out, m, v);
+        return __builtin_popcount((unsigned)m);
+    }
+};
+
+#pragma GCC pop_options
+
+}  // namespace lfdvr
+
+#undef LFDVR_OPS
