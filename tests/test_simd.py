@@ -14,25 +14,36 @@ import lfdvr
 from lfdvr import _core, scenes
 from strategies import BRICK_SIZES, rigs, transfer_functions, volumes
 
-pytestmark = pytest.mark.skipif(_core.simd_isa() == "none", reason="this CPU has no AVX2: only the scalar path runs")
+# Each instruction set this CPU has, against the scalar loops ("none").
+ISAS = [isa for isa in _core.simd_isas() if isa != "none"]
+pytestmark = pytest.mark.skipif(not ISAS, reason="this CPU has no AVX2: only the scalar path runs")
 
 RENDERERS = {"naive": dict(method="naive"), "octree": dict(method="octree"),
              "bricked": dict(method="bricked"), "bricked-paper": dict(method="bricked", leaf_skip=False)}
 
 
-def scalar_and_simd(*args, **kw):
-    """The render with the SIMD paths off, then on; SIMD is left on."""
+def render_with(isa, *args, **kw):
     try:
-        _core.set_simd(False)
-        scalar = lfdvr.render(*args, **kw)
+        _core.set_simd(isa)
+        return lfdvr.render(*args, **kw)
     finally:
-        _core.set_simd(True)
-    return scalar, lfdvr.render(*args, **kw)
+        _core.set_simd("auto")
 
 
-def assert_same(scalar, simd):
-    assert simd.stats["samples"] == scalar.stats["samples"]
-    np.testing.assert_array_equal(simd.images, scalar.images)
+def assert_simd_is_scalar(*args, **kw):
+    scalar = render_with("none", *args, **kw)
+    for isa in ISAS:
+        simd = render_with(isa, *args, **kw)
+        assert simd.stats["samples"] == scalar.stats["samples"], isa
+        np.testing.assert_array_equal(simd.images, scalar.images, err_msg=isa)
+    return scalar
+
+
+def test_simd_choice():
+    assert _core.simd_isa() == ISAS[-1]  # the best by default
+    with pytest.raises(ValueError, match="not available"):
+        _core.set_simd("sse9")
+    assert _core.simd_isa() == ISAS[-1]
 
 
 @st.composite
@@ -55,7 +66,7 @@ def test_simd_is_bitwise_scalar(scene):
     note(f"{vol!r} {tf!r} {cam!r} brick={brick} same_ref={same_ref} ert={ert} {renderer}")
     step = float(min(vol.spacing)) * 0.5
     kw = dict(step=step, ref_step=step if same_ref else None, ert=ert, brick_size=brick, **RENDERERS[renderer])
-    assert_same(*scalar_and_simd(vol, cam, tf, **kw))
+    assert_simd_is_scalar(vol, cam, tf, **kw)
 
 
 @pytest.mark.parametrize("renderer", sorted(RENDERERS))
@@ -70,6 +81,5 @@ def test_simd_on_a_shell_with_nan_voxels(renderer):
     tf = lfdvr.TransferFunction.preset("fire", (0.0, 1.0))
     cam = lfdvr.LightFieldCamera.orbit(vol, step=3, views=(3, 2), view_size=(37, 29))
     for ert in (1.0, 0.95):
-        scalar, simd = scalar_and_simd(vol, cam, tf, ert=ert, brick_size=16, **RENDERERS[renderer])
+        scalar = assert_simd_is_scalar(vol, cam, tf, ert=ert, brick_size=16, **RENDERERS[renderer])
         assert scalar.stats["samples"] > 10_000
-        assert_same(scalar, simd)

@@ -306,7 +306,9 @@ NB_MODULE(_core, m) {
         omp_set_num_threads(n);
     }, nb::arg("n"));
     m.def("simd_isa", []() { return std::string(simd_isa()); },
-          "The instruction set of the CPU's sample runs: 'avx2' or 'none'.");
-    m.def("set_simd", [](bool on) { set_simd(on); }, nb::arg("on"),
-          "Switch the SIMD sample runs on or off (off: the scalar loop; the results are bitwise the same).");
+          "The instruction set of the CPU renderers' SIMD paths: 'avx512', 'avx2' or 'none' (scalar).");
+    m.def("simd_isas", &simd_isas, "The instruction sets this CPU can run, 'none' (scalar) first.");
+    m.def("set_simd", &set_simd, nb::arg("isa"),
+          "Choose the SIMD instruction set: one of simd_isas() or 'auto' (the best); the images are bitwise "
+          "the same with every choice.");
 }

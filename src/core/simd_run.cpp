@@ -5,6 +5,7 @@
 #include "simd_run.h"
 
 #include <atomic>
+#include <stdexcept>
 
 #if defined(__x86_64__) && defined(__GNUC__)
 #define LFDVR_X86 1
@@ -15,11 +16,9 @@ namespace lfdvr {
 
 namespace {
 
-std::atomic<bool> simd_on{true};
-
 enum class Isa { none, avx2, avx512 };
 
-Isa cpu_isa() {
+Isa detected_isa() {
 #ifdef LFDVR_X86
     static const Isa isa = __builtin_cpu_supports("avx512f") ? Isa::avx512
                            : __builtin_cpu_supports("avx2")  ? Isa::avx2
@@ -28,6 +27,18 @@ Isa cpu_isa() {
 #else
     return Isa::none;
 #endif
+}
+
+std::atomic<Isa> chosen{detected_isa()};
+
+Isa cpu_isa() { return chosen.load(std::memory_order_relaxed); }
+
+const char* isa_name(Isa isa) {
+    switch (isa) {
+        case Isa::avx512: return "avx512";
+        case Isa::avx2: return "avx2";
+        default: return "none";
+    }
 }
 
 // For each 8-bit lane mask, the permutation that moves the set lanes to the
@@ -47,22 +58,29 @@ const CompressTable compress_table;
 
 }  // namespace
 
-const char* simd_isa() {
-    switch (cpu_isa()) {
-        case Isa::avx512: return "avx512";
-        case Isa::avx2: return "avx2";
-        default: return "none";
-    }
+const char* simd_isa() { return isa_name(cpu_isa()); }
+
+std::vector<std::string> simd_isas() {
+    std::vector<std::string> out;
+    for (Isa isa : {Isa::none, Isa::avx2, Isa::avx512})
+        if (isa <= detected_isa()) out.push_back(isa_name(isa));
+    return out;
 }
 
-void set_simd(bool on) { simd_on = on; }
+void set_simd(const std::string& isa) {
+    for (Isa i : {Isa::none, Isa::avx2, Isa::avx512})
+        if (isa == isa_name(i) && i <= detected_isa()) return chosen.store(i);
+    if (isa == "auto") return chosen.store(detected_isa());
+    throw std::invalid_argument("SIMD instruction set '" + isa + "' is not available here; choose from auto, " +
+                                [] { std::string s; for (auto& n : simd_isas()) s += (s.empty() ? "" : ", ") + n; return s; }());
+}
 
 int simd_lanes() { return cpu_isa() == Isa::avx512 ? 16 : 8; }
 
 const SimdRun* simd_params(SimdRun& s, const GridParams& g, const TFParams& tf, const MarchParams& m,
                            bool float_voxels, i64 block_voxels) {
     const float e = m.opacity_exponent;
-    if (!simd_on || cpu_isa() == Isa::none || !float_voxels || m.shading.enabled || (e != 1.0f && e != 0.5f) ||
+    if (cpu_isa() == Isa::none || !float_voxels || m.shading.enabled || (e != 1.0f && e != 0.5f) ||
         block_voxels >= (i64)1 << 31 || tf.n < 2)
         return nullptr;
     s = SimdRun{g.nx, g.ny, g.nz, tf, e, m.ert};

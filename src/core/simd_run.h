@@ -8,6 +8,7 @@
 // multiply-adds, so the result is bitwise the scalar one (tests/test_simd.py).
 #pragma once
 #include <algorithm>
+#include <string>
 #include <type_traits>
 #include <vector>
 
@@ -26,12 +27,13 @@ struct SimdRun {
 // costs more than the few scalar samples).
 constexpr int kSimdMinRun = 3;
 
-// The instruction set the SIMD paths use on this CPU ("avx512", "avx2" or
-// "none"), its lanes, and whether they are on (set_simd(false) forces the
-// scalar loops everywhere).
+// The instruction set the SIMD paths use ("avx512", "avx2" or "none": the
+// scalar loops), its lanes, the sets this CPU has, and the choice of one of
+// them ("auto": the best; anything else raises std::invalid_argument).
 const char* simd_isa();
 int simd_lanes();
-void set_simd(bool on);
+std::vector<std::string> simd_isas();
+void set_simd(const std::string& isa);
 
 // The SIMD parameters of a render, or nullptr where runs must stay scalar:
 // no AVX2 or AVX-512 here, SIMD switched off, voxels other than float32, shading (its
