@@ -5,6 +5,7 @@
 #include <cmath>
 #include <limits>
 #include <stdexcept>
+#include <type_traits>
 
 #include "dispatch.h"
 
@@ -40,6 +41,27 @@ VoxelRange brick_voxels(const GridParams& g, const BrickGrid& bg, int id, int ap
     return r;
 }
 
+// lo[i] = min(lo[i], row[i]) and hi[i] = max(hi[i], row[i]) over the finite
+// voxels of a row: the inner loop of the range scan, vectorised by the
+// compiler, once per instruction set (float32, the common case, gets AVX-512
+// and AVX2 clones picked at load time; it is memory-speed only that wide).
+template <typename T>
+static void fold_row(const T* __restrict row, int n, float* __restrict lo, float* __restrict hi) {
+    for (int i = 0; i < n; ++i) {
+        const float v = load_voxel(row, i);
+        const bool finite = fabsf(v) <= 3.402823466e38f;  // NaN and +-Inf are left out
+        lo[i] = finite && v < lo[i] ? v : lo[i];
+        hi[i] = finite && v > hi[i] ? v : hi[i];
+    }
+}
+
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+__attribute__((target_clones("avx512f", "avx2", "default")))
+#endif
+static void fold_row_f32(const float* __restrict row, int n, float* __restrict lo, float* __restrict hi) {
+    fold_row(row, n, lo, hi);
+}
+
 // The finite value range of every brick in the row of bricks (., by, bz):
 // first per voxel column x over the row's (y, z) rows, which vectorises
 // (contiguous loads, elementwise min/max), then per brick over its columns.
@@ -51,17 +73,13 @@ static void row_minmax(const T* data, const GridParams& g, const BrickGrid& bg, 
     const float inf = std::numeric_limits<float>::infinity();
     lo.assign(g.nx, inf);
     hi.assign(g.nx, -inf);
-    float* __restrict l = lo.data();
-    float* __restrict h = hi.data();
+    float* l = lo.data();
+    float* h = hi.data();
     for (int k = r.lo[2]; k <= r.hi[2]; ++k)
         for (int j = r.lo[1]; j <= r.hi[1]; ++j) {
-            const T* __restrict row = data + ((i64)k * g.ny + j) * g.nx;
-            for (int i = 0; i < g.nx; ++i) {
-                const float v = load_voxel(row, i);
-                const bool finite = fabsf(v) <= 3.402823466e38f;  // NaN and +-Inf are left out
-                l[i] = finite && v < l[i] ? v : l[i];
-                h[i] = finite && v > h[i] ? v : h[i];
-            }
+            const T* row = data + ((i64)k * g.ny + j) * g.nx;
+            if constexpr (std::is_same_v<T, float>) fold_row_f32(row, g.nx, l, h);
+            else fold_row(row, g.nx, l, h);
         }
     for (int bx = 0; bx < bg.nb[0]; ++bx) {
         const VoxelRange b = brick_voxels(g, bg, bg.id(bx, by, bz), 0);
