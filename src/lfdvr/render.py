@@ -70,19 +70,19 @@ def camera_numbers(cam: LightFieldCamera) -> list[float]:
 
 def default_brick_size(volume: Volume | None = None) -> int:
     """Largest power-of-two brick (16..128) whose voxels, apron included, fit in one core's
-    L2 cache, and of which at least 8 fit along the volume's longest axis.
+    L2 cache, and of which at least 4 fit along the volume's longest axis.
 
     The paper's argument: a brick that stays in the cache while every view
-    samples it. The second bound keeps enough bricks for the empty-space
-    skipping and the front-to-back lists to bite. Measured on a 2 MiB-L2 Xeon
-    (docs/benchmarks.md): 32 at 256^3, 64 at 512^3. The L2 size is read from
-    sysfs; 2 MiB is assumed where it is not available.
+    samples it. The second bound keeps enough bricks for the front-to-back
+    lists to bite (the empty space inside a brick is skipped leaf by leaf).
+    Measured on a 2 MiB-L2 Xeon (docs/benchmarks.md): 64 at 256^3 and 512^3.
+    The L2 size is read from sysfs; 2 MiB is assumed where it is not available.
     """
     l2 = _cache_bytes(level=2) or 2 * 1024 * 1024
     itemsize = volume.data.dtype.itemsize if volume is not None else 4
     longest = max(volume.dims) if volume is not None else 512
     size = 16
-    while size < 128 and (2 * size + 2) ** 3 * itemsize <= l2 and 2 * size <= longest // 8:
+    while size < 128 and (2 * size + 2) ** 3 * itemsize <= l2 and 2 * size <= longest // 4:
         size *= 2
     return size
 
