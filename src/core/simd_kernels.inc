@@ -73,8 +73,10 @@ struct Sampler {
         e4 = V::shl2(e);
     }
 
-    // Channel c (0..3) of the table at the position.
-    __attribute__((always_inline)) F channel(int c, I e4, F f) const { return lerp(V::gather(t + c, e4), V::gather(t + 4 + c, e4), f); }
+    // Channel c (0..3) of the table at the position, in the lanes of m (0 elsewhere).
+    __attribute__((always_inline)) F channel(int c, I e4, F f, M m) const {
+        return lerp(V::gather(m, t + c, e4), V::gather(m, t + 4 + c, e4), f);
+    }
 
     __attribute__((always_inline)) F opacity(F a) const { return sqrt_opacity ? V::sub(V::f(1.0f), V::sqrt(V::sub(V::f(1.0f), a))) : a; }
 };
@@ -94,17 +96,18 @@ bool integrate_run(const SimdRun& s, const VoxelBlock<float>& b, const IndexRay&
         I e4;
         F f;
         smp.position(v, e4, f);
-        const F ca = smp.channel(3, e4, f);
+        const F ca = smp.channel(3, e4, f, active);
         // Non-finite values and zero opacity are transparent.
-        const unsigned visible = V::bits(V::both(V::both(active, Sampler::finite(v)), V::gt(ca, V::f(0.0f))));
+        const M seen = V::both(V::both(active, Sampler::finite(v)), V::gt(ca, V::f(0.0f)));
+        const unsigned visible = V::bits(seen);
         if (!visible) {
             taken += lanes;
             continue;
         }
         V::store(A, smp.opacity(ca));
-        V::store(R, smp.channel(0, e4, f));
-        V::store(G, smp.channel(1, e4, f));
-        V::store(B, smp.channel(2, e4, f));
+        V::store(R, smp.channel(0, e4, f, seen));
+        V::store(G, smp.channel(1, e4, f, seen));
+        V::store(B, smp.channel(2, e4, f, seen));
         for (int n = 0; n < lanes; ++n) {  // front to back, as integrate_sample
             ++taken;
             if (!((visible >> n) & 1)) continue;
@@ -212,15 +215,15 @@ i64 sample_packet(const SimdRun& s, const VoxelBlock<float>& b, RayBatch& batch,
         I e4;
         F f;
         smp.position(v, e4, f);
-        const F ca = smp.channel(3, e4, f);
+        const F ca = smp.channel(3, e4, f, has);
         // Non-finite values and zero opacity are transparent.
         const M visible = V::both(V::both(live, Sampler::finite(v)), V::gt(ca, V::f(0.0f)));
         if (!V::any(visible)) continue;
         // integrate_sample's compositing, in the visible lanes.
         const F w = V::mul(V::sub(one, A), smp.opacity(ca));
-        R = V::select(visible, R, V::add(R, V::mul(w, smp.channel(0, e4, f))));
-        G = V::select(visible, G, V::add(G, V::mul(w, smp.channel(1, e4, f))));
-        B = V::select(visible, B, V::add(B, V::mul(w, smp.channel(2, e4, f))));
+        R = V::select(visible, R, V::add(R, V::mul(w, smp.channel(0, e4, f, visible))));
+        G = V::select(visible, G, V::add(G, V::mul(w, smp.channel(1, e4, f, visible))));
+        B = V::select(visible, B, V::add(B, V::mul(w, smp.channel(2, e4, f, visible))));
         A = V::select(visible, A, V::add(A, w));
         // A lane stops at the sample that takes it to the ERT threshold.
         alive = V::but_not(alive, V::both(visible, V::not_lt(A, ert)));

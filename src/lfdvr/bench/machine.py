@@ -67,6 +67,7 @@ def machine_info(argv: list[str] | None = None) -> dict:
         "cpu": _cpu_model(),
         "cores": os.cpu_count(),
         "omp_threads": _core.max_threads(),
+        "simd": _core.simd_isa(),
         "l2_bytes": _cache_bytes(2),
         "l3_bytes": _cache_bytes(3),
         "default_brick_size": default_brick_size(),
