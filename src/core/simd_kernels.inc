@@ -51,10 +51,11 @@ struct Sampler {
         const I l = V::min(V::max(V::floor_i(qz), zero), hiz);
         const F fx = V::sub(qx, V::to_f(i)), fy = V::sub(qy, V::to_f(j)), fz = V::sub(qz, V::to_f(l));
         const I cell = V::add(V::add(V::mul(V::sub(l, bz0), vsz), V::mul(V::sub(j, by0), vsy)), V::sub(i, bx0));
-        const F c000 = V::gather(m, p, cell), c100 = V::gather(m, p, V::add(cell, o1));
-        const F c010 = V::gather(m, p, V::add(cell, oy)), c110 = V::gather(m, p, V::add(cell, oy1));
-        const F c001 = V::gather(m, p, V::add(cell, oz)), c101 = V::gather(m, p, V::add(cell, oz1));
-        const F c011 = V::gather(m, p, V::add(cell, ozy)), c111 = V::gather(m, p, V::add(cell, ozy1));
+        F c000, c100, c010, c110, c001, c101, c011, c111;  // x-neighbours in pairs
+        V::gather_pair(m, p, cell, c000, c100);
+        V::gather_pair(m, p, V::add(cell, oy), c010, c110);
+        V::gather_pair(m, p, V::add(cell, oz), c001, c101);
+        V::gather_pair(m, p, V::add(cell, ozy), c011, c111);
         const F c00 = lerp(c000, c100, fx), c10 = lerp(c010, c110, fx);
         const F c01 = lerp(c001, c101, fx), c11 = lerp(c011, c111, fx);
         return lerp(lerp(c00, c10, fy), lerp(c01, c11, fy), fz);

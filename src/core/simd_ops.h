@@ -65,6 +65,10 @@ struct Avx2Ops {
         return _mm256_mask_i32gather_ps(_mm256_setzero_ps(), base, idx, _mm256_castsi256_ps(m), 4);
     }
     LFDVR_OPS F gather(const float* base, I idx) { return _mm256_i32gather_ps(base, idx, 4); }
+    // base[idx] and base[idx + 1] in the lanes of m.
+    LFDVR_OPS void gather_pair(M m, const float* base, I idx, F& lo, F& hi) {
+        lo = gather(m, base, idx), hi = gather(m, base + 1, idx);
+    }
     LFDVR_OPS I gather(M m, const int* base, I idx) {
         return _mm256_mask_i32gather_epi32(_mm256_setzero_si256(), base, idx, m, 4);
     }
@@ -141,6 +145,17 @@ struct Avx512Ops {
         return _mm512_mask_i32gather_ps(_mm512_setzero_ps(), m, idx, base, 4);
     }
     LFDVR_OPS F gather(const float* base, I idx) { return _mm512_i32gather_ps(idx, base, 4); }
+    // base[idx] and base[idx + 1] in the lanes of m: one 64-bit load per
+    // lane (two gathers of eight), split into the two values.
+    LFDVR_OPS void gather_pair(M m, const float* base, I idx, F& lo, F& hi) {
+        const __m512 a = _mm512_castsi512_ps(_mm512_mask_i32gather_epi64(
+            _mm512_setzero_si512(), (__mmask8)(m & 0xff), _mm512_castsi512_si256(idx), base, 4));
+        const __m512 b = _mm512_castsi512_ps(_mm512_mask_i32gather_epi64(
+            _mm512_setzero_si512(), (__mmask8)(m >> 8), _mm512_extracti64x4_epi64(idx, 1), base, 4));
+        const __m512i even = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
+        lo = _mm512_permutex2var_ps(a, even, b);
+        hi = _mm512_permutex2var_ps(a, _mm512_add_epi32(even, _mm512_set1_epi32(1)), b);
+    }
     LFDVR_OPS I gather(M m, const int* base, I idx) {
         return _mm512_mask_i32gather_epi32(_mm512_setzero_si512(), m, idx, base, 4);
     }
