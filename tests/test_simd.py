@@ -83,3 +83,14 @@ def test_simd_on_a_shell_with_nan_voxels(renderer):
     for ert in (1.0, 0.95):
         scalar = assert_simd_is_scalar(vol, cam, tf, ert=ert, brick_size=16, **RENDERERS[renderer])
         assert scalar.stats["samples"] > 10_000
+
+
+def test_simd_rays_longer_than_a_packet_list():
+    # A step of 1/2000 voxel gives a ray ~30 000 samples in a brick: more than
+    # a packet lists (kMaxListed), so those rays are marched one by one.
+    rng = np.random.default_rng(5)
+    vol = lfdvr.Volume(rng.random((12, 12, 12)).astype(np.float32))
+    tf = lfdvr.TransferFunction.preset("fire", (0.0, 1.0))
+    cam = lfdvr.LightFieldCamera.orbit(vol, step=4, views=(2, 1), view_size=(6, 5))
+    scalar = assert_simd_is_scalar(vol, cam, tf, step=1 / 2000, brick_size=16)
+    assert scalar.stats["samples"] > 30_000 * 10

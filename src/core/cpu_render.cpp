@@ -82,49 +82,62 @@ i64 octree(const T* data, const RenderInputs& in, const OctreeParams& op, float*
 // (what the CUDA backend uploads), in render order.
 template <typename T>
 struct BrickPool {
-    BigBuffer<T> voxels;  // every voxel is copied in
+    BigBuffer<T> voxels;
     i64 size = 0;
     i64 largest = 0;  // voxels of the largest block
     std::vector<VoxelBlock<T>> blocks;  // by render position
 };
 
-// The sub-buffers of the last render, kept for the next one: a stream renders
-// the same rig every step, and reusing mapped pages costs a memset where
-// fresh ones cost page faults (seconds of kernel time for ~1 GB). A render
-// that needs much less memory, or runs while another holds the cache, maps
-// its own.
-class SubBufferCache {
+// The big buffers of the last render (its sub-buffers, its brick pool),
+// kept for the next one: a stream renders the same rig every step, and
+// reusing mapped pages costs a memset (or nothing) where fresh ones cost page
+// faults (seconds of kernel time for ~1 GB). A render that needs much less
+// memory, or runs while another holds the cache, maps its own.
+template <typename T>
+class BufferCache {
 public:
-    BigBuffer<float> take(i64 floats) {
+    // n elements, zeroed where `zeroed` (else their contents are undefined).
+    BigBuffer<T> take(i64 count, bool zeroed) {
         std::unique_lock<std::mutex> lock(mutex_, std::try_to_lock);
-        const size_t n = (size_t)std::max<i64>(floats, 1);
+        const size_t n = (size_t)std::max<i64>(count, 1);
         if (lock.owns_lock() && cached_n_ >= n && n >= cached_n_ / 4) {
-            BigBuffer<float> b = std::move(cached_);
+            BigBuffer<T> b = std::move(cached_);
             cached_n_ = 0;
             lock.unlock();
-            zero(b.get(), n);
+            if (zeroed) zero(b.get(), n);
             return b;
         }
-        return BigBuffer<float>(n);  // fresh pages are zero
+        return BigBuffer<T>(n);  // fresh pages are zero
     }
-    void give(BigBuffer<float> b, i64 floats) {
+    void give(BigBuffer<T> b, i64 count) {
         std::lock_guard<std::mutex> lock(mutex_);
         cached_ = std::move(b);
-        cached_n_ = (size_t)std::max<i64>(floats, 1);
+        cached_n_ = (size_t)std::max<i64>(count, 1);
     }
 
 private:
-    static void zero(float* p, size_t n) {
+    static void zero(T* p, size_t n) {
         const i64 chunk = 1 << 20;
 #pragma omp parallel for schedule(static)
         for (i64 c = 0; c < (i64)((n + chunk - 1) / chunk); ++c)
-            std::memset(p + c * chunk, 0, sizeof(float) * std::min<size_t>(chunk, n - c * chunk));
+            std::memset(p + c * chunk, 0, sizeof(T) * std::min<size_t>(chunk, n - c * chunk));
     }
     std::mutex mutex_;
-    BigBuffer<float> cached_;
+    BigBuffer<T> cached_;
     size_t cached_n_ = 0;
 };
-SubBufferCache sub_buffer_cache;
+BufferCache<float> sub_buffer_cache;
+
+template <typename T>
+BufferCache<T>& pool_cache() {
+    static BufferCache<T> cache;
+    return cache;
+}
+
+template <typename T>
+void recycle(BrickPool<T>& pool) {
+    pool_cache<T>().give(std::move(pool.voxels), pool.size);
+}
 
 template <typename T>
 BrickPool<T> make_pool(const T* data, const GridParams& g, const Plan& plan, int apron) {
@@ -139,7 +152,7 @@ BrickPool<T> make_pool(const T* data, const GridParams& g, const Plan& plan, int
     }
     pool.size = offset[n];
     for (size_t k = 0; k < n; ++k) pool.largest = std::max(pool.largest, offset[k + 1] - offset[k]);
-    pool.voxels = BigBuffer<T>((size_t)pool.size);
+    pool.voxels = pool_cache<T>().take(pool.size, false);  // every voxel is copied in
     pool.blocks.resize(n);
 #pragma omp parallel for schedule(dynamic, 1)
     for (i64 k = 0; k < (i64)n; ++k) {
@@ -156,6 +169,10 @@ BrickPool<T> make_pool(const T* data, const GridParams& g, const Plan& plan, int
     return pool;
 }
 
+// The longest sample list of a packet's ray (a batch holds 64 of them); a
+// ray with more (a step far below the voxel size) is marched on its own.
+constexpr int kMaxListed = 1 << 14;
+
 // Where a ray's piece in a brick goes: its pixel of a sub-buffer, and the
 // view pixel's entry of the early-termination map (or null).
 struct RayOut {
@@ -164,10 +181,6 @@ struct RayOut {
     unsigned buffer;
 };
 
-// Brick-major rendering: each brick, in render order, to every view that
-// sees it, all threads on the same brick (its entries, one rectangle of one
-// view each, are the work items). With SIMD, each thread gathers the rays
-// of its entries in a batch and marches them in packets of eight.
 // The index-space box of a brick's leaves that are not TF-empty (every
 // leaf that overlaps the brick's closed box is looked at); a ray's samples
 // outside it are in empty leaves. Empty where all its leaves are empty.
@@ -201,7 +214,7 @@ Box nonempty_box(const GridParams& g, const LeafMask& m, V3 lo, V3 hi) {
 }
 
 // Every pixel's index-space ray, for the packets (padded by 16: the tests
-// load eight pixels at a time).
+// load up to 16 pixels at a time).
 void pixel_rays(const RenderInputs& in, PixelRays& rays) {
     const CameraParams& c = in.camera;
     const i64 pixels = (i64)c.nu * c.nv * c.width * c.height;
@@ -223,6 +236,10 @@ void pixel_rays(const RenderInputs& in, PixelRays& rays) {
     }
 }
 
+// Brick-major rendering: each brick, in render order, to every view that
+// sees it, all threads on the same brick (its entries, one rectangle of one
+// view each, are the work items). With SIMD, each thread gathers the rays
+// of its entries in a batch and marches them in packets (simd_run.h).
 template <typename T>
 i64 render_bricks(const BrickPool<T>& pool, const RenderInputs& in, const Plan& plan,
                   const std::vector<std::vector<i64>>& brick_entries, const LeafMask& mask, float* subbuffers,
@@ -303,7 +320,7 @@ i64 render_bricks(const BrickPool<T>& pool, const RenderInputs& in, const Plan& 
                         }
                     continue;
                 }
-                // Eight pixels of a row at a time are tested against the box of
+                // W pixels of a row at a time are tested against the box of
                 // the brick's non-empty leaves; the rays that reach it list their
                 // samples into the batch.
                 for (int y = pe.rect.y0; y < pe.rect.y1; ++y) {
@@ -322,6 +339,15 @@ i64 render_bricks(const BrickPool<T>& pool, const RenderInputs& in, const Plan& 
                             // than the box's estimate either way holds all it can take.
                             const int k0 = (int)maxf(floorf(kmin[l]) - 2.0f, 0.0f);
                             const int k1 = (int)minf(floorf(kmax[l]) + 3.0f, 2.0e9f);
+                            if (k1 - k0 > kMaxListed) {  // a tiny step: march this ray alone
+                                float bmin, bmax;
+                                if (!box_range(r, lo, hi, bmin, bmax)) continue;
+                                auto body = cpu_body(&block, &g, &in.tf, &in.march, r.dir, {px[0], px[1], px[2], px[3]}, simd);
+                                samples += mask.empty ? march_leaves(r, bmin, bmax, owner, g, mask, body)
+                                                      : march_owned(r, bmin, bmax, owner, body);
+                                finish(RayOut{px, first, (unsigned)pe.buffer}, body.acc);
+                                continue;
+                            }
                             const int i = batch.rays;
                             batch.reserve(k1 - k0);
                             batch.len[i] = list_samples_simd(listing, r, k0, k1, batch.list(i));
@@ -442,7 +468,7 @@ void execute_bricked(const RenderInputs& in, const PreparedBricks& prepared, flo
         st.pool_bytes = pool.size * (i64)sizeof(pool.voxels[0]);
         double t2 = now_seconds();
         st.t_transfer = t2 - t1;
-        BigBuffer<float> subbuffers = sub_buffer_cache.take(plan.pool_floats);  // zero: transparent
+        BigBuffer<float> subbuffers = sub_buffer_cache.take(plan.pool_floats, true);  // zero: transparent
         LeafMask mask{nullptr, 0, 0, 0, 0, nullptr, 0, 0};
         // The flags with 3 bytes of padding, for the packets' 32-bit gathers.
         std::vector<u8> leaf_flags(prepared.leaf_empty);
@@ -469,6 +495,7 @@ void execute_bricked(const RenderInputs& in, const PreparedBricks& prepared, flo
         composite(plan, in.camera, subbuffers.get(), image);
         st.t_composite = now_seconds() - t3;
         sub_buffer_cache.give(std::move(subbuffers), plan.pool_floats);
+        recycle(pool);
         return 0;
     });
 }

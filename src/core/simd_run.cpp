@@ -68,11 +68,14 @@ std::vector<std::string> simd_isas() {
 }
 
 void set_simd(const std::string& isa) {
-    for (Isa i : {Isa::none, Isa::avx2, Isa::avx512})
-        if (isa == isa_name(i) && i <= detected_isa()) return chosen.store(i);
     if (isa == "auto") return chosen.store(detected_isa());
-    throw std::invalid_argument("SIMD instruction set '" + isa + "' is not available here; choose from auto, " +
-                                [] { std::string s; for (auto& n : simd_isas()) s += (s.empty() ? "" : ", ") + n; return s; }());
+    std::string names = "auto";
+    for (Isa i : {Isa::none, Isa::avx2, Isa::avx512}) {
+        if (i > detected_isa()) break;
+        if (isa == isa_name(i)) return chosen.store(i);
+        names += std::string(", ") + isa_name(i);
+    }
+    throw std::invalid_argument("SIMD instruction set '" + isa + "' is not available here; choose from " + names);
 }
 
 int simd_lanes() { return cpu_isa() == Isa::avx512 ? 16 : 8; }

@@ -35,8 +35,8 @@ int simd_lanes();
 std::vector<std::string> simd_isas();
 void set_simd(const std::string& isa);
 
-// The SIMD parameters of a render, or nullptr where runs must stay scalar:
-// no AVX2 or AVX-512 here, SIMD switched off, voxels other than float32, shading (its
+// The SIMD parameters of a render, or nullptr where it must stay scalar: no
+// AVX2 here or set_simd("none"), voxels other than float32, shading (its
 // gradient stencil is scalar), an opacity exponent other than 1 or 1/2, or
 // blocks too big for 32-bit gather offsets (`block_voxels` is the largest).
 const SimdRun* simd_params(SimdRun& storage, const GridParams& g, const TFParams& tf, const MarchParams& m,
@@ -102,7 +102,6 @@ int list_samples_simd(const ListParams& p, const IndexRay& r, int k0, int k1, in
 // set up once for all the bricks they cross.
 struct PixelRays {
     std::vector<float> q0x, q0y, q0z, dqx, dqy, dqz, idqx, idqy, idqz;
-    static constexpr int kBytesPerPixel = 9 * sizeof(float);
     IndexRay ray(i64 p) const {
         IndexRay r;
         r.q0 = v3(q0x[p], q0y[p], q0z[p]), r.dq = v3(dqx[p], dqy[p], dqz[p]);
