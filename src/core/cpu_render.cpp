@@ -287,7 +287,7 @@ i64 render_bricks(const BrickPool<T>& pool, const RenderInputs& in, const Plan& 
                 for (int i = 0; i < batch.rays; ++i) finish(out[i], Rgba{batch.r[i], batch.g[i], batch.b[i], batch.a[i]});
                 batch.rays = 0;
             };
-#pragma omp for schedule(dynamic, 1) nowait
+#pragma omp for schedule(dynamic, 8) nowait
             for (size_t e = 0; e < (tight.empty ? 0 : entries.size()); ++e) {
                 const PlanEntry& pe = plan.entries[entries[e]];
                 const SubBuffer& sb = plan.buffers[pe.buffer];

@@ -123,6 +123,6 @@ PEERS: dict[str, dict] = {
 #: The streaming overlap measurement of each preset (stream_overlap.measure's arguments).
 STREAMS: dict[str, dict] = {
     "quick": dict(size=48, steps=4, views=(4, 4), total=128),
-    "cpu": dict(size=192, steps=8, views=(8, 8), total=256),  # a source as costly as the render
+    "cpu": dict(size=192, steps=8, views=(8, 8), total=512),  # a source about as costly as the render
     "paper": dict(size=256, steps=16, views=(32, 32), total=1024),
 }
