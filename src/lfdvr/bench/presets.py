@@ -89,7 +89,7 @@ PRESETS: dict[str, tuple[Study, ...]] = {
         # The headline: 512^3 FP32, 32^2 views, 1K^2 total.
         Study("headline", size=512, views=_v(32), totals=(1024,), bricks=(32, 64, "auto"),
               renderers=("naive", "octree", "bricked", "bricked-paper"), paper_bricks=(32, 64),
-              steps=2),
+              steps=2, repeats=3),
         # Figure 2 / 3 at 256^3: render time vs brick size per view count.
         Study("sweep", size=256, views=_v(1, 4, 16, 32), totals=(1024,), bricks=(16, 32, 64, 128, 256),
               renderers=("octree", "bricked")),
