@@ -213,29 +213,6 @@ Box nonempty_box(const GridParams& g, const LeafMask& m, V3 lo, V3 hi) {
                false};
 }
 
-// Every pixel's index-space ray, for the packets (padded by 16: the tests
-// load up to 16 pixels at a time).
-void pixel_rays(const RenderInputs& in, PixelRays& rays) {
-    const CameraParams& c = in.camera;
-    const i64 pixels = (i64)c.nu * c.nv * c.width * c.height;
-    for (auto* v : {&rays.q0x, &rays.q0y, &rays.q0z, &rays.dqx, &rays.dqy, &rays.dqz, &rays.idqx, &rays.idqy, &rays.idqz})
-        v->assign((size_t)pixels + 16, 0.0f);
-    const i64 rows = (i64)c.nu * c.nv * c.height;
-#pragma omp parallel for schedule(static)
-    for (i64 row = 0; row < rows; ++row) {
-        const int view = (int)(row / c.height), y = (int)(row % c.height);
-        for (int x = 0; x < c.width; ++x) {
-            V3 o, d;
-            view_ray(c, view % c.nu, view / c.nu, x, y, o, d);
-            const IndexRay r = index_ray(in.volume.grid, in.march, o, d);
-            const i64 p = row * c.width + x;
-            rays.q0x[p] = r.q0.x, rays.q0y[p] = r.q0.y, rays.q0z[p] = r.q0.z;
-            rays.dqx[p] = r.dq.x, rays.dqy[p] = r.dq.y, rays.dqz[p] = r.dq.z;
-            rays.idqx[p] = r.inv_dq.x, rays.idqy[p] = r.inv_dq.y, rays.idqz[p] = r.inv_dq.z;
-        }
-    }
-}
-
 // Brick-major rendering: each brick, in render order, to every view that
 // sees it, all threads on the same brick (its entries, one rectangle of one
 // view each, are the work items). With SIMD, each thread gathers the rays
@@ -251,8 +228,6 @@ i64 render_bricks(const BrickPool<T>& pool, const RenderInputs& in, const Plan& 
     i64 samples = 0;
     SimdRun storage;
     const SimdRun* simd = simd_params(storage, g, in.tf, in.march, std::is_same_v<T, float>, pool.largest);
-    PixelRays rays;
-    if (simd) pixel_rays(in, rays);
     const int lanes = simd_lanes();
     auto finish = [ert](const RayOut& o, const Rgba& acc) {
         o.px[0] = acc.r, o.px[1] = acc.g, o.px[2] = acc.b, o.px[3] = acc.a;
@@ -323,18 +298,23 @@ i64 render_bricks(const BrickPool<T>& pool, const RenderInputs& in, const Plan& 
                 // W pixels of a row at a time are tested against the box of
                 // the brick's non-empty leaves; the rays that reach it list their
                 // samples into the batch.
+                V3 origin, dir;  // every ray of a view starts at the same q0
+                view_ray(c, pe.view % c.nu, pe.view / c.nu, 0, 0, origin, dir);
+                const V3 q0 = index_ray(g, in.march, origin, dir).q0;
                 for (int y = pe.rect.y0; y < pe.rect.y1; ++y) {
-                    const i64 row = ((i64)pe.view * c.height + y) * c.width;
                     for (int x0 = pe.rect.x0; x0 < pe.rect.x1; x0 += lanes) {
-                        float kmin[16], kmax[16];
-                        int hits = box_range_simd(rays, row + x0, std::min(lanes, pe.rect.x1 - x0), tight.lo, tight.hi,
-                                                  kmin, kmax);
+                        float kmin[16], kmax[16], dq[3][16], inv_dq[3][16];
+                        int hits = pixel_rays_simd(c, g, in.march, pe.view, y, x0, std::min(lanes, pe.rect.x1 - x0), q0,
+                                                   tight.lo, tight.hi, kmin, kmax, dq, inv_dq);
                         for (; hits; hits &= hits - 1) {
                             const int l = __builtin_ctz((unsigned)hits), x = x0 + l;
                             float* px = pixel(x, y);
                             unsigned* first = ended_at(x, y);
                             if (done(px, first)) continue;
-                            const IndexRay r = rays.ray(row + x);
+                            IndexRay r;
+                            r.q0 = q0, r.dq = v3(dq[0][l], dq[1][l], dq[2][l]);
+                            r.inv_dq = v3(inv_dq[0][l], inv_dq[1][l], inv_dq[2][l]);
+                            r.dir = v3(0.0f, 0.0f, 0.0f);  // unused: shaded renders are scalar
                             // The listing tests every sample: a range two samples wider
                             // than the box's estimate either way holds all it can take.
                             const int k0 = (int)maxf(floorf(kmin[l]) - 2.0f, 0.0f);

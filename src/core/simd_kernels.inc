@@ -123,23 +123,42 @@ bool integrate_run(const SimdRun& s, const VoxelBlock<float>& b, const IndexRay&
     return true;
 }
 
-// Which of the rays p .. p + W - 1 (the first `lanes`) box_range keeps, as
-// bits, with their estimated [kmin, kmax].
-int box_range(const PixelRays& rays, i64 p, int lanes, V3 lo, V3 hi, float* kmin_out, float* kmax_out) {
+// The rays of pixels x0 .. x0 + W - 1 of row y of `view` (index_ray of
+// view_ray; their origin, q0, is the view's), and which of the first
+// `lanes` box_range(r, lo, hi) keeps, as bits, with their estimated
+// [kmin, kmax]: computed here rather than stored, a brick pass touches no
+// per-pixel memory but its sub-buffers.
+int pixel_rays(const CameraParams& c, const GridParams& g, const MarchParams& m, int view, int y, int x0, int lanes,
+               V3 q0, V3 lo, V3 hi, float* kmin_out, float* kmax_out, float* dq_out, float* idq_out) {
+    // view_ray(): the scalar parts, then the pixel's window point a.
+    const float ox = ((float)(view % c.nu) - 0.5f * (float)(c.nu - 1)) * c.bx;
+    const float oy = -((float)(view / c.nu) - 0.5f * (float)(c.nv - 1)) * c.by;
+    const float b = (1.0f - 2.0f * ((float)y + 0.5f) / (float)c.height) * c.half_h;
+    const F x = V::to_f(V::add(V::i(x0), V::iota()));
+    const F a = V::mul(V::sub(V::div(V::mul(V::f(2.0f), V::add(x, V::f(0.5f))), V::f((float)c.width)), V::f(1.0f)),
+                       V::f(c.half_w));
+    const F a_ox = V::sub(a, V::f(ox));
+    const V3 f = c.focus * c.forward, u = (b - oy) * c.up;
+    const F vx = V::add(V::add(V::f(f.x), V::mul(a_ox, V::f(c.right.x))), V::f(u.x));
+    const F vy = V::add(V::add(V::f(f.y), V::mul(a_ox, V::f(c.right.y))), V::f(u.y));
+    const F vz = V::add(V::add(V::f(f.z), V::mul(a_ox, V::f(c.right.z))), V::f(u.z));
+    const F inv_len = V::div(V::f(1.0f), V::sqrt(V::add(V::add(V::mul(vx, vx), V::mul(vy, vy)), V::mul(vz, vz))));
+    // index_ray(): dq = step * (dir * inv_spacing), tiny components flushed.
+    const F dirs[3] = {V::mul(inv_len, vx), V::mul(inv_len, vy), V::mul(inv_len, vz)};
     const F zero = V::f(0.0f);
     F kmin = zero, kmax = V::f(3.0e9f);
     M miss = V::but_not(V::first(W), V::first(lanes));
-    const float* q0s[3] = {rays.q0x.data(), rays.q0y.data(), rays.q0z.data()};
-    const float* dqs[3] = {rays.dqx.data(), rays.dqy.data(), rays.dqz.data()};
-    const float* idqs[3] = {rays.idqx.data(), rays.idqy.data(), rays.idqz.data()};
-    for (int a = 0; a < 3; ++a) {
-        // Past the row's end the loads read the next pixels' rays (or the padding).
-        const F q0 = V::load(q0s[a] + p), dq = V::load(dqs[a] + p), inv = V::load(idqs[a] + p);
-        const F l = V::f(comp(lo, a)), h = V::f(comp(hi, a));
+    for (int axis = 0; axis < 3; ++axis) {
+        F dq = V::mul(V::f(m.step), V::mul(dirs[axis], V::f(comp(g.inv_spacing, axis))));
+        dq = V::select(V::lt(V::abs(dq), V::f(1e-30f)), dq, zero);
         const M still = V::eq(dq, zero);
-        // A ray not moving along the axis misses unless it lies in the slab.
-        miss = V::either(miss, V::both(still, V::either(V::lt(q0, l), V::gt(q0, h))));
-        const F t1 = V::mul(V::sub(l, q0), inv), t2 = V::mul(V::sub(h, q0), inv);
+        const F inv = V::select(still, V::div(V::f(1.0f), dq), zero);
+        V::store(dq_out + 16 * axis, dq);  // rows of 16 lanes, whatever W
+        V::store(idq_out + 16 * axis, inv);
+        // box_range(): a ray not moving along the axis misses unless it lies in the slab.
+        const F q = V::f(comp(q0, axis)), l = V::f(comp(lo, axis)), h = V::f(comp(hi, axis));
+        miss = V::either(miss, V::both(still, V::either(V::lt(q, l), V::gt(q, h))));
+        const F t1 = V::mul(V::sub(l, q), inv), t2 = V::mul(V::sub(h, q), inv);
         kmin = V::select(still, V::max(kmin, V::min(t1, t2)), kmin);
         kmax = V::select(still, V::min(kmax, V::max(t1, t2)), kmax);
     }

@@ -131,8 +131,9 @@ int list_samples_simd(const ListParams& p, const IndexRay& r, int k0, int k1, in
     return LFDVR_DISPATCH(list_samples(p, r, k0, k1, out, compress_table.index));
 }
 
-int box_range_simd(const PixelRays& rays, i64 p, int lanes, V3 lo, V3 hi, float* kmin, float* kmax) {
-    return LFDVR_DISPATCH(box_range(rays, p, lanes, lo, hi, kmin, kmax));
+int pixel_rays_simd(const CameraParams& c, const GridParams& g, const MarchParams& m, int view, int y, int x0,
+                    int lanes, V3 q0, V3 lo, V3 hi, float* kmin, float* kmax, float (*dq)[16], float (*inv_dq)[16]) {
+    return LFDVR_DISPATCH(pixel_rays(c, g, m, view, y, x0, lanes, q0, lo, hi, kmin, kmax, dq[0], inv_dq[0]));
 }
 
 i64 sample_packet_simd(const SimdRun& s, const VoxelBlock<float>& block, RayBatch& batch, const int* rays,

@@ -97,23 +97,13 @@ struct ListParams {
 // march_leaves' samples.
 int list_samples_simd(const ListParams& p, const IndexRay& r, int k0, int k1, int* out);
 
-// Every pixel's ray of a light field in index space (index_ray of view_ray),
-// one array per component, pixels in image order: a brick renderer's rays,
-// set up once for all the bricks they cross.
-struct PixelRays {
-    std::vector<float> q0x, q0y, q0z, dqx, dqy, dqz, idqx, idqy, idqz;
-    IndexRay ray(i64 p) const {
-        IndexRay r;
-        r.q0 = v3(q0x[p], q0y[p], q0z[p]), r.dq = v3(dqx[p], dqy[p], dqz[p]);
-        r.inv_dq = v3(idqx[p], idqy[p], idqz[p]);
-        r.dir = v3(0.0f, 0.0f, 0.0f);  // unused: shaded renders are scalar
-        return r;
-    }
-};
-
-// Which of the rays p .. p + W - 1 (the first `lanes`) box_range(r, lo, hi) keeps,
-// as bits, with each one's estimated [kmin, kmax] (the scalar operations).
-int box_range_simd(const PixelRays& rays, i64 p, int lanes, V3 lo, V3 hi, float* kmin, float* kmax);
+// The index-space rays (index_ray of view_ray) of pixels x0 .. x0 + W - 1 of
+// row y of `view`, whose origin is q0, into dq[axis][lane] and
+// inv_dq[axis][lane], and which of the first `lanes` box_range(r, lo, hi)
+// keeps, as bits, with each one's estimated [kmin, kmax]: the scalar
+// operations, W pixels at a time.
+int pixel_rays_simd(const CameraParams& c, const GridParams& g, const MarchParams& m, int view, int y, int x0,
+                    int lanes, V3 q0, V3 lo, V3 hi, float* kmin, float* kmax, float (*dq)[16], float (*inv_dq)[16]);
 
 // Integrates the listed samples of the batch's rays rays[0 .. lanes - 1]
 // (lanes <= W) into their accumulators, front to back, as IntegrateBody

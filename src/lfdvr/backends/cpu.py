@@ -51,9 +51,7 @@ def run(method, volume, tf, camera, march, region, prepared=None, leaf=0, sampli
         st = prepared.stats
         apron = 1 if march[3] else 0
         needs["sub-buffers"] = int(st["sub_buffer_bytes"])
-        # Every pixel's index-space ray for the SIMD packets (9 floats), and
-        # the early-termination map (one uint32).
-        needs["pixel rays"] = nu * nv * W * H * 40
+        needs["early-termination map"] = nu * nv * W * H * 4 if march[2] < 1.0 else 0
         # Upper bound of the brick pool: every non-empty brick with its apron.
         needs["brick pool"] = int(st["nonempty_bricks"]) * (region + 1 + 2 * apron) ** 3 * volume.data.itemsize
     check_memory(needs, method)
