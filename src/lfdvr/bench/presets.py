@@ -84,7 +84,7 @@ PRESETS: dict[str, tuple[Study, ...]] = {
         Study("headline", size=96, views=_v(16), totals=(512,), bricks=(32, "auto"),
               renderers=("naive", "octree", "bricked", "bricked-paper")),
     ),
-    # About 15 minutes on this project's 2-core machine.
+    # About 6 minutes on this project's 2-core machine.
     "cpu": (
         # The headline: 512^3 FP32, 32^2 views, 1K^2 total.
         Study("headline", size=512, views=_v(32), totals=(1024,), bricks=(32, 64, "auto"),
