@@ -5,6 +5,10 @@ multiply-adds), so equality is exact, not a tolerance; any reordering,
 masking slip or lane mix-up shows as a difference here.
 """
 
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 from hypothesis import given, note
@@ -94,3 +98,13 @@ def test_simd_rays_longer_than_a_packet_list():
     cam = lfdvr.LightFieldCamera.orbit(vol, step=4, views=(2, 1), view_size=(6, 5))
     scalar = assert_simd_is_scalar(vol, cam, tf, step=1 / 2000, brick_size=16)
     assert scalar.stats["samples"] > 30_000 * 10
+
+
+def test_simd_from_the_environment():
+    code = "import lfdvr.render, lfdvr.backends; print(lfdvr.backends.select('cpu') and lfdvr._core.simd_isa())"
+    env = dict(os.environ, LFDVR_SIMD="none")
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout.strip() == "none", out.stderr
+    env["LFDVR_SIMD"] = "sse9"
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert out.returncode != 0 and "LFDVR_SIMD='sse9'" in out.stderr and "not available" in out.stderr

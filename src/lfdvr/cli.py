@@ -141,8 +141,10 @@ def cmd_info(args) -> int:
     from lfdvr.render import _cache_bytes, default_brick_size
 
     print(f"lfdvr {lfdvr.__version__}")
-    print(f"cpu backend: {_core.max_threads()} OpenMP threads, SIMD {_core.simd_isa()} "
-          "(float32 volumes, unshaded)")
+    from lfdvr.backends import cpu
+
+    print(f"cpu backend: {_core.max_threads()} OpenMP threads, SIMD {cpu.simd()} of {', '.join(_core.simd_isas())} "
+          "(float32 volumes, unshaded; LFDVR_SIMD chooses)")
     for level in (2, 3):
         size = _cache_bytes(level)
         print(f"  L{level} cache: {size // 1024 if size else '?'} KiB")

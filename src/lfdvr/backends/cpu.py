@@ -2,7 +2,31 @@
 
 from __future__ import annotations
 
+import os
+
 from .. import _core
+
+
+def simd(isa: str | None = None) -> str:
+    """The instruction set of the CPU renderers' SIMD paths, after choosing `isa` if given.
+
+    "auto" (the default: the best this CPU has), "avx512", "avx2" or "none"
+    (the scalar loops). Images are bitwise the same with every choice; the
+    environment variable LFDVR_SIMD sets it for a whole process.
+    """
+    if isa is not None:
+        try:
+            _core.set_simd(isa)
+        except ValueError as exc:
+            raise ValueError(f"{exc} (this CPU: {', '.join(_core.simd_isas())})") from None
+    return _core.simd_isa()
+
+
+if os.environ.get("LFDVR_SIMD"):
+    try:
+        simd(os.environ["LFDVR_SIMD"])
+    except ValueError as exc:
+        raise ValueError(f"LFDVR_SIMD={os.environ['LFDVR_SIMD']!r}: {exc}") from None
 
 
 def sampling_mode(value=None) -> str:
