@@ -277,6 +277,15 @@ i64 render_bricks(const BrickPool<T>& pool, const RenderInputs& in, const Plan& 
                 auto done = [&](const float* px, const unsigned* first) {
                     return px[3] >= ert || (first && *first < (unsigned)pe.buffer);
                 };
+                // One ray's piece in the brick, marched on its own.
+                auto march_alone = [&](const IndexRay& r, float* px, unsigned* first) {
+                    float kmin, kmax;
+                    if (!box_range(r, lo, hi, kmin, kmax)) return;
+                    auto body = cpu_body(&block, &g, &in.tf, &in.march, r.dir, {px[0], px[1], px[2], px[3]}, simd);
+                    samples += mask.empty ? march_leaves(r, kmin, kmax, owner, g, mask, body)
+                                          : march_owned(r, kmin, kmax, owner, body);
+                    finish(RayOut{px, first, (unsigned)pe.buffer}, body.acc);
+                };
                 if (!simd) {  // one ray at a time
                     for (int y = pe.rect.y0; y < pe.rect.y1; ++y)
                         for (int x = pe.rect.x0; x < pe.rect.x1; ++x) {
@@ -285,13 +294,7 @@ i64 render_bricks(const BrickPool<T>& pool, const RenderInputs& in, const Plan& 
                             if (done(px, first)) continue;
                             V3 o, d;
                             view_ray(c, pe.view % c.nu, pe.view / c.nu, x, y, o, d);
-                            IndexRay r = index_ray(g, in.march, o, d);
-                            float kmin, kmax;
-                            if (!box_range(r, lo, hi, kmin, kmax)) continue;
-                            auto body = cpu_body(&block, &g, &in.tf, &in.march, d, {px[0], px[1], px[2], px[3]}, simd);
-                            samples += mask.empty ? march_leaves(r, kmin, kmax, owner, g, mask, body)
-                                                  : march_owned(r, kmin, kmax, owner, body);
-                            finish(RayOut{px, first, (unsigned)pe.buffer}, body.acc);
+                            march_alone(index_ray(g, in.march, o, d), px, first);
                         }
                     continue;
                 }
@@ -319,13 +322,8 @@ i64 render_bricks(const BrickPool<T>& pool, const RenderInputs& in, const Plan& 
                             // than the box's estimate either way holds all it can take.
                             const int k0 = (int)maxf(floorf(kmin[l]) - 2.0f, 0.0f);
                             const int k1 = (int)minf(floorf(kmax[l]) + 3.0f, 2.0e9f);
-                            if (k1 - k0 > kMaxListed) {  // a tiny step: march this ray alone
-                                float bmin, bmax;
-                                if (!box_range(r, lo, hi, bmin, bmax)) continue;
-                                auto body = cpu_body(&block, &g, &in.tf, &in.march, r.dir, {px[0], px[1], px[2], px[3]}, simd);
-                                samples += mask.empty ? march_leaves(r, bmin, bmax, owner, g, mask, body)
-                                                      : march_owned(r, bmin, bmax, owner, body);
-                                finish(RayOut{px, first, (unsigned)pe.buffer}, body.acc);
+                            if (k1 - k0 > kMaxListed) {  // a tiny step
+                                march_alone(r, px, first);
                                 continue;
                             }
                             const int i = batch.rays;

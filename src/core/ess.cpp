@@ -49,7 +49,7 @@ template <typename T>
 static void fold_row(const T* __restrict row, int n, float* __restrict lo, float* __restrict hi) {
     for (int i = 0; i < n; ++i) {
         const float v = load_voxel(row, i);
-        const bool finite = fabsf(v) <= 3.402823466e38f;  // NaN and +-Inf are left out
+        const bool finite = !not_finite(v);  // NaN and +-Inf are left out
         lo[i] = finite && v < lo[i] ? v : lo[i];
         hi[i] = finite && v > hi[i] ? v : hi[i];
     }

@@ -15,10 +15,7 @@ def simd(isa: str | None = None) -> str:
     environment variable LFDVR_SIMD sets it for a whole process.
     """
     if isa is not None:
-        try:
-            _core.set_simd(isa)
-        except ValueError as exc:
-            raise ValueError(f"{exc} (this CPU: {', '.join(_core.simd_isas())})") from None
+        _core.set_simd(isa)  # ValueError naming the choices this CPU has
     return _core.simd_isa()
 
 

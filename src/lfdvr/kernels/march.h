@@ -50,17 +50,18 @@ LFDVR_HD bool in_domain(const GridParams& g, V3 q) {
 
 // Index of the region of size `size` that owns coordinate c >= 0 along an
 // axis cut into `count` regions (the last one closed), as DESIGN.md fixes.
-LFDVR_HD int region_index(float c, float size, int count) { return mini((int)floorf(c / size), count - 1); }
+// inv is exact_inverse(size): with it (not 0), region_index multiplies
+// instead of dividing, the same number (scaling by a power of two rounds
+// once, as the division does) at a fraction of the cost.
+LFDVR_HD int region_index(float c, float size, float inv, int count) {
+    return mini((int)floorf(inv != 0.0f ? c * inv : c / size), count - 1);
+}
+LFDVR_HD int region_index(float c, float size, int count) { return region_index(c, size, 0.0f, count); }
 
-// 1 / size where that is exact (size a power of two), else 0. With it,
-// region_index multiplies instead of dividing: the same number (scaling by a
-// power of two rounds once, as the division does) at a fraction of the cost.
+// 1 / size where that is exact (size a power of two), else 0.
 LFDVR_HD float exact_inverse(float size) {
     const int n = (int)size;
     return (float)n == size && n > 0 && (n & (n - 1)) == 0 ? 1.0f / size : 0.0f;
-}
-LFDVR_HD int region_index(float c, float size, float inv, int count) {
-    return mini((int)floorf(inv != 0.0f ? c * inv : c / size), count - 1);
 }
 
 struct DomainOwner {
