@@ -17,6 +17,7 @@ from hypothesis import strategies as st
 import lfdvr
 from lfdvr import _core, scenes
 from strategies import BRICK_SIZES, rigs, transfer_functions, volumes
+from tolerances import PARITY
 
 # Each instruction set this CPU has, against the scalar loops ("none").
 ISAS = [isa for isa in _core.simd_isas() if isa != "none"]
@@ -98,6 +99,10 @@ def test_simd_rays_longer_than_a_packet_list():
     cam = lfdvr.LightFieldCamera.orbit(vol, step=4, views=(2, 1), view_size=(6, 5))
     scalar = assert_simd_is_scalar(vol, cam, tf, step=1 / 2000, brick_size=16)
     assert scalar.stats["samples"] > 30_000 * 10
+    # Both paths march those rays with the same code; the naive renderer does not.
+    naive = lfdvr.render(vol, cam, tf, step=1 / 2000, method="naive")
+    assert naive.stats["samples"] == scalar.stats["samples"]
+    np.testing.assert_allclose(scalar.images, naive.images, atol=PARITY)
 
 
 def test_simd_from_the_environment():
