@@ -15,7 +15,9 @@ nanobind_add_module(_core NB_STATIC
   src/core/bindings.cpp
   src/core/ess.cpp
   src/core/plan.cpp
+  src/core/prepare.cpp
   src/core/cpu_render.cpp
+  src/core/launch_arrays.cpp
   src/core/simd_run.cpp)
 target_include_directories(_core PRIVATE src/lfdvr/kernels src/core)
 # -ffp-contract=off: the CPU is the reference; no fused multiply-adds, so the

@@ -67,7 +67,7 @@ def _setup(args):
 
 def child(args) -> None:
     """One run under valgrind: set up, then the stages that `args.child` names."""
-    from lfdvr.render import make_job, prepare_job, run_job
+    from lfdvr._render import make_job, prepare_job, run_job
 
     vol, cam, tf = _setup(args)
     method, _, stage = args.child.partition("-")
@@ -86,7 +86,7 @@ def child(args) -> None:
         from lfdvr import _core
 
         lo, hi = tf.value_range
-        _core.octree(vol.data, list(vol.spacing), list(vol.origin), tf.table, lo, hi, job.region)
+        _core.octree(vol.data, list(vol.spacing), list(vol.origin), tf.table, lo, hi, job.octree_leaf)
     else:
         stats = run_job(job).stats
     with open(args.stats, "w") as f:

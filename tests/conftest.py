@@ -1,8 +1,12 @@
 import os
 
+import backends
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, settings
+
+import lfdvr
+from lfdvr import _core
 
 # CI runs a fixed, derandomised set of examples; `HYPOTHESIS_PROFILE=dev` explores more.
 settings.register_profile("ci", derandomize=True, max_examples=60, deadline=None,
@@ -15,3 +19,37 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 @pytest.fixture
 def rng():
     return np.random.default_rng(1234)
+
+
+# ------------------------------------------------------------- test variants
+@pytest.fixture(scope="session")
+def emulator_builds(tmp_path_factory):
+    """Emulator builds of the CUDA kernels, one per (dtype, shading), shared by the session."""
+    import cuda_emu
+
+    if cuda_emu.compiler() is None:
+        return None  # the emulated backend is skipped (backends.skip_reason)
+    return cuda_emu.Builds(tmp_path_factory.mktemp("cuda-emu"))
+
+
+@pytest.fixture(scope="session", params=backends.BACKENDS)
+def backend(request, emulator_builds):
+    """Each backend in turn (tests/backends.py); one that cannot run here is skipped."""
+    reason = backends.skip_reason(request.param)
+    if reason:
+        pytest.skip(reason)
+    emulator = None
+    if request.param == "cuda-emulated":
+        import cuda_emu
+
+        emulator = cuda_emu.EmuBackend(emulator_builds)
+    return backends.TestBackend(request.param, emulator)
+
+
+@pytest.fixture(scope="module", params=_core.simd_isas())
+def isa(request):
+    """Each SIMD instruction set this CPU has ("none": the scalar loops), restored afterwards."""
+    before = lfdvr.simd_isa()
+    lfdvr.set_simd(request.param)
+    yield request.param
+    lfdvr.set_simd(before)

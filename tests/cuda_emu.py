@@ -15,9 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from lfdvr.backends import cuda
+from lfdvr.backends import Backend, cuda
 from lfdvr.backends import cuda_compile as cc
-from lfdvr.render import make_job
 
 HERE = Path(__file__).resolve().parent
 
@@ -111,24 +110,23 @@ class EmuDevice:
         return out
 
 
-def render(builds: Builds, vol, cam, tf, method="bricked", **options):
-    """(images, stats, device) of the emulated CUDA backend; options as lfdvr.render's."""
-    job = make_job(vol, cam, tf, method=method, backend="cpu", **options)
-    work = cuda.host_work(job.method, job.volume, job.tf, job.camera, job.march, job.region, None, job.leaf,
-                          "software")
-    dev = EmuDevice(builds.get(vol.data.dtype, bool(job.march[3])))
-    images, extra = cuda.execute(dev, work, job.volume, job.tf, job.camera, job.march)
-    work.stats.update(extra)
-    return images, work.stats, dev
+class EmuBackend(Backend):
+    """The CUDA backend with the emulated device: its host code, its kernels, run serially on the CPU."""
 
+    name = "cuda-emulated"
+    sampling_modes = ("software",)
 
-def layouts(lib) -> list[tuple[str, str, int, int]]:
-    """(struct, numpy field name, offset, sizeof struct) of every record field, as g++ lays them out."""
-    lib.emu_layout.argtypes = [ctypes.c_int] + [ctypes.POINTER(ctypes.c_char_p)] * 2 + \
-        [ctypes.POINTER(ctypes.c_long)] * 2
-    out = []
-    for i in range(lib.emu_layout_count()):
-        t, f, o, s = ctypes.c_char_p(), ctypes.c_char_p(), ctypes.c_long(), ctypes.c_long()
-        lib.emu_layout(i, ctypes.byref(t), ctypes.byref(f), ctypes.byref(o), ctypes.byref(s))
-        out.append((t.value.decode(), f.value.decode(), o.value, s.value))
-    return out
+    def __init__(self, builds: Builds):
+        self.builds = builds
+        self.last_device: EmuDevice | None = None  # for tests of the launches
+
+    def prepare(self, job):
+        return cuda.CUDA.prepare(job)
+
+    def run(self, job, prepared=None):
+        work = cuda.host_work(job, prepared)
+        dev = EmuDevice(self.builds.get(job.volume.data.dtype, bool(job.march.shading)))
+        images, extra = cuda.execute(dev, work, job)
+        work.stats.update(extra)
+        self.last_device = dev
+        return images, work.stats

@@ -60,45 +60,4 @@ void emu_composite(DIMS, const SubBuffer* buffers, const i64* view_buffer_offset
 }
 #undef DIMS
 
-// sizeof and offsetof of every field of the launch records, under the field
-// names of the numpy dtypes in lfdvr/backends/cuda_memory.py.
-struct Layout { const char* type; const char* field; long offset, size; };
-#define F(S, name, member) {#S, name, (long)offsetof(S, member), (long)sizeof(S)}
-#define V(S, name, member) F(S, name "_x", member.x), F(S, name "_y", member.y), F(S, name "_z", member.z)
-static const Layout kLayouts[] = {
-    V(LaunchParams, "center", cam.center), V(LaunchParams, "forward", cam.forward),
-    V(LaunchParams, "right", cam.right), V(LaunchParams, "up", cam.up),
-    F(LaunchParams, "focus", cam.focus), F(LaunchParams, "half_w", cam.half_w), F(LaunchParams, "half_h", cam.half_h),
-    F(LaunchParams, "bx", cam.bx), F(LaunchParams, "by", cam.by), F(LaunchParams, "nu", cam.nu),
-    F(LaunchParams, "nv", cam.nv), F(LaunchParams, "width", cam.width), F(LaunchParams, "height", cam.height),
-    F(LaunchParams, "nx", grid.nx), F(LaunchParams, "ny", grid.ny), F(LaunchParams, "nz", grid.nz),
-    V(LaunchParams, "origin", grid.origin), V(LaunchParams, "spacing", grid.spacing),
-    V(LaunchParams, "inv_spacing", grid.inv_spacing),
-    F(LaunchParams, "step", march.step), F(LaunchParams, "opacity_exponent", march.opacity_exponent),
-    F(LaunchParams, "ert", march.ert), F(LaunchParams, "shading", march.shading.enabled),
-    F(LaunchParams, "ka", march.shading.ka), F(LaunchParams, "kd", march.shading.kd),
-    F(LaunchParams, "ks", march.shading.ks), F(LaunchParams, "shininess", march.shading.shininess),
-    F(LaunchParams, "tf_n", tf_n), F(LaunchParams, "tf_lo", tf_lo), F(LaunchParams, "tf_inv_range", tf_inv_range),
-    F(BrickLaunch, "pool_offset", pool_offset), F(BrickLaunch, "x0", x0), F(BrickLaunch, "y0", y0),
-    F(BrickLaunch, "z0", z0), F(BrickLaunch, "sx", sx), F(BrickLaunch, "sy", sy), F(BrickLaunch, "sz", sz),
-    F(BrickLaunch, "bx", bx), F(BrickLaunch, "by", by), F(BrickLaunch, "bz", bz), F(BrickLaunch, "ax", ax),
-    F(BrickLaunch, "ay", ay), F(BrickLaunch, "az", az), F(BrickLaunch, "size", size), F(BrickLaunch, "nbx", nbx),
-    F(BrickLaunch, "nby", nby), F(BrickLaunch, "nbz", nbz), F(BrickLaunch, "pad0", pad0),
-    F(BrickLaunch, "pad1", pad1),
-    F(EntryLaunch, "render_pos", render_pos), F(EntryLaunch, "view", view), F(EntryLaunch, "buffer", buffer),
-    F(EntryLaunch, "x0", x0), F(EntryLaunch, "y0", y0), F(EntryLaunch, "x1", x1), F(EntryLaunch, "y1", y1),
-    F(EntryLaunch, "pad", pad),
-    F(SubBuffer, "x0", rect.x0), F(SubBuffer, "y0", rect.y0), F(SubBuffer, "x1", rect.x1),
-    F(SubBuffer, "y1", rect.y1), F(SubBuffer, "offset", offset),
-    F(OctreeParams, "empty", empty), F(OctreeParams, "leaf", leaf), F(OctreeParams, "levels", levels),
-    F(OctreeParams, "dims", dims), F(OctreeParams, "offset", offset),
-};
-#undef V
-#undef F
-
-int emu_layout_count() { return (int)(sizeof(kLayouts) / sizeof(kLayouts[0])); }
-void emu_layout(int i, const char** type, const char** field, long* offset, long* size) {
-    *type = kLayouts[i].type, *field = kLayouts[i].field, *offset = kLayouts[i].offset, *size = kLayouts[i].size;
-}
-
 }  // extern "C"

@@ -1,36 +1,25 @@
-"""The CUDA backend's host code, on any machine: launch-record layouts against
-the C++ compiler, plan -> launch arrays, launch waves, the brick pool and
-texture atlas, device-memory sizing and its errors, sampling modes, backend
-selection, and the kernels themselves run by the serial host emulation
-(tests/cuda_emu.py) through the backend's own launch code, against the CPU."""
+"""The CUDA backend's host code, on any machine: the launch records the core
+writes, plan -> launch arrays, launch waves, the brick pool and texture
+atlas, device-memory sizing and its errors, sampling modes and backend
+selection. (Its kernels run in the parity suite and tests/test_cuda.py, on
+the emulated device everywhere and on a GPU where there is one.)"""
+
+import dataclasses
 
 import numpy as np
 import pytest
-from hypothesis import given, note, settings
-from hypothesis import strategies as st
 
-import cuda_emu
 import lfdvr
 from lfdvr import _core, scenes
+from lfdvr._params import camera_params, march_params, volume_args
+from lfdvr._render import make_job
 from lfdvr.backends import cpu as cpu_backend
 from lfdvr.backends import cuda
 from lfdvr.backends import cuda_compile as cc
 from lfdvr.backends import cuda_memory as cm
 from lfdvr.plan import make_plan
-from lfdvr.render import camera_numbers, make_job, march_numbers
-from strategies import rigs, transfer_functions, volumes
-from tolerances import PARITY, ert_bound
 
-needs_gxx = pytest.mark.skipif(cuda_emu.compiler() is None, reason="no C++ compiler for the emulator")
 no_gpu = pytest.mark.skipif(cuda.available(), reason="a CUDA device works here")
-
-
-@pytest.fixture(scope="session")
-def emu(tmp_path_factory):
-    """Emulator builds, one per (dtype, shading), shared by the whole session."""
-    if cuda_emu.compiler() is None:
-        pytest.skip("no C++ compiler for the emulator")
-    return cuda_emu.Builds(tmp_path_factory.mktemp("cuda-emu"))
 
 
 def scene(n=(13, 11, 9), views=(3, 2), size=(9, 7), dtype=np.float32, t=0.3):
@@ -39,38 +28,56 @@ def scene(n=(13, 11, 9), views=(3, 2), size=(9, 7), dtype=np.float32, t=0.3):
     return vol, cam, lfdvr.TransferFunction.preset("fire")
 
 
+def prepared_of(vol, cam, tf, brick):
+    return cpu_backend.CPU.prepare(make_job(vol, cam, tf, brick_size=brick, leaf_skip=False))
+
+
 def launch_of(vol, cam, tf, brick, apron=0):
     plan = make_plan(vol, cam, tf, brick)
-    nu, nv = cam.views
-    return plan, cm.launch_arrays(plan, vol.dims, nu * nv, apron)
+    return plan, cm.launch_arrays(prepared_of(vol, cam, tf, brick), apron)
+
+
+def pool_of(vol, cam, tf, brick, apron=0):
+    return _core.pack_pool(*volume_args(vol), prepared_of(vol, cam, tf, brick), apron).view(vol.data.dtype)
 
 
 # ------------------------------------------------------------------ records
-@needs_gxx
-def test_record_layouts_match_the_compiler(emu):
-    rows = cuda_emu.layouts(emu.get(np.float32, False))
-    seen = {}
-    for struct, field, offset, size in rows:
-        dt = cm.RECORDS[struct]
-        assert dt.itemsize == size, struct
-        assert dt.fields[field][1] == offset, f"{struct}.{field}"
-        seen.setdefault(struct, set()).add(field)
-    # Every numpy field was checked: a field added on one side only fails here.
-    for struct, dt in cm.RECORDS.items():
-        assert seen[struct] == set(dt.names), struct
+def test_record_dtypes_are_the_compilers_layout():
+    # The dtypes are built from the core's offsetof table; a field of the
+    # wrong size or at the wrong offset would overlap its neighbour.
+    for name, dt in cm.RECORDS.items():
+        size, fields = _core.record_layouts()[name]
+        assert dt.itemsize == size, name
+        spans = sorted((off, off + dt.fields[f][0].itemsize) for f, (_, off) in
+                       ((f, dt.fields[f][:2]) for f in dt.names))
+        assert all(a[1] <= b[0] for a, b in zip(spans, spans[1:])), name
+        assert spans[-1][1] <= size, name
+    assert cm.LAUNCH_PARAMS.itemsize == 176 and cm.SUB_BUFFER.itemsize == 24
 
 
-def test_launch_params_round_like_the_bindings():
+def test_launch_params_are_the_cpus_parameters():
     vol = lfdvr.Volume(np.zeros((3, 4, 5), np.float32), spacing=(0.3, 0.7, 1.1), origin=(1.5, -2, 0.25))
     cam = lfdvr.LightFieldCamera((1, 2, 30), (0, 0, 0), views=(4, 3), view_size=(7, 5), baseline=(0.1, 0.2))
-    march = march_numbers(vol, 0.37, None, 0.9, True)
-    p = cm.launch_params(vol.dims, vol.spacing, vol.origin, camera_numbers(cam), march, 11, (-0.5, 2.0))
+    march = march_params(vol, 0.37, None, 0.9, True)
+    table = np.zeros((11, 4), np.float32)
+    raw = _core.launch_params(*volume_args(vol), table, -0.5, 2.0, camera_params(cam), march)
+    p = cm.records(raw, cm.LAUNCH_PARAMS)[0]
     assert (p["nx"], p["ny"], p["nz"]) == (5, 4, 3)
     assert (p["nu"], p["nv"], p["width"], p["height"]) == (4, 3, 7, 5)
     assert p["inv_spacing_y"] == np.float32(1) / np.float32(0.7)
     assert p["step"] == np.float32(0.37) and p["ert"] == np.float32(0.9) and p["shading"] == 1
+    assert p["ka"] == np.float32(0.25) and p["shininess"] == np.float32(24)
     assert p["tf_n"] == 11 and p["tf_lo"] == np.float32(-0.5) and p["tf_inv_range"] == np.float32(1 / 2.5)
     assert p["center_z"] == np.float32(30) and p["forward_z"] == np.float32(cam.forward[2])
+    assert p["right_x"] == np.float32(cam.right[0]) and p["half_h"] == np.float32(cam.half_window[1])
+
+
+def test_octree_record_carries_the_octree():
+    vol, cam, tf = scene()
+    o = _core.octree(*volume_args(vol), tf.table, *tf.value_range, 4)
+    r = cm.octree_record(o, 12345)
+    assert r["empty"] == 12345 and r["leaf"] == 4 and r["levels"] == o["levels"] > 1
+    assert r["dims"][0].tolist() == [-(-(n - 1) // 4) for n in vol.dims]
 
 
 # ----------------------------------------------------------- launch arrays
@@ -115,7 +122,7 @@ def test_pool_is_the_cpu_backends_working_set():
     vol, cam, tf = scene(dtype=np.uint16)
     for shading, apron in ((None, 0), (True, 1)):
         _, L = launch_of(vol, cam, tf, 4, apron)
-        pool = cm.pack_pool(vol.data, L)
+        pool = pool_of(vol, cam, tf, 4, apron)
         cpu = lfdvr.render(vol, cam, tf, method="bricked", brick_size=4, shading=shading, leaf_skip=False)
         assert pool.nbytes == cpu.stats["pool_bytes"]
         b = L.bricks[len(L.bricks) // 2]
@@ -131,7 +138,7 @@ def test_empty_plan_gives_valid_launch_arrays():
     tf = lfdvr.TransferFunction.ramp(threshold=0.5)
     _, L = launch_of(vol, cam, tf, 4)
     assert len(L.bricks) == 0 and L.pixels == 0 and cm.make_waves(L) == []
-    assert L.pool_voxels == 0 and len(cm.pack_pool(vol.data, L)) == 0
+    assert L.pool_voxels == 0 and len(pool_of(vol, cam, tf, 4)) == 0
 
 
 # -------------------------------------------------------------------- waves
@@ -215,12 +222,12 @@ def test_host_work_sizes_a_render_before_allocating():
     cam = lfdvr.LightFieldCamera.orbit(vol, step=3, views=(4, 4), view_size=(32, 32))
     tf = lfdvr.TransferFunction.preset("fire")
     job = make_job(vol, cam, tf, method="bricked", brick_size=16)
-    work = cuda.host_work(job.method, vol, tf, job.camera, job.march, job.region)
+    work = cuda.host_work(job)
     assert work.needs["images"] == 16 * 32 * 32 * 16
     assert work.stats["device_bytes"] == sum(work.needs.values())
     with pytest.raises(MemoryError, match="brick pool"):
         cm.check_fits(work.needs, work.needs["brick pool"] // 2, "bricked")
-    naive = cuda.host_work("naive", vol, tf, job.camera, job.march, 8)
+    naive = cuda.host_work(make_job(vol, cam, tf, method="naive"))
     assert naive.needs["volume"] == 64**3 * 4 and naive.launch is None
 
 
@@ -229,9 +236,9 @@ def test_host_work_sizes_a_render_before_allocating():
 def test_host_stats_have_the_cpu_backends_keys(method):
     vol, cam, tf = scene()
     job = make_job(vol, cam, tf, method=method, brick_size=4)
-    work = cuda.host_work(method, vol, tf, job.camera, job.march, job.region, leaf=job.leaf)
+    work = cuda.host_work(job)
     cpu = lfdvr.render(vol, cam, tf, method=method, brick_size=4).stats
-    own = {"t_total", "method", "backend", "brick_size", "leaf_skip", "sampling"}  # added by run_job
+    own = {"t_total", "method", "backend", "brick_size", "leaf_skip", "leaf_size", "sampling"}  # added by run_job
     assert set(cpu) - own <= set(work.stats)
     for key in ("bricks", "nonempty_bricks", "sub_buffers", "sub_buffer_bytes", "octree_nodes", "empty_nodes"):
         assert work.stats[key] == cpu[key], key
@@ -242,24 +249,23 @@ def test_host_stats_have_the_cpu_backends_keys(method):
 def test_host_work_uses_a_prepared_plan_and_rejects_a_foreign_one():
     vol, cam, tf = scene()
     job = make_job(vol, cam, tf, method="bricked", brick_size=4)
-    prepared = cpu_backend.prepare(vol, tf, job.camera, 4)
-    work = cuda.host_work("bricked", vol, tf, job.camera, job.march, 4, prepared=prepared)
+    prepared = cpu_backend.CPU.prepare(job)
+    work = cuda.host_work(job, prepared)
     assert work.stats["t_ess"] == prepared.stats["t_ess"]  # the stream's planning, not a second one
     with pytest.raises(ValueError, match="another volume or brick size"):
-        cuda.host_work("bricked", vol, tf, job.camera, job.march, 5, prepared=prepared)
+        cuda.host_work(dataclasses.replace(job, brick_size=5), prepared)
 
 
 def test_host_work_errors():
     vol, cam, tf = scene()
     job = make_job(vol, cam, tf, method="naive")
     with pytest.raises(ValueError, match="texture limit"):
-        cuda.host_work("naive", vol, tf, job.camera, job.march, 8, sampling="hardware", max_tex3d=8)
+        cuda.host_work(dataclasses.replace(job, sampling="hardware"), max_tex3d=8)
     with pytest.raises(ValueError, match="unknown method"):
-        cuda.host_work("splat", vol, tf, job.camera, job.march, 8)
-    camera = list(job.camera)
-    camera[17:19] = [300, 300]
+        cuda.host_work(dataclasses.replace(job, method="splat"))
+    wide = lfdvr.LightFieldCamera(cam.center, cam.look_at, views=(300, 300), view_size=(1, 1))
     with pytest.raises(ValueError, match="at most 65535 views"):
-        cuda.host_work("naive", vol, tf, camera, job.march, 8)
+        cuda.host_work(make_job(vol, wide, tf, method="naive"))
 
 
 # ------------------------------------------------------ compile cache keys
@@ -358,7 +364,7 @@ def test_cuda_backend_is_a_clear_error_without_a_device():
     with pytest.raises(RuntimeError, match="backend='cuda' is not available: "):
         lfdvr.render(vol, cam, tf, backend="cuda")
     with pytest.raises(RuntimeError, match="not available"):
-        cuda.run("naive", vol, tf, camera_numbers(cam), [0.5, 0.5, 1, 0, 0, 0, 0, 0], 8)
+        cuda.CUDA.run(make_job(vol, cam, tf, method="naive"))
 
 
 @no_gpu
@@ -381,139 +387,3 @@ def test_probe_reports_a_missing_cupy(monkeypatch):
 
     monkeypatch.setattr(builtins, "__import__", no_cupy)
     assert "CuPy is not installed" in cuda._probe()
-
-
-# ------------------------------------------------- emulated kernels vs CPU
-def check_against_cpu(emu, vol, cam, tf, method, **kw):
-    img, stats, dev = cuda_emu.render(emu, vol, cam, tf, method, **kw)
-    leaf_skip = method == "bricked" and stats["leaf_skip_device"] > 0
-    ref = lfdvr.render(vol, cam, tf, method=method, leaf_skip=leaf_skip, **kw)
-    assert np.isfinite(img).all(), "a pixel was not written"
-    tol = ert_bound(kw["ert"]) if kw.get("ert", 1.0) < 1.0 else PARITY
-    np.testing.assert_allclose(img, ref.images, atol=tol, rtol=0, err_msg=method)
-    assert stats["samples"] == ref.stats["samples"], method
-    return img, stats, dev
-
-
-@needs_gxx
-@pytest.mark.parametrize("dtype", [np.float32, np.uint8, np.uint16, np.float16])
-@pytest.mark.parametrize("shading", [None, True])
-@pytest.mark.parametrize("method", ["naive", "octree", "bricked"])
-def test_emulated_kernels_equal_the_cpu(emu, dtype, shading, method):
-    vol, cam, tf = scene(dtype=dtype)
-    _, stats, dev = check_against_cpu(emu, vol, cam, tf, method, brick_size=4, shading=shading)
-    names = [name for name, *_ in dev.launches]
-    if method == "bricked":
-        assert names[-1] == "lfdvr_composite" and names.count("lfdvr_bricked") == stats["launches"] > 1
-    else:
-        assert names == [f"lfdvr_{method}"]
-
-
-@st.composite
-def cases(draw):
-    vol, scale = draw(volumes(max_side=12))
-    tf = draw(transfer_functions(scale))
-    cam = draw(rigs(vol, max_views=5, max_pixels=150))
-    kw = dict(brick_size=draw(st.sampled_from([2, 3, 5, 8, 40])),
-              shading=draw(st.sampled_from([None, True])),
-              step=draw(st.sampled_from([None, 0.37, 0.8])),
-              ert=draw(st.sampled_from([1.0, 1.0, 0.9])))
-    return vol, tf, cam, kw
-
-
-@needs_gxx
-@settings(max_examples=25)
-@given(cases(), st.sampled_from(["naive", "octree", "bricked"]))
-def test_emulated_kernels_equal_the_cpu_on_random_cases(emu, case, method):
-    vol, tf, cam, kw = case
-    note(f"{vol!r} {tf!r} {cam!r} {kw}")
-    check_against_cpu(emu, vol, cam, tf, method, **kw)
-
-
-@needs_gxx
-@pytest.mark.parametrize("waves", ["brick", "overlap"])
-def test_emulated_waves_composite_in_render_order(emu, waves, monkeypatch):
-    monkeypatch.setenv(cuda.WAVES_ENV, waves)
-    vol, cam, tf = scene(n=20, views=(4, 3), size=(16, 12))
-    check_against_cpu(emu, vol, cam, tf, "bricked", brick_size=3)
-
-
-@needs_gxx
-def test_emulated_leaf_skipping_takes_the_cpus_samples(emu):
-    vol, cam, tf = scene(n=33, t=0.0)
-    job = make_job(vol, cam, tf, method="bricked", brick_size=16)  # leaves of 8 cells inside
-    d = _core.plan(vol.data, list(vol.spacing), list(vol.origin), tf.table, *tf.value_range, job.camera, 16,
-                   leaf_size=job.leaf)
-    assert "leaf_empty" in d, "the plan must carry the leaf flags the kernel skips with"
-    work = cuda.host_work("bricked", vol, tf, job.camera, job.march, 16, sampling="software")
-    flags = np.ascontiguousarray(d["leaf_empty"], np.uint8)
-    assert flags.any()  # the scene has empty leaves inside non-empty bricks
-    work.leaf_empty, work.leaf, work.leaf_dims = flags, job.leaf, flags.shape[::-1]
-    img, extra = cuda.execute(cuda_emu.EmuDevice(emu.get(np.float32, False)), work, vol, tf, job.camera,
-                              job.march)
-    skip = lfdvr.render(vol, cam, tf, brick_size=16, leaf_skip=True)
-    full = lfdvr.render(vol, cam, tf, brick_size=16, leaf_skip=False)
-    np.testing.assert_allclose(img, full.images, atol=PARITY, rtol=0)
-    assert extra["samples"] == skip.stats["samples"] < full.stats["samples"]
-
-
-# ------------------------------------------------- the GPU check's tooling
-def _bench_module(name):
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parent.parent / "bench" / f"{name}.py"
-    spec = importlib.util.spec_from_file_location(f"bench_{name}", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-def test_ncu_csv_is_read_in_both_layouts():
-    ncu = _bench_module("gpu_ncu")
-    raw = "\n".join([
-        "==PROF== Connected to process 123",
-        '"ID","Process ID","Process Name","Host Name","Kernel Name","Context","Stream","Block Size",'
-        '"Grid Size","Device","CC","dram__bytes_read.sum","l1tex__t_sector_hit_rate.pct",'
-        '"l1tex__t_sectors.sum","lts__t_sector_hit_rate.pct","lts__t_sectors.sum"',
-        '"","","","","","","","","","","","Mbyte","%","sector","%","sector"',
-        '"0","1","python3","h","lfdvr_bricked","1","7","(256, 1, 1)","(40, 1, 1)","0","9.0",'
-        '"2.5","50","1,000","90","3,000"',
-        '"1","1","python3","h","lfdvr_bricked","1","7","(256, 1, 1)","(40, 1, 1)","0","9.0",'
-        '"1.5","80","3,000","60","1,000"',
-        '"2","1","python3","h","lfdvr_composite","1","7","(16, 16, 1)","(4, 4, 1024)","0","9.0",'
-        '"0.5","10","1,000","20","1,000"'])
-    launches = ncu.parse_ncu_csv(raw)
-    assert [r["kernel"] for r in launches] == ["lfdvr_bricked", "lfdvr_bricked", "lfdvr_composite"]
-    assert launches[0]["dram__bytes_read.sum"] == 2.5e6 and launches[1]["lts__t_sectors.sum"] == 1000
-    agg = ncu.aggregate(launches[:2])
-    assert agg["l2_hit_pct"] == pytest.approx((90 * 3000 + 60 * 1000) / 4000)
-    assert agg["l1_hit_pct"] == pytest.approx((50 * 1000 + 80 * 3000) / 4000)
-    assert agg["dram_read_bytes"] == pytest.approx(4e6) and agg["weighted"]
-    details = "\n".join([
-        '"ID","Process ID","Process Name","Host Name","Kernel Name","Context","Stream","Block Size",'
-        '"Grid Size","Device","CC","Section Name","Metric Name","Metric Unit","Metric Value"',
-        '"0","1","p","h","lfdvr_naive","1","7","(16, 16, 1)","(8, 8, 1024)","0","9.0","Command line profiler '
-        'metrics","dram__bytes_read.sum","Gbyte","1.25"',
-        '"0","1","p","h","lfdvr_naive","1","7","(16, 16, 1)","(8, 8, 1024)","0","9.0","Command line profiler '
-        'metrics","lts__t_sector_hit_rate.pct","%","71.5"'])
-    (rec,) = ncu.parse_ncu_csv(details)
-    assert rec == {"kernel": "lfdvr_naive", "dram__bytes_read.sum": 1.25e9, "lts__t_sector_hit_rate.pct": 71.5}
-    assert ncu.aggregate([rec])["l2_hit_pct"] == 71.5 and not ncu.aggregate([rec])["weighted"]
-
-
-def test_gpu_bench_runs_its_protocol_on_the_cpu(tmp_path):
-    bench = _bench_module("gpu_bench")
-    out = tmp_path / "bench.json"
-    rc = bench.main(["--backend", "cpu", "--sizes", "16", "--totals", "24", "--views", "3", "--brick-size", "8",
-                     "--reps", "1", "--volume-cache", str(tmp_path), "--out", str(out)])
-    import json
-
-    doc = json.loads(out.read_text())
-    assert rc == 0 and [r["method"] for r in doc["rows"]] == ["naive", "octree", "bricked"]
-    assert all(r["stats"]["samples"] == doc["rows"][0]["stats"]["samples"] for r in doc["rows"])
-    assert doc["rows"][0]["speedup"] == 1.0 and (tmp_path / "supernova_16_t0.5.npz").is_file()
-    again = bench.load_volume(16, str(tmp_path))  # from the cache: the same volume
-    ref = scenes.supernova(16, t=0.5)
-    np.testing.assert_array_equal(again.data, ref.data)
-    assert again.spacing.tolist() == ref.spacing.tolist() and again.origin.tolist() == ref.origin.tolist()

@@ -4,6 +4,7 @@ on disk under their key. Skips only where libnvrtc is not installed
 (`pip install lfdvr[nvrtc]`); CI installs it."""
 
 import concurrent.futures as cf
+import re
 import shutil
 
 import pytest
@@ -87,3 +88,47 @@ def test_an_unwritable_cache_falls_back_to_a_temporary_directory(tmp_path):
     path, _ = cc.cached_binary(NVRTC, cc.variant_defines("uint16", False, False), 80,
                                directory=blocked / "cache")
     assert path.is_file() and blocked not in path.parents
+
+
+def layout_probe(records) -> str:
+    """A kernel per launch record that stores into each field in turn (volatile: one
+    store each, in order), and a static_assert of each record's size: NVRTC's PTX then
+    gives every field's offset as the device compiler lays it out."""
+    lines = ['#include "cuda_launch.h"', "using namespace lfdvr;"]
+    for name, (size, fields) in records.items():
+        lines.append(f'static_assert(sizeof({name}) == {size}, "{name} size");')
+        lines.append(f'extern "C" __global__ void probe_{name}({name}* p) {{')
+        for i, (field, fmt, _, shape, member) in enumerate(fields):
+            ctype = "long long" if fmt[-1] == "8" else "int"
+            lines.append(f"    *(volatile {ctype}*)&p->{member}{'[0]' * len(shape)} = {i};")
+        lines.append("}")
+    return "\n".join(lines)
+
+
+def probed_offsets(ptx: str) -> dict[str, list[int]]:
+    """{record: offsets of its probe's stores, in order} from the PTX."""
+    out = {}
+    for name, body in re.findall(r"\.entry probe_(\w+)\((.*?)\n}", ptx, re.S):
+        out[name] = [int(o or 0) for o in re.findall(r"st\.volatile\.global\.\w+\s+\[%rd\d+(?:\+(\d+))?\]",
+                                                      body)]
+    return out
+
+
+def test_launch_records_have_the_host_layout_on_the_device():
+    # The core (g++) writes the records the kernels (NVRTC) read: every
+    # record's size and every field's offset must be the same for both.
+    from lfdvr import _core
+
+    records = _core.record_layouts()
+    ptx, _ = NVRTC.compile(layout_probe(records), cc.compile_options(cc.variant_defines("float32", False, False)),
+                           name="layout_probe.cu")
+    found = probed_offsets(ptx.decode())
+    assert set(found) == set(records)
+    for name, (_, fields) in records.items():
+        assert found[name] == [offset for _, _, offset, _, _ in fields], name
+    assert sum(len(f) for _, f in records.values()) > 60
+    # A record of another size on the device is rejected.
+    wrong = {"LaunchParams": (records["LaunchParams"][0] + 4, records["LaunchParams"][1])}
+    with pytest.raises(cc.NvrtcError, match="LaunchParams size"):
+        NVRTC.compile(layout_probe(wrong), cc.compile_options(cc.variant_defines("float32", False, False)),
+                      name="layout_probe.cu")

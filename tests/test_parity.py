@@ -1,4 +1,5 @@
-"""bricked and octree equal naive on random and adversarial inputs (property-based)."""
+"""Every renderer on every backend equals the CPU's naive ray caster, on random and
+adversarial inputs (property-based); the plans they use pass the exact checker."""
 
 import numpy as np
 from hypothesis import given, note
@@ -24,36 +25,47 @@ def scenes(draw):
 # "bricked" skips the empty leaves inside bricks; "bricked-paper" samples whole bricks.
 RENDERERS = {"naive": dict(method="naive"), "octree": dict(method="octree"),
              "bricked": dict(method="bricked"), "bricked-paper": dict(method="bricked", leaf_skip=False)}
-FAST = ("octree", "bricked", "bricked-paper")
 
 
-def render_all(vol, tf, cam, brick, shading, step, ert=1.0):
-    return {name: lfdvr.render(vol, cam, tf, brick_size=brick, shading=shading, step=step, ert=ert, **kw)
+def render_all(backend, vol, tf, cam, brick, shading, step, ert=1.0):
+    return {name: backend.render(vol, cam, tf, brick_size=brick, shading=shading, step=step, ert=ert, **kw)
             for name, kw in RENDERERS.items()}
 
 
+def cpu_render(name, vol, tf, cam, brick, shading, step, ert=1.0):
+    return lfdvr.render(vol, cam, tf, brick_size=brick, shading=shading, step=step, ert=ert, **RENDERERS[name])
+
+
+def unsaturated(lf) -> bool:
+    return float(lf.images[..., 3].max()) < 0.999
+
+
 @given(scenes())
-def test_renderers_agree_without_ert(scene):
+def test_renderers_agree_without_ert(backend, scene):
     vol, tf, cam, brick, shading, step = scene
     note(f"{vol!r} {tf!r} {cam!r} brick={brick} shading={shading} step={step}")
-    lf = render_all(*scene)
-    ref = lf["naive"].images
-    assert np.isfinite(ref).all()
-    for m in FAST:
-        np.testing.assert_allclose(lf[m].images, ref, atol=PARITY, err_msg=m)
+    ref = cpu_render("naive", *scene)
+    assert np.isfinite(ref.images).all()
+    lf = render_all(backend, *scene)
+    for name, out in lf.items():
+        assert out.stats["backend"] == backend.name
+        assert np.isfinite(out.images).all(), f"{name}: a pixel was not written"
+        np.testing.assert_allclose(out.images, ref.images, atol=PARITY, rtol=0, err_msg=name)
     # Skipping only drops samples. (Bricked may take more than naive: a ray that
     # saturates to A = 1 stops in naive but goes on in a later sub-buffer.)
     assert lf["octree"].stats["samples"] <= lf["naive"].stats["samples"]
     assert lf["bricked"].stats["samples"] <= lf["bricked-paper"].stats["samples"]
+    if backend.name != "cpu" and (backend.exact_samples or unsaturated(ref)):
+        # Same positions, same ownership tests: the very same samples as the CPU.
+        for name, out in lf.items():
+            assert out.stats["samples"] == cpu_render(name, *scene).stats["samples"], name
 
 
 @given(scenes(), st.sampled_from([0.5, 0.9, 0.99]))
-def test_renderers_agree_with_ert(scene, ert):
-    vol, tf, cam, brick, shading, step = scene
-    lf = render_all(*scene, ert=ert)
-    ref = lf["naive"].images
-    for m in FAST:
-        np.testing.assert_allclose(lf[m].images, ref, atol=ert_bound(ert), err_msg=m)
+def test_renderers_agree_with_ert(backend, scene, ert):
+    ref = cpu_render("naive", *scene, ert=ert)
+    for name, out in render_all(backend, *scene, ert=ert).items():
+        np.testing.assert_allclose(out.images, ref.images, atol=ert_bound(ert), rtol=0, err_msg=name)
 
 
 @given(scenes())

@@ -106,7 +106,7 @@ def test_simd_rays_longer_than_a_packet_list():
 
 
 def test_simd_from_the_environment():
-    code = "import lfdvr.render, lfdvr.backends; print(lfdvr.backends.select('cpu') and lfdvr._core.simd_isa())"
+    code = "import lfdvr; print(lfdvr.simd_isa())"
     env = dict(os.environ, LFDVR_SIMD="none")
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
     assert out.returncode == 0 and out.stdout.strip() == "none", out.stderr

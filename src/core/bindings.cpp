@@ -2,16 +2,21 @@
 // structs, releases the GIL around the work, and returns numpy arrays.
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
+#include <nanobind/stl/array.h>
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/tuple.h>
 #include <nanobind/stl/vector.h>
 #include <omp.h>
 
+#include <cstring>
 #include <memory>
 #include <stdexcept>
 
 #include "big_buffer.h"
+#include "brick_pool.h"
 #include "core.h"
+#include "launch_arrays.h"
+#include "voxel_types.h"
 #include "simd_run.h"
 
 namespace nb = nanobind;
@@ -24,18 +29,8 @@ using FloatArray = nb::ndarray<const float, nb::c_contig, nb::device::cpu>;
 using IntArray = nb::ndarray<const int32_t, nb::c_contig, nb::device::cpu>;
 
 V3 vec(const std::vector<double>& v, size_t at) { return v3((float)v[at], (float)v[at + 1], (float)v[at + 2]); }
-
-// Layout (see lfdvr/backends/cpu.py): center, forward, right, up (3 each),
-// focus, half_w, half_h, bx, by, nu, nv, width, height.
-CameraParams camera_from(const std::vector<double>& c) {
-    if (c.size() != 21) throw std::invalid_argument("camera: expected 21 numbers");
-    CameraParams p;
-    p.center = vec(c, 0), p.forward = vec(c, 3), p.right = vec(c, 6), p.up = vec(c, 9);
-    p.focus = (float)c[12], p.half_w = (float)c[13], p.half_h = (float)c[14];
-    p.bx = (float)c[15], p.by = (float)c[16];
-    p.nu = (int)c[17], p.nv = (int)c[18], p.width = (int)c[19], p.height = (int)c[20];
-    return p;
-}
+std::array<float, 3> arr(V3 v) { return {v.x, v.y, v.z}; }
+V3 vec3(const std::array<float, 3>& a) { return v3(a[0], a[1], a[2]); }
 
 GridParams grid_from(int nx, int ny, int nz, const std::vector<double>& spacing, const std::vector<double>& origin) {
     GridParams g;
@@ -66,15 +61,6 @@ TFParams tf_from(const FloatArray& table, double lo, double hi) {
     return TFParams{table.data(), (int)table.shape(0), (float)lo, (float)(1.0 / (hi - lo))};
 }
 
-// step, opacity exponent, ert, shading enabled, ka, kd, ks, shininess
-MarchParams march_from(const std::vector<double>& m) {
-    if (m.size() != 8) throw std::invalid_argument("march: expected 8 numbers");
-    MarchParams p;
-    p.step = (float)m[0], p.opacity_exponent = (float)m[1], p.ert = (float)m[2];
-    p.shading = ShadingParams{(int)m[3], (float)m[4], (float)m[5], (float)m[6], (float)m[7]};
-    return p;
-}
-
 nb::dict stats_dict(const RenderStats& s) {
     nb::dict d;
     d["t_ess"] = s.t_ess, d["t_order"] = s.t_order, d["t_lists"] = s.t_lists;
@@ -103,6 +89,42 @@ nb::ndarray<nb::numpy, T> owned_array(BigBuffer<T> data, std::initializer_list<s
         delete r;
     });
     return nb::ndarray<nb::numpy, T>(region->first, shape, owner);
+}
+
+// Records handed to numpy as bytes; lfdvr/backends/cuda_memory.py views them
+// with dtypes built from record_layouts().
+template <typename R>
+nb::ndarray<nb::numpy, uint8_t> record_bytes(const R* records, size_t count) {
+    const size_t n = sizeof(R) * count;
+    auto bytes = std::make_unique<uint8_t[]>(std::max<size_t>(n, 1));
+    if (n) std::memcpy(bytes.get(), records, n);
+    return owned_array(std::move(bytes), {n});
+}
+
+template <typename T>
+nb::ndarray<nb::numpy, T> copy_array(const std::vector<T>& v) {
+    auto a = std::make_unique<T[]>(std::max<size_t>(v.size(), 1));
+    std::copy(v.begin(), v.end(), a.get());
+    return owned_array(std::move(a), {v.size()});
+}
+
+nb::dict launch_dict(const LaunchArrays& L) {
+    nb::dict d;
+    d["bricks"] = record_bytes(L.bricks.data(), L.bricks.size());
+    d["entries"] = record_bytes(L.entries.data(), L.entries.size());
+    d["buffers"] = record_bytes(L.buffers.data(), L.buffers.size());
+    d["entry_index"] = copy_array(L.entry_index);
+    d["pixel_start"] = copy_array(L.pixel_start);
+    d["brick_entry_offset"] = copy_array(L.brick_entry_offset);
+    d["view_buffer_offset"] = copy_array(L.view_buffer_offset);
+    d["pool_voxels"] = L.pool_voxels;
+    d["sub_buffer_floats"] = L.sub_buffer_floats;
+    return d;
+}
+
+void check_prepared_for(const PreparedBricks& p, const GridParams& g) {
+    if (g.nx != p.grid.nx || g.ny != p.grid.ny || g.nz != p.grid.nz)
+        throw std::invalid_argument("the prepared plan is for a volume of another shape");
 }
 
 nb::dict plan_to_dict(const Plan& p, const std::vector<u8>& empty) {
@@ -186,12 +208,49 @@ nb::dict prepared_dict(const PreparedBricks& p) {
 NB_MODULE(_core, m) {
     m.doc() = "lfdvr's compiled core: the CPU backend over the shared kernel headers";
 
+    // The kernels' parameter structs, filled by name from Python
+    // (lfdvr/_params.py) and read by both backends: one writer of each.
+    nb::class_<CameraParams>(m, "CameraParams", "kernels/shared.h CameraParams: the rig in its own frame.")
+        .def(nb::init<>())
+        .def_prop_rw("center", [](const CameraParams& c) { return arr(c.center); },
+                     [](CameraParams& c, std::array<float, 3> v) { c.center = vec3(v); })
+        .def_prop_rw("forward", [](const CameraParams& c) { return arr(c.forward); },
+                     [](CameraParams& c, std::array<float, 3> v) { c.forward = vec3(v); })
+        .def_prop_rw("right", [](const CameraParams& c) { return arr(c.right); },
+                     [](CameraParams& c, std::array<float, 3> v) { c.right = vec3(v); })
+        .def_prop_rw("up", [](const CameraParams& c) { return arr(c.up); },
+                     [](CameraParams& c, std::array<float, 3> v) { c.up = vec3(v); })
+        .def_rw("focus", &CameraParams::focus)
+        .def_rw("half_w", &CameraParams::half_w)
+        .def_rw("half_h", &CameraParams::half_h)
+        .def_rw("bx", &CameraParams::bx)
+        .def_rw("by", &CameraParams::by)
+        .def_rw("nu", &CameraParams::nu)
+        .def_rw("nv", &CameraParams::nv)
+        .def_rw("width", &CameraParams::width)
+        .def_rw("height", &CameraParams::height);
+
+    nb::class_<MarchParams>(m, "MarchParams", "kernels/shared.h MarchParams: sampling, ERT and shading.")
+        .def(nb::init<>())
+        .def_rw("step", &MarchParams::step)
+        .def_rw("opacity_exponent", &MarchParams::opacity_exponent)
+        .def_rw("ert", &MarchParams::ert)
+        .def_prop_rw("shading", [](const MarchParams& p) { return p.shading.enabled != 0; },
+                     [](MarchParams& p, bool on) { p.shading.enabled = on ? 1 : 0; })
+        .def_prop_rw("ka", [](const MarchParams& p) { return p.shading.ka; },
+                     [](MarchParams& p, float v) { p.shading.ka = v; })
+        .def_prop_rw("kd", [](const MarchParams& p) { return p.shading.kd; },
+                     [](MarchParams& p, float v) { p.shading.kd = v; })
+        .def_prop_rw("ks", [](const MarchParams& p) { return p.shading.ks; },
+                     [](MarchParams& p, float v) { p.shading.ks = v; })
+        .def_prop_rw("shininess", [](const MarchParams& p) { return p.shading.shininess; },
+                     [](MarchParams& p, float v) { p.shading.shininess = v; });
+
     m.def("render",
           [](const std::string& method, AnyArray volume, std::vector<double> spacing, std::vector<double> origin,
-             FloatArray table, double lo, double hi, std::vector<double> camera, std::vector<double> march,
-             int region_size, const PreparedBricks* prepared) {
-              RenderInputs in{volume_from(volume, spacing, origin), tf_from(table, lo, hi), march_from(march),
-                              camera_from(camera)};
+             FloatArray table, double lo, double hi, const CameraParams& camera, const MarchParams& march,
+             int octree_leaf, const PreparedBricks* prepared) {
+              RenderInputs in{volume_from(volume, spacing, origin), tf_from(table, lo, hi), march, camera};
               const CameraParams& c = in.camera;
               const size_t nfloat = (size_t)c.nu * c.nv * c.height * c.width * 4;
               BigBuffer<float> image(nfloat);
@@ -199,7 +258,7 @@ NB_MODULE(_core, m) {
               {
                   nb::gil_scoped_release release;
                   if (method == "naive") render_naive(in, image.get(), st);
-                  else if (method == "octree") render_octree(in, region_size, image.get(), st);
+                  else if (method == "octree") render_octree(in, octree_leaf, image.get(), st);
                   else if (method == "bricked") {
                       // The planning half runs first (_core.prepare), so that its size can be checked.
                       if (!prepared) throw std::invalid_argument("method 'bricked' needs prepared= (_core.prepare)");
@@ -211,32 +270,88 @@ NB_MODULE(_core, m) {
               return nb::make_tuple(arr, stats_dict(st));
           },
           nb::arg("method"), nb::arg("volume"), nb::arg("spacing"), nb::arg("origin"), nb::arg("table"),
-          nb::arg("lo"), nb::arg("hi"), nb::arg("camera"), nb::arg("march"), nb::arg("region_size"),
+          nb::arg("lo"), nb::arg("hi"), nb::arg("camera"), nb::arg("march"), nb::arg("octree_leaf"),
           nb::arg("prepared") = nb::none());
 
     nb::class_<PreparedBricks>(m, "PreparedBricks",
                                "The plan of one time step for the brick renderer (ESS, order, lists, sub-buffers).")
         .def_prop_ro("stats", [](const PreparedBricks& p) { return stats_dict(p.stats); })
-        .def("to_dict", [](const PreparedBricks& p) { return prepared_dict(p); });
+        .def_prop_ro("brick_grid", [](const PreparedBricks& p) {
+            return nb::make_tuple(p.plan.bricks.nb[0], p.plan.bricks.nb[1], p.plan.bricks.nb[2]);
+        })
+        .def("to_dict", [](const PreparedBricks& p) { return prepared_dict(p); })
+        .def("launch_arrays",
+             [](const PreparedBricks& p, int apron) {
+                 return launch_dict(make_launch_arrays(p.grid, p.plan, p.camera.nu * p.camera.nv, apron));
+             },
+             nb::arg("apron"), "The brick pass's launch records for the CUDA backend (cuda_launch.h), as bytes.");
 
     m.def("prepare",
           [](AnyArray volume, std::vector<double> spacing, std::vector<double> origin, FloatArray table, double lo,
-             double hi, std::vector<double> camera, int brick_size, int leaf_size) {
+             double hi, const CameraParams& cam, int brick_size, int leaf_size) {
               VolumeRef v = volume_from(volume, spacing, origin);
               TFParams tf = tf_from(table, lo, hi);
-              CameraParams cam = camera_from(camera);
               nb::gil_scoped_release release;
               return new PreparedBricks(prepare_bricked(v, tf, cam, brick_size, leaf_size));
           },
           nb::arg("volume"), nb::arg("spacing"), nb::arg("origin"), nb::arg("table"), nb::arg("lo"), nb::arg("hi"),
           nb::arg("camera"), nb::arg("brick_size"), nb::arg("leaf_size") = 0);
 
+    m.def("pack_pool",
+          [](AnyArray volume, std::vector<double> spacing, std::vector<double> origin, const PreparedBricks& p,
+             int apron) {
+              VolumeRef v = volume_from(volume, spacing, origin);
+              check_prepared_for(p, v.grid);
+              const PoolLayout layout = pool_layout(v.grid, p.plan, apron);
+              // Bytes, viewed with the volume's dtype in Python (numpy has float16, nanobind not Half).
+              const size_t bytes = (size_t)layout.size() * volume.itemsize();
+              BigBuffer<uint8_t> pool(bytes);
+              {
+                  nb::gil_scoped_release release;
+                  with_voxels(v, [&](auto data) {
+                      using T = std::remove_const_t<std::remove_pointer_t<decltype(data)>>;
+                      fill_pool(data, v.grid, layout, reinterpret_cast<T*>(pool.get()));
+                      return 0;
+                  });
+              }
+              return owned_array(std::move(pool), {bytes});
+          },
+          nb::arg("volume"), nb::arg("spacing"), nb::arg("origin"), nb::arg("prepared"), nb::arg("apron"),
+          "The brick pool of a prepared plan (every non-empty brick with its apron, in render order), as "
+          "bytes: the CPU's working set, for the CUDA backend to upload.");
+
+    m.def("launch_params",
+          [](AnyArray volume, std::vector<double> spacing, std::vector<double> origin, FloatArray table, double lo,
+             double hi, const CameraParams& camera, const MarchParams& march) {
+              RenderInputs in{volume_from(volume, spacing, origin), tf_from(table, lo, hi), march, camera};
+              LaunchParams p = make_launch_params(in);
+              return record_bytes(&p, 1);
+          },
+          nb::arg("volume"), nb::arg("spacing"), nb::arg("origin"), nb::arg("table"), nb::arg("lo"), nb::arg("hi"),
+          nb::arg("camera"), nb::arg("march"), "kernels/cuda_launch.h LaunchParams of a render, as bytes.");
+
+    m.def("record_layouts",
+          []() {
+              nb::dict out;
+              for (const RecordLayout& r : record_layouts()) {
+                  nb::list fields;
+                  for (const RecordField& f : r.fields) {
+                      nb::list shape;
+                      for (long n : f.shape) shape.append(n);
+                      fields.append(nb::make_tuple(f.name, f.format, f.offset, nb::tuple(shape), f.member));
+                  }
+                  out[r.name.c_str()] = nb::make_tuple(r.size, fields);
+              }
+              return out;
+          },
+          "Every launch record's size and fields (name, numpy format, offset, shape, C++ member) as this "
+          "compiler lays them out.");
+
     m.def("plan",
           [](AnyArray volume, std::vector<double> spacing, std::vector<double> origin, FloatArray table, double lo,
-             double hi, std::vector<double> camera, int brick_size, int leaf_size) {
+             double hi, const CameraParams& cam, int brick_size, int leaf_size) {
               VolumeRef v = volume_from(volume, spacing, origin);
               TFParams tf = tf_from(table, lo, hi);
-              CameraParams cam = camera_from(camera);
               PreparedBricks p;
               {
                   nb::gil_scoped_release release;
@@ -249,12 +364,10 @@ NB_MODULE(_core, m) {
 
     m.def("check_plan",
           [](std::vector<int> shape_xyz, std::vector<double> spacing, std::vector<double> origin,
-             std::vector<double> camera, std::vector<double> march, int brick_size, IntArray order,
-             IntArray entries, IntArray buffers, nb::ndarray<const uint8_t, nb::c_contig, nb::device::cpu> brick_empty,
+             const CameraParams& cam, const MarchParams& mp, int brick_size, IntArray order, IntArray entries,
+             IntArray buffers, nb::ndarray<const uint8_t, nb::c_contig, nb::device::cpu> brick_empty,
              int max_report) {
               GridParams g = grid_from(shape_xyz[0], shape_xyz[1], shape_xyz[2], spacing, origin);
-              CameraParams cam = camera_from(camera);
-              MarchParams mp = march_from(march);
               BrickGrid bg = make_brick_grid(g, brick_size);
               if ((int)brick_empty.shape(0) != bg.count()) throw std::invalid_argument("brick_empty: wrong length");
               Plan p = plan_from_arrays(bg, cam.nu * cam.nv, order, entries, buffers);
@@ -284,19 +397,18 @@ NB_MODULE(_core, m) {
               }
               auto flags = std::make_unique<uint8_t[]>(o.empty.size());
               std::copy(o.empty.begin(), o.empty.end(), flags.get());
-              nb::list dims, offsets;
-              for (int l = 0; l < o.levels; ++l) {
-                  dims.append(nb::make_tuple(o.dims[l][0], o.dims[l][1], o.dims[l][2]));
-                  offsets.append(o.offset[l]);
-              }
+              OctreeParams rec = octree_params(o);
+              rec.empty = nullptr;  // the device address of the flags, filled in by the CUDA backend
               nb::dict d;
-              d["leaf"] = leaf, d["levels"] = o.levels, d["dims"] = dims, d["offsets"] = offsets;
+              d["leaf"] = leaf, d["levels"] = o.levels;
               d["empty"] = owned_array(std::move(flags), {o.empty.size()});
+              d["record"] = record_bytes(&rec, 1);
               return d;
           },
           nb::arg("volume"), nb::arg("spacing"), nb::arg("origin"), nb::arg("table"), nb::arg("lo"), nb::arg("hi"),
           nb::arg("leaf"),
-          "The octree baseline's empty flags per node, level after level (level 0 = leaves).");
+          "The octree baseline's empty flags per node, level after level (level 0 = leaves), and its "
+          "OctreeParams record.");
 
     m.def("max_threads", []() { return omp_get_max_threads(); });
     // OpenMP's thread count is per calling thread: a stream's planning thread
@@ -310,5 +422,5 @@ NB_MODULE(_core, m) {
     m.def("simd_isas", &simd_isas, "The instruction sets this CPU can run, 'none' (scalar) first.");
     m.def("set_simd", &set_simd, nb::arg("isa"),
           "Choose the SIMD instruction set: one of simd_isas() or 'auto' (the best); the images are bitwise "
-          "the same with every choice.");
+          "the same with every choice. A render in progress keeps the set it started with.");
 }

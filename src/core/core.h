@@ -40,6 +40,15 @@ struct VoxelRange {
 };
 VoxelRange brick_voxels(const GridParams& g, const BrickGrid& bg, int id, int apron);
 
+// Where each brick of a plan's render order sits in its brick pool (the
+// working set): its voxel range, apron included, and its first voxel
+// (offset[n] is the pool's size).
+struct PoolLayout {
+    std::vector<VoxelRange> ranges;
+    std::vector<i64> offset;
+    i64 size() const { return offset.back(); }
+};
+
 struct MinMax {
     float lo, hi;  // over finite voxels; lo > hi when there are none
 };
@@ -91,6 +100,10 @@ Plan make_plan(const GridParams& g, const BrickGrid& bg, const std::vector<u8>& 
                const CameraParams& cam);
 // Fills buffer offsets and pool size from the buffer rectangles.
 void assign_buffer_offsets(Plan& p);
+// The entries of each brick of the render order (by render position), in
+// plan order: the work of one brick pass, on the CPU and on the GPU.
+std::vector<std::vector<i64>> entries_by_brick(const Plan& p);
+PoolLayout pool_layout(const GridParams& g, const Plan& plan, int apron);
 
 // An exact check of a plan, ray by ray: every non-empty brick a ray samples
 // is in the view's list with a rectangle holding the pixel, the ray meets its

@@ -7,7 +7,7 @@
 #include <stdexcept>
 #include <type_traits>
 
-#include "dispatch.h"
+#include "voxel_types.h"
 
 namespace lfdvr {
 

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdio>
 #include <queue>
+#include <stdexcept>
 
 #include "core.h"
 
@@ -361,6 +362,34 @@ i64 check_plan(const GridParams& g, const MarchParams& m, const CameraParams& ca
             }
     }
     return bad;
+}
+
+}  // namespace lfdvr
+
+namespace lfdvr {
+
+std::vector<std::vector<i64>> entries_by_brick(const Plan& p) {
+    std::vector<std::vector<i64>> out(p.render_order.size());
+    for (i64 e = 0; e < (i64)p.entries.size(); ++e) {
+        const int pos = p.render_index[p.entries[e].brick];
+        if (pos < 0) throw std::invalid_argument("plan entry of a brick that is not in the render order");
+        out[pos].push_back(e);
+    }
+    return out;
+}
+
+PoolLayout pool_layout(const GridParams& g, const Plan& plan, int apron) {
+    PoolLayout layout;
+    const size_t n = plan.render_order.size();
+    layout.ranges.resize(n);
+    layout.offset.assign(n + 1, 0);
+    for (size_t k = 0; k < n; ++k) {
+        const VoxelRange r = brick_voxels(g, plan.bricks, plan.render_order[k], apron);
+        layout.ranges[k] = r;
+        layout.offset[k + 1] =
+            layout.offset[k] + (i64)(r.hi[0] - r.lo[0] + 1) * (r.hi[1] - r.lo[1] + 1) * (r.hi[2] - r.lo[2] + 1);
+    }
+    return layout;
 }
 
 }  // namespace lfdvr

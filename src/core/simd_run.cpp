@@ -78,15 +78,16 @@ void set_simd(const std::string& isa) {
     throw std::invalid_argument("SIMD instruction set '" + isa + "' is not available here; choose from " + names);
 }
 
-int simd_lanes() { return cpu_isa() == Isa::avx512 ? 16 : 8; }
-
 const SimdRun* simd_params(SimdRun& s, const GridParams& g, const TFParams& tf, const MarchParams& m,
                            bool float_voxels, i64 block_voxels) {
     const float e = m.opacity_exponent;
     if (cpu_isa() == Isa::none || !float_voxels || m.shading.enabled || (e != 1.0f && e != 0.5f) ||
         block_voxels >= (i64)1 << 31 || tf.n < 2)
         return nullptr;
-    s = SimdRun{g.nx, g.ny, g.nz, tf, e, m.ert};
+    // The instruction set is read once per render: a change (set_simd) from
+    // another thread takes effect from the next render, never inside one.
+    const bool wide = cpu_isa() == Isa::avx512;
+    s = SimdRun{g.nx, g.ny, g.nz, tf, e, m.ert, wide, wide ? 16 : 8};
     return &s;
 }
 
@@ -108,11 +109,11 @@ using V = Avx512Ops;
 }  // namespace avx512
 #pragma GCC pop_options
 
-#define LFDVR_DISPATCH(call) (cpu_isa() == Isa::avx512 ? avx512::call : avx2::call)
+#define LFDVR_ISA_CALL(s, call) ((s).avx512 ? avx512::call : avx2::call)
 
 #else
 
-#define LFDVR_DISPATCH(call) 0  // never called: simd_params gives nullptr
+#define LFDVR_ISA_CALL(s, call) ((void)(s), 0)  // never called: simd_params gives nullptr
 
 #endif
 
@@ -127,18 +128,19 @@ bool integrate_run_simd(const SimdRun& s, const VoxelBlock<float>& block, const 
 #endif
 }
 
-int list_samples_simd(const ListParams& p, const IndexRay& r, int k0, int k1, int* out) {
-    return LFDVR_DISPATCH(list_samples(p, r, k0, k1, out, compress_table.index));
+int list_samples_simd(const SimdRun& s, const ListParams& p, const IndexRay& r, int k0, int k1, int* out) {
+    return LFDVR_ISA_CALL(s, list_samples(p, r, k0, k1, out, compress_table.index));
 }
 
-int pixel_rays_simd(const CameraParams& c, const GridParams& g, const MarchParams& m, int view, int y, int x0,
-                    int lanes, V3 q0, V3 lo, V3 hi, float* kmin, float* kmax, float (*dq)[16], float (*inv_dq)[16]) {
-    return LFDVR_DISPATCH(pixel_rays(c, g, m, view, y, x0, lanes, q0, lo, hi, kmin, kmax, dq[0], inv_dq[0]));
+int pixel_rays_simd(const SimdRun& s, const CameraParams& c, const GridParams& g, const MarchParams& m, int view,
+                    int y, int x0, int lanes, V3 q0, V3 lo, V3 hi, float* kmin, float* kmax, float (*dq)[16],
+                    float (*inv_dq)[16]) {
+    return LFDVR_ISA_CALL(s, pixel_rays(c, g, m, view, y, x0, lanes, q0, lo, hi, kmin, kmax, dq[0], inv_dq[0]));
 }
 
 i64 sample_packet_simd(const SimdRun& s, const VoxelBlock<float>& block, RayBatch& batch, const int* rays,
                        int lanes) {
-    return LFDVR_DISPATCH(sample_packet(s, block, batch, rays, lanes));
+    return LFDVR_ISA_CALL(s, sample_packet(s, block, batch, rays, lanes));
 }
 
 }  // namespace lfdvr

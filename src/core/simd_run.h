@@ -21,6 +21,8 @@ struct SimdRun {
     int nx, ny, nz;
     TFParams tf;
     float opacity_exponent, ert;
+    bool avx512;  // the instruction set, chosen once per render
+    int lanes;    // rays per packet: 16 with AVX-512, 8 with AVX2
 };
 
 // Runs shorter than this take the scalar loop (a vector of mostly idle lanes
@@ -28,10 +30,10 @@ struct SimdRun {
 constexpr int kSimdMinRun = 3;
 
 // The instruction set the SIMD paths use ("avx512", "avx2" or "none": the
-// scalar loops), its lanes, the sets this CPU has, and the choice of one of
-// them ("auto": the best; anything else raises std::invalid_argument).
+// scalar loops), the sets this CPU has, and the choice of one of them
+// ("auto": the best; anything else raises std::invalid_argument). A render
+// reads the choice once, in simd_params.
 const char* simd_isa();
-int simd_lanes();
 std::vector<std::string> simd_isas();
 void set_simd(const std::string& isa);
 
@@ -95,15 +97,16 @@ struct ListParams {
 // returns how many; out has room for k1 - k0 + 16. Every sample is tested, so
 // any range holding the brick's non-empty samples lists exactly
 // march_leaves' samples.
-int list_samples_simd(const ListParams& p, const IndexRay& r, int k0, int k1, int* out);
+int list_samples_simd(const SimdRun& s, const ListParams& p, const IndexRay& r, int k0, int k1, int* out);
 
 // The index-space rays (index_ray of view_ray) of pixels x0 .. x0 + W - 1 of
 // row y of `view`, whose origin is q0, into dq[axis][lane] and
 // inv_dq[axis][lane], and which of the first `lanes` box_range(r, lo, hi)
 // keeps, as bits, with each one's estimated [kmin, kmax]: the scalar
 // operations, W pixels at a time.
-int pixel_rays_simd(const CameraParams& c, const GridParams& g, const MarchParams& m, int view, int y, int x0,
-                    int lanes, V3 q0, V3 lo, V3 hi, float* kmin, float* kmax, float (*dq)[16], float (*inv_dq)[16]);
+int pixel_rays_simd(const SimdRun& s, const CameraParams& c, const GridParams& g, const MarchParams& m, int view,
+                    int y, int x0, int lanes, V3 q0, V3 lo, V3 hi, float* kmin, float* kmax, float (*dq)[16],
+                    float (*inv_dq)[16]);
 
 // Integrates the listed samples of the batch's rays rays[0 .. lanes - 1]
 // (lanes <= W) into their accumulators, front to back, as IntegrateBody

@@ -1,11 +1,13 @@
 """lfdvr: light-field direct volume rendering of streaming, time-varying volumes."""
 
+from ._params import Shading
+from ._render import LightField, render
+from ._simd import set_simd, simd_isa
 from .camera import LightFieldCamera
-from .render import LightField, Shading, render
 from .stream import Frame, Renderer, StepError
 from .transfer import TransferFunction
 from .volume import Volume
 
 __all__ = ["Frame", "LightFieldCamera", "LightField", "Renderer", "Shading", "StepError",
-           "TransferFunction", "Volume", "render"]
+           "TransferFunction", "Volume", "render", "set_simd", "simd_isa"]
 __version__ = "0.1.0"

@@ -138,12 +138,12 @@ def cmd_info(args) -> int:
     import lfdvr
     from lfdvr import _core
     from lfdvr.backends import cuda
-    from lfdvr.render import _cache_bytes, default_brick_size
+    from lfdvr._params import cache_bytes as _cache_bytes, default_brick_size
 
     print(f"lfdvr {lfdvr.__version__}")
     from lfdvr.backends import cpu
 
-    print(f"cpu backend: {_core.max_threads()} OpenMP threads, SIMD {cpu.simd()} of {', '.join(_core.simd_isas())} "
+    print(f"cpu backend: {_core.max_threads()} OpenMP threads, SIMD {lfdvr.simd_isa()} of {', '.join(_core.simd_isas())} "
           "(float32 volumes, unshaded; LFDVR_SIMD chooses)")
     for level in (2, 3):
         size = _cache_bytes(level)

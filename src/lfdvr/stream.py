@@ -25,7 +25,7 @@ from collections.abc import Iterator
 from typing import Literal
 
 from .camera import LightFieldCamera
-from .render import LightField, make_job, prepare_job, run_job
+from ._render import LightField, make_job, prepare_job, run_job
 from .sources import iter_volumes
 from .transfer import TransferFunction
 from .volume import Volume

@@ -2,38 +2,9 @@
 
 from __future__ import annotations
 
-import os
-
-from .. import _core
-
-
-def simd(isa: str | None = None) -> str:
-    """The instruction set of the CPU renderers' SIMD paths, after choosing `isa` if given.
-
-    "auto" (the default: the best this CPU has), "avx512", "avx2" or "none"
-    (the scalar loops). Images are bitwise the same with every choice; the
-    environment variable LFDVR_SIMD sets it for a whole process.
-    """
-    if isa is not None:
-        _core.set_simd(isa)  # ValueError naming the choices this CPU has
-    return _core.simd_isa()
-
-
-if os.environ.get("LFDVR_SIMD"):
-    try:
-        simd(os.environ["LFDVR_SIMD"])
-    except ValueError as exc:
-        raise ValueError(f"LFDVR_SIMD={os.environ['LFDVR_SIMD']!r}: {exc}") from None
-
-
-def sampling_mode(value=None) -> str:
-    """The CPU samples in software only (trilinear from the voxels)."""
-    if value is None or value == "software":
-        return "software"
-    if value == "hardware":
-        raise ValueError("sampling='hardware' (3D texture filtering) needs backend='cuda'; "
-                         "the CPU backend samples in software only")
-    raise ValueError(f"sampling must be None, 'software' or 'hardware', got {value!r}")
+from .. import _core, _simd  # noqa: F401  (_simd applies LFDVR_SIMD)
+from .._params import volume_args
+from . import Backend
 
 
 def available_memory() -> int | None:
@@ -61,33 +32,41 @@ def check_memory(needs: dict[str, int], method: str):
                       "brick size")
 
 
-def run(method, volume, tf, camera, march, region, prepared=None, leaf=0, sampling=None):
-    sampling_mode(sampling)
-    lo, hi = tf.value_range
-    nu, nv, W, H = (int(v) for v in camera[17:21])
-    needs = {"light field": nu * nv * W * H * 16}
-    if method == "bricked":
-        if prepared is None:
-            prepared = prepare(volume, tf, camera, region, leaf)
+def memory_needs(job, prepared) -> dict[str, int]:
+    """Bytes of each big buffer of the render, by name."""
+    c = job.camera
+    pixels = c.nu * c.nv * c.width * c.height
+    needs = {"light field": pixels * 16}
+    if job.method == "bricked":
         st = prepared.stats
-        apron = 1 if march[3] else 0
+        apron = 1 if job.march.shading else 0
         needs["sub-buffers"] = int(st["sub_buffer_bytes"])
-        needs["early-termination map"] = nu * nv * W * H * 4 if march[2] < 1.0 else 0
+        needs["early-termination map"] = pixels * 4 if job.march.ert < 1.0 else 0
         # Upper bound of the brick pool: every non-empty brick with its apron.
-        needs["brick pool"] = int(st["nonempty_bricks"]) * (region + 1 + 2 * apron) ** 3 * volume.data.itemsize
-    check_memory(needs, method)
-    return _core.render(method, volume.data, list(volume.spacing), list(volume.origin), tf.table,
-                        lo, hi, camera, march, region, prepared)
+        block = (job.brick_size + 1 + 2 * apron) ** 3
+        needs["brick pool"] = int(st["nonempty_bricks"]) * block * job.volume.data.itemsize
+    return needs
 
 
-def prepare(volume, tf, camera, brick_size, leaf=0):
-    """The brick renderer's planning stages for one step (a _core.PreparedBricks);
-    `leaf` > 0 also classifies the leaves that the render skips inside bricks."""
-    lo, hi = tf.value_range
-    return _core.prepare(volume.data, list(volume.spacing), list(volume.origin), tf.table, lo, hi,
-                         camera, brick_size, leaf)
+class CpuBackend(Backend):
+    name = "cpu"
+    sampling_modes = ("software",)
+
+    def prepare(self, job):
+        """The brick renderer's planning stages for one step (a _core.PreparedBricks);
+        a leaf size > 0 also classifies the leaves that the render skips inside bricks."""
+        lo, hi = job.tf.value_range
+        return _core.prepare(*volume_args(job.volume), job.tf.table, lo, hi, job.camera, job.brick_size,
+                             job.leaf_size)
+
+    def run(self, job, prepared=None):
+        self.sampling_mode(job.sampling)
+        if job.method == "bricked" and prepared is None:
+            prepared = self.prepare(job)
+        check_memory(memory_needs(job, prepared), job.method)
+        lo, hi = job.tf.value_range
+        return _core.render(job.method, *volume_args(job.volume), job.tf.table, lo, hi, job.camera, job.march,
+                            job.octree_leaf, prepared)
 
 
-run.name = "cpu"
-run.sampling_mode = sampling_mode
-run.prepare = prepare
+CPU = CpuBackend()

@@ -1,7 +1,6 @@
 """The CUDA backend: CuPy + NVRTC over the shared kernel headers.
 
-`run(method, volume, tf, camera, march, region, ...)` mirrors the CPU
-backend: naive and octree ray casters (a thread per pixel) and the
+`CUDA.run(job, prepared)` mirrors the CPU backend: naive and octree ray casters (a thread per pixel) and the
 brick-major pipeline (CPU plan, brick pool upload, one launch per brick or
 per wave of bricks with disjoint sub-buffer pixels, in render order on one
 stream, then tile compositing). Device stages are timed with CUDA events.
@@ -26,6 +25,8 @@ import time
 import numpy as np
 
 from .. import _core
+from .._params import volume_args
+from . import Backend
 from . import cpu as cpu_backend
 from . import cuda_compile as cc
 from . import cuda_memory as cm
@@ -118,6 +119,8 @@ class HostWork:
     leaf_dims: tuple = (0, 0, 0)
     atlas_shape: tuple | None = None  # bricked + hardware: the texture atlas
     octree: dict | None = None        # octree: _core.octree(...)
+    prepared: object = None           # bricked: the CPU's plan (a _core.PreparedBricks)
+    apron: int = 0                    # bricked: voxels around each pooled brick (1 when shaded)
 
 
 def _base_stats(sampling: str) -> dict:
@@ -128,38 +131,33 @@ def _base_stats(sampling: str) -> dict:
     return stats
 
 
-def _plan(volume, tf, camera, region, leaf, prepared):
-    """(plan dict, planning stats): the CPU backend's prepare, so the stage split
-    (t_ess, t_order, t_lists, t_minimise) is the CPU's own."""
+def _prepared_for(job, prepared):
+    """The CPU backend's plan of the job (so the stage split t_ess, t_order, t_lists,
+    t_minimise is the CPU's own), checked against the job's volume and brick size."""
     if prepared is None:
-        prepared = (cpu_backend.prepare(volume, tf, camera, region, leaf=leaf) if leaf
-                    else cpu_backend.prepare(volume, tf, camera, region))
-    d = prepared.to_dict()
-    nb = tuple(int(v) for v in d["brick_grid"])
-    expect = tuple(max(1, -(-(n - 1) // region)) for n in volume.dims)
+        return cpu_backend.CPU.prepare(job)
+    nb = tuple(int(v) for v in prepared.brick_grid)
+    expect = tuple(max(1, -(-(n - 1) // job.brick_size)) for n in job.volume.dims)
     if nb != expect:
-        raise ValueError(f"the prepared plan has {nb} bricks, but this volume with brick size {region} "
+        raise ValueError(f"the prepared plan has {nb} bricks, but this volume with brick size {job.brick_size} "
                          f"has {expect}: it was made for another volume or brick size")
-    return d, prepared.stats
+    return prepared
 
 
-def host_work(method, volume, tf, camera, march, region, prepared=None, leaf=0, sampling=None,
-              max_tex3d: int = 2048) -> HostWork:
+def host_work(job, prepared=None, max_tex3d: int = 2048) -> HostWork:
     """Plans one render and sizes its device memory (no GPU needed)."""
-    from ..plan import Plan
-
-    sampling = sampling_mode(sampling)
+    method, sampling = job.method, sampling_mode(job.sampling)
     hardware = sampling == "hardware"
-    data = volume.data
-    dims = tuple(int(d) for d in volume.dims)
-    nu, nv, W, H = (int(v) for v in camera[17:21])
-    views = nu * nv
+    data = job.volume.data
+    dims = tuple(int(d) for d in job.volume.dims)
+    c = job.camera
+    views = c.nu * c.nv
     if views > MAX_VIEWS:
         raise ValueError(f"the CUDA backend renders at most {MAX_VIEWS} views, got {views}")
     if hardware and method in ("naive", "octree") and max(dims) > max_tex3d:
         raise ValueError(f"volume {dims} exceeds the device's 3D texture limit of {max_tex3d} per axis; "
                          "use sampling='software' or method='bricked'")
-    shading = bool(march[3])
+    shading = bool(job.march.shading)
     defines = cc.variant_defines(data.dtype, shading, hardware)
     stats = _base_stats(sampling)
     work = HostWork(method, sampling, defines, {}, stats)
@@ -167,25 +165,25 @@ def host_work(method, volume, tf, camera, march, region, prepared=None, leaf=0, 
     if method == "naive":
         pass
     elif method == "octree":
-        lo, hi = tf.value_range
-        work.octree = _core.octree(data, list(volume.spacing), list(volume.origin), tf.table, lo, hi, int(region))
+        lo, hi = job.tf.value_range
+        work.octree = _core.octree(*volume_args(job.volume), job.tf.table, lo, hi, job.octree_leaf)
         stats["octree_nodes"] = int(work.octree["empty"].size)
         stats["empty_nodes"] = int(work.octree["empty"].sum())
         stats["t_ess"] = time.perf_counter() - t0
     elif method == "bricked":
-        d, plan_stats = _plan(volume, tf, camera, int(region), int(leaf), prepared)
+        work.prepared = _prepared_for(job, prepared)
+        plan_stats = work.prepared.stats
         for k in ("t_ess", "t_order", "t_lists", "t_minimise", "bricks", "nonempty_bricks", "sub_buffers",
                   "sub_buffer_bytes"):
             stats[k] = plan_stats[k]
-        plan = Plan(brick_size=int(region), **{k: d[k] for k in ("brick_grid", "render_order", "entries",
-                                                                   "buffers", "brick_empty",
-                                                                   "sub_buffer_bytes")})
         t1 = time.perf_counter()
-        work.launch = cm.launch_arrays(plan, dims, views, apron=1 if shading else 0)
+        work.apron = 1 if shading else 0
+        work.launch = cm.launch_arrays(work.prepared, work.apron)
         work.waves = cm.make_waves(work.launch, wave_mode())
-        if d.get("leaf_empty") is not None and leaf:
-            flags = np.ascontiguousarray(d["leaf_empty"], np.uint8)
-            work.leaf_empty, work.leaf = flags, int(leaf)
+        leaf_empty = work.prepared.to_dict().get("leaf_empty") if job.leaf_size else None
+        if leaf_empty is not None:
+            flags = np.ascontiguousarray(leaf_empty, np.uint8)
+            work.leaf_empty, work.leaf = flags, int(job.leaf_size)
             work.leaf_dims = (flags.shape[2], flags.shape[1], flags.shape[0])
         if hardware:
             work.atlas_shape = cm.atlas_layout(work.launch, max_tex3d)
@@ -193,11 +191,11 @@ def host_work(method, volume, tf, camera, march, region, prepared=None, leaf=0, 
         stats["launches"] = len(work.waves)
     else:
         raise ValueError(f"unknown method {method!r}")
-    stats["leaf_skip_device"] = work.leaf
-    work.needs = cm.memory_needs(method, dims, data.dtype, views, W, H, sampling, work.launch,
+    stats["leaf_skip_device"] = work.leaf > 0
+    work.needs = cm.memory_needs(method, dims, data.dtype, views, c.width, c.height, sampling, work.launch,
                                  work.atlas_shape,
                                  work.octree["empty"].size if work.octree is not None else 0,
-                                 len(tf.table),
+                                 len(job.tf.table),
                                  work.leaf_empty.size if work.leaf_empty is not None else 0)
     stats["device_bytes"] = int(sum(work.needs.values()))
     return work
@@ -292,21 +290,23 @@ def _ceil(a: int, b: int) -> int:
     return -(-a // b)
 
 
-def execute(dev, work: HostWork, volume, tf, camera, march) -> tuple[np.ndarray, dict]:
+def execute(dev, work: HostWork, job) -> tuple[np.ndarray, dict]:
     """The device half of one render on `dev`: (images, stats additions)."""
-    method, hardware, data = work.method, work.sampling == "hardware", volume.data
-    nu, nv, W, H = (int(v) for v in camera[17:21])
+    method, hardware, volume, tf = work.method, work.sampling == "hardware", job.volume, job.tf
+    data = volume.data
+    c = job.camera
+    nu, nv, W, H = c.nu, c.nv, c.width, c.height
     views = nu * nv
-    params = cm.launch_params(volume.dims, volume.spacing, volume.origin, camera, march, len(tf.table),
-                              tf.value_range)
+    lo, hi = tf.value_range
+    params = _core.launch_params(*volume_args(volume), tf.table, lo, hi, c, job.march)
     out: dict = {}
     # Host packing (the brick pool or atlas) before the first event: it is part
-    # of the working-set transfer, as make_pool is on the CPU, timed on the host.
+    # of the working-set transfer, as the CPU's pool copy is, timed on the host.
     th = time.perf_counter()
     host_voxels = data
     if method == "bricked":
         host_voxels = (cm.pack_atlas(data, work.launch, work.atlas_shape, cm.texture_dtype(data.dtype))
-                       if hardware else cm.pack_pool(data, work.launch))
+                       if hardware else _core.pack_pool(*volume_args(volume), work.prepared, work.apron).view(data.dtype))
         out["pool_bytes"] = int(host_voxels.nbytes)
     elif hardware:
         host_voxels = data.astype(cm.texture_dtype(data.dtype), copy=False)
@@ -376,25 +376,40 @@ def _free_bytes(cp) -> int:
     return int(free) + int(cp.get_default_memory_pool().free_bytes())
 
 
-def run(method, volume, tf, camera, march, region, prepared=None, leaf=0, sampling=None):
-    reason = unavailable_reason()
-    if reason:
-        raise RuntimeError(f"backend='cuda' is not available: {reason}")
-    import cupy as cp
+class CudaBackend(Backend):
+    name = "cuda"
+    sampling_modes = SAMPLING_MODES
 
-    info = _device_info(cp)
-    work = host_work(method, volume, tf, camera, march, region, prepared, leaf, sampling, info["max_tex3d"])
-    cm.check_fits(work.needs, _free_bytes(cp), method)  # before any allocation of this render
-    stats = work.stats
-    stats.update(device=info["name"], compute_capability=info["cc"], defines=" ".join(work.defines))
-    t0 = time.perf_counter()
-    module, minfo = cc.cupy_module(work.defines)
-    stats.update(t_compile=time.perf_counter() - t0, module_cached=minfo["cached"], arch=minfo["arch"])
-    images, extra = execute(CupyDevice(cp, module), work, volume, tf, camera, march)
-    stats.update(extra)
-    return images, stats
+    def available(self) -> bool:
+        return available()
+
+    def unavailable_reason(self) -> str:
+        return unavailable_reason()
+
+    def sampling_mode(self, value=None) -> str:
+        return sampling_mode(value)
+
+    def prepare(self, job):
+        """The CPU half of the pipeline: a stream plans step t + 1 while the GPU renders step t."""
+        return cpu_backend.CPU.prepare(job)
+
+    def run(self, job, prepared=None):
+        reason = unavailable_reason()
+        if reason:
+            raise RuntimeError(f"backend='cuda' is not available: {reason}")
+        import cupy as cp
+
+        info = _device_info(cp)
+        work = host_work(job, prepared, info["max_tex3d"])
+        cm.check_fits(work.needs, _free_bytes(cp), job.method)  # before any allocation of this render
+        stats = work.stats
+        stats.update(device=info["name"], compute_capability=info["cc"], defines=" ".join(work.defines))
+        t0 = time.perf_counter()
+        module, minfo = cc.cupy_module(work.defines)
+        stats.update(t_compile=time.perf_counter() - t0, module_cached=minfo["cached"], arch=minfo["arch"])
+        images, extra = execute(CupyDevice(cp, module), work, job)
+        stats.update(extra)
+        return images, stats
 
 
-run.name = "cuda"
-run.prepare = cpu_backend.prepare  # the CPU half of the pipeline: a stream plans step t + 1 meanwhile
-run.sampling_mode = sampling_mode
+CUDA = CudaBackend()

@@ -1,9 +1,13 @@
-"""Host logic of the CUDA backend that needs no GPU: the byte layouts of the
-kernels' launch records (kernels/cuda_launch.h), plan -> launch arrays, the
-brick pool and texture atlas, launch waves, and device-memory sizing.
+"""Host logic of the CUDA backend that needs no GPU: numpy views of the
+kernels' launch records (kernels/cuda_launch.h), launch waves, the texture
+atlas, and device-memory sizing.
 
-Everything here is numpy only, so tests/test_cuda_host.py exercises it on any
-machine; lfdvr/backends/cuda.py uploads what these functions return.
+The compiled core writes every record (`_core.launch_params`,
+`PreparedBricks.launch_arrays`, `_core.pack_pool`, `_core.octree`) with the
+same code the CPU backend renders from; the dtypes here are built from the
+compiler's own layout table (`_core.record_layouts()`), so no layout is
+written twice. Everything is numpy only, so tests run it on any machine;
+lfdvr/backends/cuda.py uploads what these functions return.
 """
 
 from __future__ import annotations
@@ -12,88 +16,38 @@ import dataclasses
 
 import numpy as np
 
-from ..plan import Plan
+from .. import _core
 
-MAX_LEVELS = 24  # LFDVR_MAX_LEVELS of kernels/octree.h
 
 # ------------------------------------------------------------ record layouts
-_F, _I = "<f4", "<i4"
-_V3 = lambda name: [(f"{name}_x", _F), (f"{name}_y", _F), (f"{name}_z", _F)]  # noqa: E731
-
-#: kernels/cuda_launch.h LaunchParams (CameraParams, GridParams, MarchParams, TF scalars).
-LAUNCH_PARAMS = np.dtype(
-    _V3("center") + _V3("forward") + _V3("right") + _V3("up")
-    + [("focus", _F), ("half_w", _F), ("half_h", _F), ("bx", _F), ("by", _F),
-       ("nu", _I), ("nv", _I), ("width", _I), ("height", _I)]
-    + [("nx", _I), ("ny", _I), ("nz", _I)] + _V3("origin") + _V3("spacing") + _V3("inv_spacing")
-    + [("step", _F), ("opacity_exponent", _F), ("ert", _F),
-       ("shading", _I), ("ka", _F), ("kd", _F), ("ks", _F), ("shininess", _F)]
-    + [("tf_n", _I), ("tf_lo", _F), ("tf_inv_range", _F)])
-
-BRICK_LAUNCH = np.dtype([("pool_offset", "<i8")] + [(n, _I) for n in (
-    "x0", "y0", "z0", "sx", "sy", "sz", "bx", "by", "bz", "ax", "ay", "az", "size",
-    "nbx", "nby", "nbz", "pad0", "pad1")])
-
-ENTRY_LAUNCH = np.dtype([(n, _I) for n in ("render_pos", "view", "buffer", "x0", "y0", "x1", "y1", "pad")])
-
-#: kernels/composite.h SubBuffer.
-SUB_BUFFER = np.dtype([("x0", _I), ("y0", _I), ("x1", _I), ("y1", _I), ("offset", "<i8")])
-
-#: kernels/octree.h OctreeParams.
-OCTREE_PARAMS = np.dtype([("empty", "<u8"), ("leaf", _I), ("levels", _I),
-                          ("dims", _I, (MAX_LEVELS, 3)), ("offset", "<i8", (MAX_LEVELS,))])
-
-#: Every record, with the C++ struct it mirrors (checked against g++ in the tests).
-RECORDS = {"LaunchParams": LAUNCH_PARAMS, "BrickLaunch": BRICK_LAUNCH, "EntryLaunch": ENTRY_LAUNCH,
-           "SubBuffer": SUB_BUFFER, "OctreeParams": OCTREE_PARAMS}
+def _record_dtypes() -> dict[str, np.dtype]:
+    out = {}
+    for name, (size, fields) in _core.record_layouts().items():
+        out[name] = np.dtype({"names": [f[0] for f in fields],
+                              "formats": [(f[1], f[3]) if f[3] else f[1] for f in fields],
+                              "offsets": [f[2] for f in fields], "itemsize": size})
+    return out
 
 
-def launch_params(dims_xyz, spacing, origin, camera, march, tf_n: int, value_range) -> np.ndarray:
-    """One LaunchParams record, rounded to float32 exactly as bindings.cpp does."""
-    p = np.zeros((), LAUNCH_PARAMS)
-    names = [n for n in LAUNCH_PARAMS.names[:21]]
-    for name, value in zip(names, camera):
-        p[name] = value
-    p["nx"], p["ny"], p["nz"] = (int(d) for d in dims_xyz)
-    sp = np.asarray(spacing, np.float64).astype(np.float32)
-    for a, ax in enumerate("xyz"):
-        p[f"origin_{ax}"] = np.float32(origin[a])
-        p[f"spacing_{ax}"] = sp[a]
-        p[f"inv_spacing_{ax}"] = np.float32(1.0) / sp[a]
-    for name, value in zip(("step", "opacity_exponent", "ert", "shading", "ka", "kd", "ks", "shininess"),
-                           march):
-        p[name] = value
-    lo, hi = value_range
-    p["tf_n"], p["tf_lo"], p["tf_inv_range"] = int(tf_n), np.float32(lo), np.float32(1.0 / (hi - lo))
-    return p
+#: Every launch record's numpy dtype, by the C++ struct's name.
+RECORDS = _record_dtypes()
+LAUNCH_PARAMS, BRICK_LAUNCH, ENTRY_LAUNCH = RECORDS["LaunchParams"], RECORDS["BrickLaunch"], RECORDS["EntryLaunch"]
+SUB_BUFFER, OCTREE_PARAMS = RECORDS["SubBuffer"], RECORDS["OctreeParams"]
+
+
+def records(raw: np.ndarray, dtype: np.dtype) -> np.ndarray:
+    """The core's record bytes as a (writeable) structured array."""
+    return raw.view(dtype) if raw.size else np.zeros(0, dtype)
 
 
 def octree_record(octree: dict, empty_ptr: int = 0) -> np.ndarray:
     """OctreeParams from `_core.octree(...)`, its flags at device address `empty_ptr`."""
-    if octree["levels"] > MAX_LEVELS:
-        raise ValueError("octree too deep")
-    r = np.zeros((), OCTREE_PARAMS)
-    r["empty"], r["leaf"], r["levels"] = empty_ptr, octree["leaf"], octree["levels"]
-    for level, (d, off) in enumerate(zip(octree["dims"], octree["offsets"])):
-        r["dims"][level] = d
-        r["offset"][level] = off
+    r = records(octree["record"], OCTREE_PARAMS)[0].copy()  # a copy: the flags' address goes in
+    r["empty"] = empty_ptr
     return r
 
 
 # -------------------------------------------------------- plan -> launches
-def brick_voxel_range(dims_xyz, grid, size: int, brick_id: int, apron: int):
-    """Inclusive voxel range (lo, hi) per axis of a brick: src/core/ess.cpp brick_voxels."""
-    nbx, nby, _ = grid
-    c = (brick_id % nbx, (brick_id // nbx) % nby, brick_id // (nbx * nby))
-    lo, hi = [], []
-    for a in range(3):
-        l = c[a] * size
-        h = dims_xyz[a] - 1 if c[a] == grid[a] - 1 else (c[a] + 1) * size
-        lo.append(max(l - apron, 0))
-        hi.append(min(h + apron, dims_xyz[a] - 1))
-    return c, lo, hi
-
-
 @dataclasses.dataclass
 class Launch:
     """Device arrays of one bricked render (before upload)."""
@@ -113,52 +67,14 @@ class Launch:
         return int(self.pixel_start[-1])
 
 
-def launch_arrays(plan: Plan, dims_xyz, views: int, apron: int) -> Launch:
-    """The plan as the brick-major kernel reads it; the same grouping as cpu_render.cpp
-    (a brick's entries in plan order, bricks in render order) and the same pool layout."""
-    order = np.asarray(plan.render_order, np.int64).reshape(-1)
-    nb = tuple(int(v) for v in plan.brick_grid)
-    render_index = np.full(int(np.prod(nb)), -1, np.int64)
-    render_index[order] = np.arange(order.size)
-    bricks = np.zeros(order.size, BRICK_LAUNCH)
-    offset = 0
-    for k, bid in enumerate(order):
-        c, lo, hi = brick_voxel_range(dims_xyz, nb, plan.brick_size, int(bid), apron)
-        s = [h - l + 1 for l, h in zip(lo, hi)]
-        b = bricks[k]
-        b["pool_offset"] = offset
-        b["x0"], b["y0"], b["z0"] = lo
-        b["sx"], b["sy"], b["sz"] = s
-        b["bx"], b["by"], b["bz"] = c
-        b["size"] = plan.brick_size
-        b["nbx"], b["nby"], b["nbz"] = nb
-        offset += s[0] * s[1] * s[2]
-
-    ent = np.asarray(plan.entries, np.int64).reshape(-1, 7)
-    pos = render_index[ent[:, 1]] if len(ent) else np.zeros(0, np.int64)
-    if (pos < 0).any():
-        raise ValueError("plan entry of a brick that is not in the render order")
-    entry_index = np.argsort(pos, kind="stable")
-    e = ent[entry_index]
-    entries = np.zeros(len(e), ENTRY_LAUNCH)
-    entries["render_pos"] = pos[entry_index]
-    for col, name in enumerate(("view", "brick", "buffer", "x0", "y0", "x1", "y1")):
-        if name != "brick":
-            entries[name] = e[:, col]
-    area = np.maximum(e[:, 5] - e[:, 3], 0) * np.maximum(e[:, 6] - e[:, 4], 0)
-    pixel_start = np.zeros(len(e) + 1, np.int64)
-    np.cumsum(area, out=pixel_start[1:])
-    brick_entry_offset = np.searchsorted(entries["render_pos"], np.arange(order.size + 1)).astype(np.int64)
-
-    buf = np.asarray(plan.buffers, np.int64).reshape(-1, 5)
-    buffers = np.zeros(len(buf), SUB_BUFFER)
-    for col, name in enumerate(("x0", "y0", "x1", "y1"), start=1):
-        buffers[name] = buf[:, col]
-    floats = 4 * (buf[:, 3] - buf[:, 1]) * (buf[:, 4] - buf[:, 2])
-    buffers["offset"][1:] = np.cumsum(floats)[:-1] if len(buf) else []
-    view_buffer_offset = np.searchsorted(buf[:, 0], np.arange(views + 1)).astype(np.int64)
-    return Launch(bricks, entries, entry_index, pixel_start, brick_entry_offset, buffers,
-                  view_buffer_offset, int(offset), int(floats.sum()))
+def launch_arrays(prepared, apron: int) -> Launch:
+    """The prepared plan as the brick-major kernel reads it (`PreparedBricks.launch_arrays`):
+    the CPU's brick pass grouping (a brick's entries in plan order, bricks in render
+    order) and its pool layout."""
+    d = prepared.launch_arrays(int(apron))
+    return Launch(records(d["bricks"], BRICK_LAUNCH), records(d["entries"], ENTRY_LAUNCH), d["entry_index"],
+                  d["pixel_start"], d["brick_entry_offset"], records(d["buffers"], SUB_BUFFER),
+                  d["view_buffer_offset"], int(d["pool_voxels"]), int(d["sub_buffer_floats"]))
 
 
 def make_waves(launch: Launch, mode: str = "overlap") -> list[tuple[int, int, int]]:
@@ -224,16 +140,6 @@ def wave_conflicts(launch: Launch, waves) -> int:
                         bad += 1
                     px.add((x, y))
     return bad
-
-
-def pack_pool(data: np.ndarray, launch: Launch) -> np.ndarray:
-    """The software brick pool: every non-empty brick with its apron, C order, in render order."""
-    pool = np.empty(launch.pool_voxels, data.dtype)
-    for b in launch.bricks:
-        x0, y0, z0, sx, sy, sz = (int(b[n]) for n in ("x0", "y0", "z0", "sx", "sy", "sz"))
-        o = int(b["pool_offset"])
-        pool[o:o + sx * sy * sz] = data[z0:z0 + sz, y0:y0 + sy, x0:x0 + sx].reshape(-1)
-    return pool
 
 
 # ------------------------------------------------------------ texture atlas

@@ -59,7 +59,7 @@ def machine_info(argv: list[str] | None = None) -> dict:
 
     import lfdvr
     from .. import _core
-    from ..render import _cache_bytes, default_brick_size
+    from .._params import cache_bytes as _cache_bytes, default_brick_size
 
     info = {
         "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),

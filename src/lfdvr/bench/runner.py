@@ -16,7 +16,7 @@ import numpy as np
 
 from .. import scenes
 from ..camera import LightFieldCamera
-from ..render import render
+from .._render import render
 from ..transfer import TransferFunction
 from ..volume import Volume
 from .presets import BRICKED, RENDERERS, Study

@@ -1,6 +1,6 @@
 // The CUDA kernels: thin per-thread wrappers around the shared headers (the
-// same view_ray / index_ray / box_range / march_owned / march_octree /
-// IntegrateBody / composite_tile the CPU backend runs). Compiled at run time
+// per-pixel bodies of pixel.h, IntegrateBody and composite_tile, which the
+// CPU backend runs too). Compiled at run time
 // by NVRTC (lfdvr/backends/cuda_compile.py), one module per variant:
 //
 //   -DLFDVR_SAMPLE_T=float|u8|u16|Half  voxel type of the volume / brick pool
@@ -37,14 +37,8 @@ static EmuDim blockIdx, threadIdx, blockDim, gridDim;
 
 namespace lfdvr {
 
-// The host packs these records with numpy (lfdvr/backends/cuda_memory.py);
-// tests/test_cuda_host.py matches every field against g++, and these make
-// NVRTC check that the device sees the same sizes.
-static_assert(sizeof(LaunchParams) == 176, "LaunchParams layout changed: update cuda_memory.py");
-static_assert(sizeof(BrickLaunch) == 80, "BrickLaunch layout changed: update cuda_memory.py");
-static_assert(sizeof(EntryLaunch) == 32, "EntryLaunch layout changed: update cuda_memory.py");
-static_assert(sizeof(SubBuffer) == 24, "SubBuffer layout changed: update cuda_memory.py");
-static_assert(sizeof(OctreeParams) == 496, "OctreeParams layout changed: update cuda_memory.py");
+// The compiled core writes the launch records (src/core/launch_arrays.cpp);
+// tests/test_nvrtc.py checks every field's offset under NVRTC against it.
 
 typedef LFDVR_SAMPLE_T Voxel;
 
@@ -118,12 +112,15 @@ LFDVR_DEV VoxelBlock<Sampler> block_of(const Voxel* voxels, unsigned long long t
     return b;
 }
 
-LFDVR_DEV V3 domain_hi(const GridParams& g) { return v3((float)(g.nx - 1), (float)(g.ny - 1), (float)(g.nz - 1)); }
-
-LFDVR_DEV void store(float* image, const CameraParams& c, int view, int x, int y, const Rgba& acc) {
-    float* o = image + 4 * (((i64)view * c.height + y) * c.width + x);
-    o[0] = acc.r, o[1] = acc.g, o[2] = acc.b, o[3] = acc.a;
-}
+// The integrating body of a ray through `vol`, over a transparent accumulator.
+struct BodyMaker {
+    const Context* c;
+    const VoxelBlock<Sampler>* vol;
+    LFDVR_DEV IntegrateBody<Sampler> operator()(V3 dir) const {
+        return IntegrateBody<Sampler>{vol, &c->g, &c->tf, &c->m, dir, {0.0f, 0.0f, 0.0f, 0.0f}};
+    }
+};
+LFDVR_DEV BodyMaker body_maker(const Context& c, const VoxelBlock<Sampler>& vol) { return BodyMaker{&c, &vol}; }
 
 // Adds each thread's sample count to a 64-bit counter: one atomic per warp.
 // Every thread of the block must call it (block sizes are multiples of 32).
@@ -142,37 +139,6 @@ LFDVR_DEV void add_samples(unsigned long long* counter, int taken) {
 #endif
 }
 
-// The ray of pixel (x, y) of `view`, marched through the whole volume.
-template <class March>
-LFDVR_DEV int cast_pixel(const Context& c, const VoxelBlock<Sampler>& vol, int view, int x, int y,
-                         float* image, March march) {
-    V3 o, d;
-    view_ray(c.cam, view % c.cam.nu, view / c.cam.nu, x, y, o, d);
-    IndexRay r = index_ray(c.g, c.m, o, d);
-    IntegrateBody<Sampler> body{&vol, &c.g, &c.tf, &c.m, d, {0.0f, 0.0f, 0.0f, 0.0f}};
-    int taken = march(r, body);
-    store(image, c.cam, view, x, y, body.acc);
-    return taken;
-}
-
-struct NaiveMarch {
-    const GridParams* g;
-    LFDVR_DEV int operator()(const IndexRay& r, IntegrateBody<Sampler>& body) const {
-        float kmin, kmax;
-        if (!box_range(r, v3(0.0f, 0.0f, 0.0f), domain_hi(*g), kmin, kmax)) return 0;
-        DomainOwner owner{*g};
-        return march_owned(r, kmin, kmax, owner, body);
-    }
-};
-
-struct OctreeMarch {
-    const GridParams* g;
-    const OctreeParams* o;
-    LFDVR_DEV int operator()(const IndexRay& r, IntegrateBody<Sampler>& body) const {
-        return march_octree(r, *g, *o, body);
-    }
-};
-
 // One brick's samples of pixel (x, y) of an entry, composited under what its
 // sub-buffer pixel holds (the bricks before it in render order). With a leaf
 // mask, the TF-empty leaves inside the brick are skipped (march_leaves takes
@@ -182,21 +148,11 @@ LFDVR_DEV int brick_pixel(const Context& c, const BrickLaunch& b, const EntryLau
                           int x, int y) {
     float* px = subbuffers + sb.offset + 4 * ((i64)(y - sb.rect.y0) * (sb.rect.x1 - sb.rect.x0) + (x - sb.rect.x0));
     if (px[3] >= c.m.ert) return 0;
-    const GridParams& g = c.g;
-    V3 lo = v3((float)(b.bx * b.size), (float)(b.by * b.size), (float)(b.bz * b.size));
-    V3 hi = v3(fminf((float)((b.bx + 1) * b.size), (float)(g.nx - 1)),
-               fminf((float)((b.by + 1) * b.size), (float)(g.ny - 1)),
-               fminf((float)((b.bz + 1) * b.size), (float)(g.nz - 1)));
-    V3 o, d;
-    view_ray(c.cam, e.view % c.cam.nu, e.view / c.cam.nu, x, y, o, d);
-    IndexRay r = index_ray(g, c.m, o, d);
-    float kmin, kmax;
-    if (!box_range(r, lo, hi, kmin, kmax)) return 0;
-    BrickOwner owner{g, (float)b.size, exact_inverse((float)b.size), b.nbx, b.nby, b.nbz, b.bx, b.by, b.bz};
+    const BrickBounds bb = brick_bounds(c.g, b.size, b.nbx, b.nby, b.nbz, b.bx, b.by, b.bz);
+    const IndexRay r = pixel_ray(c.cam, c.g, c.m, e.view, x, y);
     VoxelBlock<Sampler> block = block_of(pool, tex, b.pool_offset, b.x0, b.y0, b.z0, b.sx, b.sy, b.ax, b.ay, b.az);
-    IntegrateBody<Sampler> body{&block, &g, &c.tf, &c.m, d, {px[0], px[1], px[2], px[3]}};
-    int taken = leaves.empty ? march_leaves(r, kmin, kmax, owner, g, leaves, body)
-                             : march_owned(r, kmin, kmax, owner, body);
+    IntegrateBody<Sampler> body{&block, &c.g, &c.tf, &c.m, r.dir, {px[0], px[1], px[2], px[3]}};
+    int taken = march_brick(r, bb, c.g, leaves, body);
     px[0] = body.acc.r, px[1] = body.acc.g, px[2] = body.acc.b, px[3] = body.acc.a;
     return taken;
 }
@@ -214,7 +170,7 @@ extern "C" __global__ void lfdvr_naive(const LaunchParams* __restrict__ P, const
     int taken = 0;
     if (x < c.cam.width && y < c.cam.height) {
         VoxelBlock<Sampler> vol = block_of(voxels, tex, 0, 0, 0, 0, c.g.nx, c.g.ny, 0, 0, 0);
-        taken = cast_pixel(c, vol, (int)blockIdx.z, x, y, image, NaiveMarch{&c.g});
+        taken = cast_pixel(c.cam, c.g, c.m, (int)blockIdx.z, x, y, image, NaiveMarch{&c.g}, body_maker(c, vol));
     }
     add_samples(samples, taken);
 }
@@ -229,7 +185,8 @@ extern "C" __global__ void lfdvr_octree(const LaunchParams* __restrict__ P, cons
     int taken = 0;
     if (x < c.cam.width && y < c.cam.height) {
         VoxelBlock<Sampler> vol = block_of(voxels, tex, 0, 0, 0, 0, c.g.nx, c.g.ny, 0, 0, 0);
-        taken = cast_pixel(c, vol, (int)blockIdx.z, x, y, image, OctreeMarch{&c.g, octree});
+        taken = cast_pixel(c.cam, c.g, c.m, (int)blockIdx.z, x, y, image, OctreeMarch{&c.g, octree},
+                           body_maker(c, vol));
     }
     add_samples(samples, taken);
 }

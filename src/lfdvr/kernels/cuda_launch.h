@@ -5,7 +5,7 @@
 // (tests/test_cuda_host.py checks the offsets against the C++ compiler).
 #pragma once
 #include "composite.h"
-#include "octree.h"
+#include "pixel.h"
 
 namespace lfdvr {
 

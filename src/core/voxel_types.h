@@ -1,4 +1,5 @@
-// Calls f with a typed pointer to the volume's voxels (one template instance per sample dtype).
+// The typed voxels of a VolumeRef: with_voxels calls f with a pointer of the volume's sample type
+// (one template instance per dtype), whole_volume makes its block.
 #pragma once
 #include "core.h"
 

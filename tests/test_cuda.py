@@ -1,100 +1,104 @@
-"""The CUDA backend against the CPU backend, on a GPU (skipped where no CUDA
-device works, never failed): the core's parity properties with backend="cuda",
-software sampling to 1e-4 (the same samples, the same formula), hardware
-sampling to a bound derived from the texture unit's 1/256 weight step
-(docs/cuda.md), and the device-side stats, memory check and streaming."""
+"""What is the CUDA backend's own, beyond the parity suite (tests/test_parity.py,
+which runs it too): its launch grouping, leaf skipping and stats on the
+emulated device and on a GPU, and, on a GPU only (skipped where no CUDA
+device works, never failed), hardware sampling to a bound derived from the
+texture unit's 1/256 weight step (docs/cuda.md), the device memory check and
+streaming."""
 
 import numpy as np
 import pytest
-from hypothesis import given, note, settings
-from hypothesis import strategies as st
 
+import backends
 import lfdvr
 from lfdvr import scenes
+from lfdvr._render import make_job
 from lfdvr.backends import cuda
-from lfdvr.render import make_job
-from strategies import BRICK_SIZES, rigs, transfer_functions, volumes
-from tolerances import PARITY, ert_bound
+from tolerances import PARITY
 
-pytestmark = pytest.mark.skipif(not cuda.available(),
-                                reason=f"no CUDA device: {cuda.unavailable_reason() or '?'}")
+needs_gpu = pytest.mark.skipif(not cuda.available(), reason=f"no CUDA device: {cuda.unavailable_reason() or '?'}")
 
 METHODS = ("naive", "octree", "bricked")
 
 
-@st.composite
-def cases(draw):
-    vol, scale = draw(volumes())
-    tf = draw(transfer_functions(scale))
-    cam = draw(rigs(vol))
-    kw = dict(brick_size=draw(st.sampled_from(BRICK_SIZES)),
-              shading=draw(st.sampled_from([None, True, lfdvr.Shading(ka=0.1, kd=0.9, ks=0.6, shininess=3.0)])),
-              step=draw(st.sampled_from([None, 0.37, 0.8])))
-    return vol, tf, cam, kw
+@pytest.fixture(scope="module", params=["cuda-emulated", "cuda"])
+def device(request, emulator_builds):
+    """The CUDA backend on the emulated device, then on a GPU."""
+    reason = backends.skip_reason(request.param)
+    if reason:
+        pytest.skip(reason)
+    if request.param == "cuda":
+        return backends.TestBackend("cuda")
+    import cuda_emu
+
+    return backends.TestBackend("cuda-emulated", cuda_emu.EmuBackend(emulator_builds))
 
 
-def unsaturated(lf) -> bool:
-    """No ray reached A = 1, where even ert = 1 stops it: there an ulp of difference
-    between CUDA's and glibc's powf can stop a ray one sample apart."""
-    return float(lf.images[..., 3].max()) < 0.999
+def against_cpu(device, vol, cam, tf, method, **kw):
+    out = device.render(vol, cam, tf, method=method, **kw)
+    ref = lfdvr.render(vol, cam, tf, method=method, **kw)
+    assert np.isfinite(out.images).all(), f"{method}: a pixel was not written"
+    np.testing.assert_allclose(out.images, ref.images, atol=PARITY, rtol=0, err_msg=method)
+    return out, ref
 
 
-def both(vol, cam, tf, method, **kw):
-    gpu = lfdvr.render(vol, cam, tf, method=method, backend="cuda", **kw)
-    cpu = lfdvr.render(vol, cam, tf, method=method, backend="cpu", **kw)
-    assert gpu.stats["backend"] == "cuda" and cpu.stats["backend"] == "cpu"
-    return gpu, cpu
-
-
-# ------------------------------------------------------- software sampling
-@settings(max_examples=40)
-@given(cases())
-def test_software_sampling_equals_the_cpu(case):
-    vol, tf, cam, kw = case
-    note(f"{vol!r} {tf!r} {cam!r} {kw}")
-    ref = lfdvr.render(vol, cam, tf, method="naive", **kw).images
-    for method in METHODS:
-        gpu, cpu = both(vol, cam, tf, method, **kw)
-        assert np.isfinite(gpu.images).all(), method
-        np.testing.assert_allclose(gpu.images, cpu.images, atol=PARITY, rtol=0, err_msg=method)
-        np.testing.assert_allclose(gpu.images, ref, atol=PARITY, rtol=0, err_msg=f"{method} vs CPU naive")
-        same_skipping = method != "bricked" or gpu.stats["leaf_skip_device"] == cpu.stats.get("leaf_skip", 0)
-        if same_skipping and unsaturated(cpu):
-            # Same positions, same ownership tests: the very same samples.
-            assert gpu.stats["samples"] == cpu.stats["samples"], method
-
-
-@settings(max_examples=20)
-@given(cases(), st.sampled_from([0.5, 0.9, 0.99]))
-def test_software_sampling_with_ert(case, ert):
-    vol, tf, cam, kw = case
-    for method in METHODS:
-        gpu, cpu = both(vol, cam, tf, method, ert=ert, **kw)
-        np.testing.assert_allclose(gpu.images, cpu.images, atol=ert_bound(ert), rtol=0, err_msg=method)
-
-
+# ------------------------------------------------- launches and their stats
 @pytest.mark.parametrize("dtype", [np.float32, np.uint8, np.uint16, np.float16])
 @pytest.mark.parametrize("shading", [None, True])
-def test_many_bricks_and_views(dtype, shading):
-    vol = scenes.supernova(48, t=0.4, dtype=dtype)
-    cam = lfdvr.LightFieldCamera.orbit(vol, step=11, views=(16, 16), view_size=(12, 10))
+def test_many_bricks_and_views(device, dtype, shading):
+    vol = scenes.supernova(24, t=0.4, dtype=dtype)
+    cam = lfdvr.LightFieldCamera.orbit(vol, step=11, views=(8, 6), view_size=(10, 8))
     tf = lfdvr.TransferFunction.preset("fire")
     for method in METHODS:
-        gpu, cpu = both(vol, cam, tf, method, brick_size=8, shading=shading)
-        np.testing.assert_allclose(gpu.images, cpu.images, atol=PARITY, rtol=0, err_msg=method)
-    assert gpu.stats["launches"] > 1
+        out, _ = against_cpu(device, vol, cam, tf, method, brick_size=4, shading=shading)
+    assert out.stats["launches"] > 1
 
 
-def test_wave_groupings_give_the_same_image(monkeypatch):
-    vol = scenes.supernova(40, t=0.6)
-    cam = lfdvr.LightFieldCamera.orbit(vol, step=5, views=(8, 8), view_size=(16, 16))
+def test_launches_are_the_kernels_of_each_method(device):
+    if device.name != "cuda-emulated":
+        pytest.skip("the launch list is recorded by the emulated device")
+    vol = scenes.supernova((13, 11, 9), t=0.3)
+    cam = lfdvr.LightFieldCamera.orbit(vol, step=7, views=(3, 2), view_size=(9, 7))
     tf = lfdvr.TransferFunction.preset("fire")
-    out = {}
-    for mode in ("brick", "overlap"):
-        monkeypatch.setenv(cuda.WAVES_ENV, mode)
-        out[mode] = lfdvr.render(vol, cam, tf, backend="cuda", brick_size=8)
-    assert out["overlap"].stats["launches"] <= out["brick"].stats["launches"]
-    np.testing.assert_array_equal(out["overlap"].images, out["brick"].images)  # same order per pixel
+    for method in METHODS:
+        out, _ = against_cpu(device, vol, cam, tf, method, brick_size=4)
+        names = [name for name, *_ in device.emulator.last_device.launches]
+        if method == "bricked":
+            assert names[-1] == "lfdvr_composite" and names.count("lfdvr_bricked") == out.stats["launches"] > 1
+        else:
+            assert names == [f"lfdvr_{method}"]
+
+
+@pytest.mark.parametrize("waves", ["brick", "overlap"])
+def test_wave_groupings_give_the_same_image(device, waves, monkeypatch):
+    monkeypatch.setenv(cuda.WAVES_ENV, waves)
+    vol = scenes.supernova(20, t=0.6)
+    cam = lfdvr.LightFieldCamera.orbit(vol, step=5, views=(4, 3), view_size=(16, 12))
+    tf = lfdvr.TransferFunction.preset("fire")
+    out, ref = against_cpu(device, vol, cam, tf, "bricked", brick_size=3)
+    assert out.stats["launches"] > 1
+
+
+def test_leaf_skipping_takes_the_cpus_samples(device):
+    vol = scenes.supernova(33, t=0.0)
+    cam = lfdvr.LightFieldCamera.orbit(vol, step=7, views=(3, 2), view_size=(9, 7))
+    tf = lfdvr.TransferFunction.preset("fire")
+    skip, ref = against_cpu(device, vol, cam, tf, "bricked", brick_size=16)  # leaves of 8 cells inside
+    full = lfdvr.render(vol, cam, tf, brick_size=16, leaf_skip=False)
+    assert skip.stats["leaf_skip_device"] and ref.stats["leaf_skip"]
+    assert skip.stats["samples"] == ref.stats["samples"] < full.stats["samples"]
+
+
+def test_stats_time_every_device_stage(device):
+    vol = scenes.supernova(16)
+    cam = lfdvr.LightFieldCamera.orbit(vol, step=1, views=(4, 4), view_size=(8, 8))
+    tf = lfdvr.TransferFunction.preset("fire")
+    for method in METHODS:
+        out, cpu = against_cpu(device, vol, cam, tf, method, brick_size=4)
+        s = out.stats
+        assert set(cpu.stats) <= set(s)
+        assert s["t_render"] > 0 and s["t_upload"] > 0 and s["t_download"] > 0
+        if method == "bricked":
+            assert s["t_composite"] > 0 and s["t_lists"] > 0 and s["pool_bytes"] > 0
 
 
 # ------------------------------------------------------- hardware sampling
@@ -117,9 +121,9 @@ def hardware_bound(vol, tf, job) -> float:
     lo, hi = tf.value_range
     t = tf.table.astype(np.float64)
     slope = float(np.abs(np.diff(t, axis=0)).max()) * (len(t) - 1) / (hi - lo)
-    e, amax = job.march[1], float(t[:, 3].max())
+    e, amax = job.march.opacity_exponent, float(t[:, 3].max())
     k_alpha = e * (1.0 - amax) ** (e - 1.0) if e < 1.0 else e
-    n_max = int(np.ceil(float(np.linalg.norm(vol.extent)) / job.march[0])) + 2
+    n_max = int(np.ceil(float(np.linalg.norm(vol.extent)) / job.march.step)) + 2
     return slope * dv * (1.0 + k_alpha * n_max)
 
 
@@ -132,6 +136,7 @@ def smooth_volume(dtype, shape=(20, 18, 16)):
     return lfdvr.Volume(f.astype(dtype), spacing=(1.0, 0.9, 1.2), origin=(-3.0, 1.0, 0.5))
 
 
+@needs_gpu
 @pytest.mark.parametrize("dtype", [np.float32, np.uint8, np.uint16, np.float16])
 @pytest.mark.parametrize("method", METHODS)
 def test_hardware_sampling_within_its_bound(dtype, method, record_property):
@@ -152,6 +157,7 @@ def test_hardware_sampling_within_its_bound(dtype, method, record_property):
     assert err <= bound
 
 
+@needs_gpu
 @pytest.mark.parametrize("method", METHODS)
 def test_hardware_sampling_with_shading_is_a_valid_image(method):
     vol = scenes.supernova(40, t=0.5, dtype=np.uint8)
@@ -166,20 +172,8 @@ def test_hardware_sampling_with_shading_is_a_valid_image(method):
     assert np.abs(img - ref).mean() < 0.01  # the same picture, up to filtering
 
 
-# ---------------------------------------------------- stats, memory, streams
-def test_stats_time_every_device_stage():
-    vol = scenes.supernova(32)
-    cam = lfdvr.LightFieldCamera.orbit(vol, step=1, views=(4, 4), view_size=(16, 16))
-    tf = lfdvr.TransferFunction.preset("fire")
-    for method in METHODS:
-        gpu, cpu = both(vol, cam, tf, method, brick_size=8)
-        s = gpu.stats
-        assert set(cpu.stats) - {"leaf_skip"} <= set(s)
-        assert s["t_render"] > 0 and s["t_upload"] > 0 and s["t_download"] > 0 and s["device"]
-        if method == "bricked":
-            assert s["t_composite"] > 0 and s["t_lists"] > 0 and s["pool_bytes"] > 0
-
-
+# ---------------------------------------------------- memory, streams
+@needs_gpu
 def test_memory_check_comes_before_any_allocation(monkeypatch):
     vol = scenes.supernova(32)
     cam = lfdvr.LightFieldCamera.orbit(vol, step=1, views=(4, 4), view_size=(16, 16))
@@ -189,6 +183,7 @@ def test_memory_check_comes_before_any_allocation(monkeypatch):
         lfdvr.render(vol, cam, tf, backend="cuda", brick_size=8)
 
 
+@needs_gpu
 def test_auto_picks_the_gpu_and_streams_run_on_it():
     vols = [scenes.supernova(24, t=t) for t in (0.2, 0.5, 0.8)]
     cam = lfdvr.LightFieldCamera.orbit(vols[0], step=4, views=(3, 2), view_size=(12, 10))
@@ -201,6 +196,7 @@ def test_auto_picks_the_gpu_and_streams_run_on_it():
         np.testing.assert_array_equal(f.images, single.images)
 
 
+@needs_gpu
 def test_hardware_sampling_of_a_volume_over_the_texture_limit_is_refused(monkeypatch):
     vol = scenes.supernova(20)
     cam = lfdvr.LightFieldCamera.orbit(vol, step=1, views=(2, 2), view_size=(8, 8))

@@ -1,0 +1,69 @@
+// The working set of a bricked render: every non-empty brick with its
+// apron, copied into one pool in render order. The CPU renders from it and
+// the CUDA backend uploads it (_core.pack_pool): one layout, one packer.
+#pragma once
+#include <cstring>
+#include <vector>
+
+#include "buffers.h"
+#include "core.h"
+
+namespace lfdvr {
+
+// Voxels of the largest block of a layout.
+inline i64 largest_block(const PoolLayout& layout) {
+    i64 m = 0;
+    for (size_t k = 0; k + 1 < layout.offset.size(); ++k) m = std::max(m, layout.offset[k + 1] - layout.offset[k]);
+    return m;
+}
+
+// The voxel block of brick k of the layout inside the pool at `pool`.
+template <typename T>
+VoxelBlock<T> pool_block(const PoolLayout& layout, size_t k, const T* pool) {
+    const VoxelRange& r = layout.ranges[k];
+    const i64 sx = r.hi[0] - r.lo[0] + 1, sy = r.hi[1] - r.lo[1] + 1;
+    return VoxelBlock<T>{pool + layout.offset[k], r.lo[0], r.lo[1], r.lo[2], sx, sx * sy};
+}
+
+// Copies every brick of the layout from the volume into dst (layout.size() voxels).
+template <typename T>
+void fill_pool(const T* data, const GridParams& g, const PoolLayout& layout, T* dst) {
+    const i64 n = (i64)layout.ranges.size();
+#pragma omp parallel for schedule(dynamic, 1)
+    for (i64 k = 0; k < n; ++k) {
+        const VoxelRange& r = layout.ranges[k];
+        const int sx = r.hi[0] - r.lo[0] + 1, sy = r.hi[1] - r.lo[1] + 1;
+        T* out = dst + layout.offset[k];
+        for (int z = r.lo[2]; z <= r.hi[2]; ++z)
+            for (int y = r.lo[1]; y <= r.hi[1]; ++y) {
+                const T* src = data + ((i64)z * g.ny + y) * g.nx + r.lo[0];
+                std::memcpy(out + ((i64)(z - r.lo[2]) * sy + (y - r.lo[1])) * sx, src, sizeof(T) * sx);
+            }
+    }
+}
+
+// The CPU's pool: taken from (and given back to) the buffer cache.
+template <typename T>
+struct BrickPool {
+    PoolLayout layout;
+    BigBuffer<T> voxels;
+    std::vector<VoxelBlock<T>> blocks;  // by render position
+    i64 bytes() const { return layout.size() * (i64)sizeof(T); }
+};
+
+template <typename T>
+BrickPool<T> make_pool(const T* data, const GridParams& g, const Plan& plan, int apron) {
+    BrickPool<T> pool;
+    pool.layout = pool_layout(g, plan, apron);
+    pool.voxels = BufferCache<T>::shared().take(pool.layout.size(), false);  // every voxel is copied in
+    fill_pool(data, g, pool.layout, pool.voxels.get());
+    for (size_t k = 0; k < pool.layout.ranges.size(); ++k) pool.blocks.push_back(pool_block(pool.layout, k, pool.voxels.get()));
+    return pool;
+}
+
+template <typename T>
+void recycle(BrickPool<T>& pool) {
+    BufferCache<T>::shared().give(std::move(pool.voxels), pool.layout.size());
+}
+
+}  // namespace lfdvr

@@ -1,0 +1,138 @@
+"""`render()`: one volume through one light-field rig, numpy in and out."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import Literal
+
+import numpy as np
+
+from . import _core
+from ._params import BRICK_LEAF, OCTREE_LEAF, camera_params, default_brick_size, march_params
+from .backends import Backend, select
+from .camera import LightFieldCamera
+from .transfer import TransferFunction
+from .volume import Volume
+
+Method = Literal["naive", "octree", "bricked"]
+BackendName = Literal["cpu", "cuda", "auto"]
+METHODS = ("naive", "octree", "bricked")
+
+
+@dataclasses.dataclass
+class LightField:
+    """A rendered light field: `images` is float32 (nv, nu, H, W, 4), premultiplied RGBA."""
+
+    images: np.ndarray
+    stats: dict
+
+    def view(self, i: int, j: int) -> np.ndarray:
+        """View of column i, row j: (H, W, 4)."""
+        return self.images[j, i]
+
+
+@dataclasses.dataclass(frozen=True)
+class RenderJob:
+    """One volume's validated render: what a backend needs, with the kernels' parameters."""
+
+    volume: Volume
+    tf: TransferFunction
+    method: str
+    backend: Backend
+    camera: _core.CameraParams
+    march: _core.MarchParams
+    brick_size: int = 0   # bricked: cells per brick edge
+    leaf_size: int = 0    # bricked: cells per leaf of the in-brick skipping (0: none, the paper's renderer)
+    octree_leaf: int = OCTREE_LEAF  # octree: cells per leaf
+    sampling: str = "software"  # "software" (the CPU's trilinear) or "hardware" (CUDA textures)
+
+
+def _check_types(volume, camera, tf):
+    if not isinstance(volume, Volume):
+        raise TypeError(f"volume must be an lfdvr.Volume, got {type(volume).__name__}")
+    if not isinstance(camera, LightFieldCamera):
+        raise TypeError(f"camera must be an lfdvr.LightFieldCamera, got {type(camera).__name__}")
+    if not isinstance(tf, TransferFunction):
+        raise TypeError(f"tf must be an lfdvr.TransferFunction, got {type(tf).__name__}")
+
+
+def _brick_size(value) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise TypeError(f"brick_size must be an integer, got {value!r}")
+    if value < 1:
+        raise ValueError(f"brick_size must be at least 1, got {value}")
+    return int(value)
+
+
+def make_job(volume: Volume, camera: LightFieldCamera, tf: TransferFunction,
+             method: Method = "bricked", backend: BackendName = "cpu", step=None, ref_step=None,
+             ert: float = 1.0, shading=None, brick_size: int | None = None,
+             leaf_skip: bool = True, sampling: str | None = None) -> RenderJob:
+    """Validates the arguments of `render` (see there) into a RenderJob."""
+    _check_types(volume, camera, tf)
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    march = march_params(volume, step, ref_step, ert, shading)
+    nu, nv = camera.views
+    W, H = camera.view_size
+    image_bytes = nu * nv * W * H * 16
+    if image_bytes > 16 * 1024**3:
+        raise ValueError(f"camera asks for a {image_bytes / 1024**3:.1f} GiB light field; "
+                         "reduce views or view_size")
+    if not isinstance(leaf_skip, (bool, np.bool_)):
+        raise TypeError(f"leaf_skip must be True or False, got {leaf_skip!r}")
+    bricks = 0
+    if method == "bricked":
+        bricks = default_brick_size(volume) if brick_size is None else _brick_size(brick_size)
+    leaf = BRICK_LEAF if (method == "bricked" and leaf_skip) else 0
+    chosen = select(backend)
+    return RenderJob(volume, tf, method, chosen, camera_params(camera, volume), march, bricks, leaf,
+                     OCTREE_LEAF, chosen.sampling_mode(sampling))
+
+
+def prepare_job(job: RenderJob):
+    """The CPU planning half of the brick pipeline (ESS, order, lists, sub-buffers), or None.
+
+    Runs without the GIL, so a stream plans step t + 1 while step t renders.
+    """
+    return job.backend.prepare(job) if job.method == "bricked" else None
+
+
+def run_job(job: RenderJob, prepared=None) -> LightField:
+    t0 = time.perf_counter()
+    images, stats = job.backend.run(job, prepared)
+    stats["t_total"] = time.perf_counter() - t0
+    stats["method"] = job.method
+    stats["backend"] = job.backend.name
+    stats["sampling"] = job.sampling
+    if job.method == "bricked":
+        stats["brick_size"] = job.brick_size
+        stats["leaf_skip"] = job.leaf_size > 0
+        stats["leaf_size"] = job.leaf_size
+    return LightField(images, stats)
+
+
+def render(volume: Volume, camera: LightFieldCamera, tf: TransferFunction,
+           method: Method = "bricked", backend: BackendName = "cpu", step=None, ref_step=None,
+           ert: float = 1.0, shading=None, brick_size: int | None = None,
+           leaf_skip: bool = True, sampling: str | None = None) -> LightField:
+    """Render `volume` through every view of `camera` with transfer function `tf`.
+
+    `method` is "bricked" (the paper's brick-major pipeline), "octree"
+    (octree empty-space skipping) or "naive" (one full march per ray); all
+    take the same samples. `backend` is "cpu", "cuda" or "auto" (CUDA when a
+    device works). `step` is the sample distance in world units (default
+    half the smallest spacing), `ref_step` the step the TF's opacities are
+    given for (default the smallest spacing), `ert` the early ray
+    termination threshold (1 turns it off), `shading` None, True or a
+    `Shading`. `brick_size` (cells per brick edge) defaults to
+    `default_brick_size`. `leaf_skip` (bricked only) also skips the
+    TF-empty leaves of BRICK_LEAF cells inside non-empty bricks; False is
+    the paper's renderer, which samples every cell of a non-empty brick.
+    The images are the same either way. `sampling` is None or "software"
+    (trilinear from voxels, the CPU's formula) or "hardware" (CUDA only: 3D
+    texture filtering, 9-bit weights, a looser tolerance; docs/cuda.md).
+    """
+    return run_job(make_job(volume, camera, tf, method, backend, step, ref_step, ert, shading,
+                            brick_size, leaf_skip, sampling))

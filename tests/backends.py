@@ -1,0 +1,51 @@
+"""The backends every parity test runs on, as test variants (one suite, every backend).
+
+- "cpu": the compiled core, the reference;
+- "cuda-emulated": the CUDA backend's own host code (`cuda.host_work`,
+  `cuda.execute`) driving the kernels of cuda_entry.cu built by g++ as a
+  serial emulation (tests/cuda_emu.py): everything but CuPy, NVRTC and the
+  hardware, on any machine;
+- "cuda": the real thing, skipped where no CUDA device works.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import lfdvr
+from lfdvr._render import make_job, run_job
+from lfdvr.backends import cuda
+
+BACKENDS = ("cpu", "cuda-emulated", "cuda")
+
+
+@dataclasses.dataclass
+class TestBackend:
+    """A backend under test: `render` takes lfdvr.render's arguments."""
+
+    __test__ = False  # not a test class
+    name: str
+    emulator: object = None  # cuda_emu.EmuBackend for "cuda-emulated"
+
+    @property
+    def exact_samples(self) -> bool:
+        """Whether its sample counts equal the CPU's everywhere: the GPU's powf may differ
+        by an ulp from glibc's, which can stop a saturating ray one sample apart."""
+        return self.name != "cuda"
+
+    def render(self, vol, cam, tf, **kw) -> lfdvr.LightField:
+        if self.name == "cuda-emulated":
+            job = make_job(vol, cam, tf, backend="cpu", **kw)
+            return run_job(dataclasses.replace(job, backend=self.emulator))
+        return lfdvr.render(vol, cam, tf, backend=self.name, **kw)
+
+
+def skip_reason(name: str) -> str:
+    """Why backend `name` cannot run here ('' when it can)."""
+    if name == "cuda":
+        return cuda.unavailable_reason() and f"no CUDA device: {cuda.unavailable_reason()}"
+    if name == "cuda-emulated":
+        import cuda_emu
+
+        return "" if cuda_emu.compiler() else "no C++ compiler for the emulator"
+    return ""
