@@ -13,13 +13,12 @@ import numpy as np
 
 import lfdvr
 from lfdvr import scenes
+from strategies import RENDERERS as STRATEGY_RENDERERS
 
 PATH = pathlib.Path(__file__).parent / "data" / "golden.npz"
 
 DTYPES = {"float32": np.float32, "uint8": np.uint8, "uint16": np.uint16, "float16": np.float16}
-RENDERERS = {"naive": dict(method="naive"), "octree": dict(method="octree"),
-             "bricked": dict(method="bricked", brick_size=8),
-             "bricked-paper": dict(method="bricked", brick_size=8, leaf_skip=False)}
+RENDERERS = {name: dict(kw, brick_size=8) for name, kw in STRATEGY_RENDERERS.items()}
 
 
 def _volume(dtype: str) -> lfdvr.Volume:

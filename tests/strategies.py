@@ -108,3 +108,9 @@ def rigs(draw, volume, max_views=16, max_pixels=700):
     baseline = (draw(st.floats(0.0, 0.6)) * radius, draw(st.floats(0.0, 0.6)) * radius)
     return lfdvr.LightFieldCamera(center, look_at, up=up, views=(nu, nv), view_size=(W, H),
                                   fov_y=draw(st.floats(10.0, 120.0)), baseline=baseline)
+
+
+#: The renderers every comparison covers, as lfdvr.render keywords: "bricked"
+#: skips the empty leaves inside bricks; "bricked-paper" samples whole bricks.
+RENDERERS = {"naive": dict(method="naive"), "octree": dict(method="octree"),
+             "bricked": dict(method="bricked"), "bricked-paper": dict(method="bricked", leaf_skip=False)}

@@ -1,4 +1,5 @@
-"""Images and sample counts bitwise equal to the renders stored in tests/data/golden.npz."""
+"""Images and sample counts bitwise equal to the renders stored in tests/data/golden.npz,
+with every SIMD instruction set of this CPU."""
 
 import numpy as np
 import pytest
@@ -10,7 +11,7 @@ CASES = list(golden.cases())
 
 
 @pytest.mark.parametrize("name,dtype,kwargs", CASES, ids=[c[0] for c in CASES])
-def test_bitwise_as_stored(name, dtype, kwargs):
+def test_bitwise_as_stored(isa, name, dtype, kwargs):
     images, samples = golden.render_case(dtype, kwargs)
     assert samples == int(STORED[name + ":samples"])
     np.testing.assert_array_equal(images, STORED[name])

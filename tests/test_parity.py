@@ -7,7 +7,7 @@ from hypothesis import strategies as st
 
 import lfdvr
 from lfdvr.plan import check_plan, make_plan
-from strategies import BRICK_SIZES, rigs, transfer_functions, volumes
+from strategies import BRICK_SIZES, RENDERERS, rigs, transfer_functions, volumes
 from tolerances import PARITY, ert_bound
 
 
@@ -22,9 +22,6 @@ def scenes(draw):
     return vol, tf, cam, brick, shading, step
 
 
-# "bricked" skips the empty leaves inside bricks; "bricked-paper" samples whole bricks.
-RENDERERS = {"naive": dict(method="naive"), "octree": dict(method="octree"),
-             "bricked": dict(method="bricked"), "bricked-paper": dict(method="bricked", leaf_skip=False)}
 
 
 def render_all(backend, vol, tf, cam, brick, shading, step, ert=1.0):

@@ -16,15 +16,13 @@ from hypothesis import strategies as st
 
 import lfdvr
 from lfdvr import _core, scenes
-from strategies import BRICK_SIZES, rigs, transfer_functions, volumes
+from strategies import BRICK_SIZES, RENDERERS, rigs, transfer_functions, volumes
 from tolerances import PARITY
 
 # Each instruction set this CPU has, against the scalar loops ("none").
 ISAS = [isa for isa in _core.simd_isas() if isa != "none"]
 pytestmark = pytest.mark.skipif(not ISAS, reason="this CPU has no AVX2: only the scalar path runs")
 
-RENDERERS = {"naive": dict(method="naive"), "octree": dict(method="octree"),
-             "bricked": dict(method="bricked"), "bricked-paper": dict(method="bricked", leaf_skip=False)}
 
 
 def render_with(isa, *args, **kw):
@@ -113,3 +111,34 @@ def test_simd_from_the_environment():
     env["LFDVR_SIMD"] = "sse9"
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
     assert out.returncode != 0 and "LFDVR_SIMD='sse9'" in out.stderr and "not available" in out.stderr
+
+
+def test_changing_the_set_during_renders_changes_no_image():
+    # Each render reads the set once: a change from another thread takes
+    # effect from the next render, never inside one (it used to corrupt images).
+    import threading
+
+    vol = scenes.supernova(40, t=0.5)
+    cam = lfdvr.LightFieldCamera.orbit(vol, step=3, views=(4, 3), view_size=(24, 20))
+    tf = lfdvr.TransferFunction.preset("fire")
+    refs = {m: lfdvr.render(vol, cam, tf, brick_size=8, **kw).images for m, kw in RENDERERS.items()}
+    stop = threading.Event()
+
+    def toggle():
+        sets = _core.simd_isas()
+        i = 0
+        while not stop.is_set():
+            lfdvr.set_simd(sets[i % len(sets)])
+            i += 1
+
+    t = threading.Thread(target=toggle)
+    t.start()
+    try:
+        for _ in range(3):
+            for m, kw in RENDERERS.items():
+                np.testing.assert_array_equal(lfdvr.render(vol, cam, tf, brick_size=8, **kw).images, refs[m],
+                                              err_msg=m)
+    finally:
+        stop.set()
+        t.join()
+        lfdvr.set_simd("auto")

@@ -161,18 +161,26 @@ LFDVR_DEV int brick_pixel(const Context& c, const BrickLaunch& b, const EntryLau
 
 using namespace lfdvr;
 
-// Naive ray caster: one thread per pixel; grid (x tiles, y tiles, views).
-extern "C" __global__ void lfdvr_naive(const LaunchParams* __restrict__ P, const float* __restrict__ table,
-                                       const Voxel* __restrict__ voxels, unsigned long long tex, float* image,
-                                       unsigned long long* samples) {
-    Context c = context(P, table);
+// The ray casters' thread: pixel (x, y) of view blockIdx.z through the whole
+// volume (grid: x tiles, y tiles, views), its samples counted.
+template <class March>
+LFDVR_DEV void ray_caster_thread(const Context& c, const Voxel* voxels, unsigned long long tex, float* image,
+                                 unsigned long long* samples, const March& march) {
     int x = blockIdx.x * blockDim.x + threadIdx.x, y = blockIdx.y * blockDim.y + threadIdx.y;
     int taken = 0;
     if (x < c.cam.width && y < c.cam.height) {
         VoxelBlock<Sampler> vol = block_of(voxels, tex, 0, 0, 0, 0, c.g.nx, c.g.ny, 0, 0, 0);
-        taken = cast_pixel(c.cam, c.g, c.m, (int)blockIdx.z, x, y, image, NaiveMarch{&c.g}, body_maker(c, vol));
+        taken = cast_pixel(c.cam, c.g, c.m, (int)blockIdx.z, x, y, image, march, body_maker(c, vol));
     }
     add_samples(samples, taken);
+}
+
+// Naive ray caster: one thread per pixel.
+extern "C" __global__ void lfdvr_naive(const LaunchParams* __restrict__ P, const float* __restrict__ table,
+                                       const Voxel* __restrict__ voxels, unsigned long long tex, float* image,
+                                       unsigned long long* samples) {
+    Context c = context(P, table);
+    ray_caster_thread(c, voxels, tex, image, samples, NaiveMarch{&c.g});
 }
 
 // Octree empty-space skipping: as naive, marching with march_octree.
@@ -181,14 +189,7 @@ extern "C" __global__ void lfdvr_octree(const LaunchParams* __restrict__ P, cons
                                         const OctreeParams* __restrict__ octree, float* image,
                                         unsigned long long* samples) {
     Context c = context(P, table);
-    int x = blockIdx.x * blockDim.x + threadIdx.x, y = blockIdx.y * blockDim.y + threadIdx.y;
-    int taken = 0;
-    if (x < c.cam.width && y < c.cam.height) {
-        VoxelBlock<Sampler> vol = block_of(voxels, tex, 0, 0, 0, 0, c.g.nx, c.g.ny, 0, 0, 0);
-        taken = cast_pixel(c.cam, c.g, c.m, (int)blockIdx.z, x, y, image, OctreeMarch{&c.g, octree},
-                           body_maker(c, vol));
-    }
-    add_samples(samples, taken);
+    ray_caster_thread(c, voxels, tex, image, samples, OctreeMarch{&c.g, octree});
 }
 
 // Brick-major render of the entries [e0, e1) (one brick, or a wave of bricks
