@@ -103,7 +103,7 @@ def test_total_resolution_must_divide():
     (dict(step=0), ValueError, "step"),
     (dict(step=-1), ValueError, "step"),
     (dict(step=np.nan), ValueError, "step"),
-    (dict(step=1e-9), ValueError, "absurdly small"),
+    (dict(step=1e-9), ValueError, "below 0.001 of the smallest voxel spacing"),
     (dict(ref_step=0), ValueError, "ref_step"),
     (dict(ert=0), ValueError, "ert"),
     (dict(ert=1.5), ValueError, "ert"),
@@ -152,14 +152,14 @@ def test_cuda_backend_without_device_is_a_clear_error():
 
 def test_cpu_render_refuses_what_memory_cannot_hold(monkeypatch):
     """Buffers are mapped lazily: without the check an oversized render is killed, not refused."""
-    from lfdvr.backends import cpu
+    from lfdvr import _memory
 
     vol = lfdvr.Volume(np.random.default_rng(0).random((20, 20, 20), dtype=np.float32))
     cam = lfdvr.LightFieldCamera.orbit(vol, views=(4, 4), view_size=(32, 32))
     tf = lfdvr.TransferFunction.ramp(opacity=0.5)
-    monkeypatch.setattr(cpu, "available_memory", lambda: 100_000)  # 100 kB
+    monkeypatch.setattr(_memory, "available", lambda: 100_000)  # 100 kB
     for method in ("naive", "bricked"):
         with pytest.raises(MemoryError, match=f"CPU {method} render needs .*light field"):
             lfdvr.render(vol, cam, tf, method=method, brick_size=8)
-    monkeypatch.setattr(cpu, "available_memory", lambda: None)  # unknown: no check
+    monkeypatch.setattr(_memory, "available", lambda: None)  # unknown: no check
     assert lfdvr.render(vol, cam, tf, method="bricked", brick_size=8).images.shape == (4, 4, 32, 32, 4)

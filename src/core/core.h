@@ -18,7 +18,11 @@ struct VolumeRef {
     GridParams grid;
 };
 
+// The most bricks (or leaves) one grid may have: ids are 32-bit.
+constexpr i64 kMaxRegions = ((i64)1 << 31) - 1;
+
 // Bricks of `size` cells: brick (i, j, k) owns q in [i*size, (i+1)*size) per axis, the last closed.
+// make_brick_grid refuses (std::length_error) a grid of more than kMaxRegions.
 struct BrickGrid {
     int size;
     int nb[3];

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <limits>
 #include <stdexcept>
+#include <string>
 #include <type_traits>
 
 #include "voxel_types.h"
@@ -16,7 +17,10 @@ double now_seconds() {
     return duration<double>(steady_clock::now().time_since_epoch()).count();
 }
 
-static int cells_to_regions(int voxels, int size) { return std::max(1, (voxels - 1 + size - 1) / size); }
+static int cells_to_regions(int voxels, int size) {
+    if (size < 1) throw std::invalid_argument("brick and leaf sizes must be at least 1");
+    return (int)std::max<i64>(1, ((i64)voxels - 1 + size - 1) / size);  // 64-bit: no wrap near 2^31
+}
 
 BrickGrid make_brick_grid(const GridParams& g, int size) {
     BrickGrid bg;
@@ -24,6 +28,13 @@ BrickGrid make_brick_grid(const GridParams& g, int size) {
     bg.nb[0] = cells_to_regions(g.nx, size);
     bg.nb[1] = cells_to_regions(g.ny, size);
     bg.nb[2] = cells_to_regions(g.nz, size);
+    // Brick and leaf ids are 32-bit: a grid of more regions would wrap (and
+    // its ESS arrays alone would take tens of GB).
+    const i64 count = (i64)bg.nb[0] * bg.nb[1] * bg.nb[2];
+    if (count > kMaxRegions)
+        throw std::length_error("a grid of " + std::to_string(count) + " regions of " + std::to_string(size) +
+                                " cells exceeds the " + std::to_string(kMaxRegions) +
+                                " a render can index; use a larger brick size");
     return bg;
 }
 

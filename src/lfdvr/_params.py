@@ -26,6 +26,9 @@ OCTREE_LEAF = 8
 BRICK_LEAF = 8
 #: The most samples one ray may take (a guard against absurdly small steps).
 MAX_SAMPLES_PER_RAY = 1e7
+#: The smallest step, as a fraction of the smallest spacing: trilinear samples
+#: closer than a thousandth of a voxel add nothing but time.
+MIN_STEP_FRACTION = 1e-3
 
 
 @dataclasses.dataclass(frozen=True)
@@ -85,6 +88,10 @@ def march_params(volume: Volume, step=None, ref_step=None, ert=1.0, shading=None
     ref_step = smallest if ref_step is None else positive_float("ref_step", ref_step)
     if isinstance(ert, (bool, np.bool_)) or not isinstance(ert, numbers.Real) or not (0.0 < float(ert) <= 1.0):
         raise ValueError(f"ert must be a number in (0, 1], got {ert!r}")
+    if step < MIN_STEP_FRACTION * smallest:
+        raise ValueError(f"step {step:g} is below {MIN_STEP_FRACTION:g} of the smallest voxel spacing "
+                         f"({smallest:g}): samples that close add nothing to the picture but time; "
+                         f"use a step of at least {MIN_STEP_FRACTION * smallest:g}")
     samples = float(np.linalg.norm(volume.extent)) / step
     if samples > MAX_SAMPLES_PER_RAY:
         raise ValueError(f"step {step} is absurdly small for this volume ({samples:.3g} samples per ray)")

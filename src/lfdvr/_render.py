@@ -60,8 +60,8 @@ def _check_types(volume, camera, tf):
 def _brick_size(value) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
         raise TypeError(f"brick_size must be an integer, got {value!r}")
-    if value < 1:
-        raise ValueError(f"brick_size must be at least 1, got {value}")
+    if not 1 <= value < 2**31:
+        raise ValueError(f"brick_size must be at least 1 and below 2**31, got {value}")
     return int(value)
 
 

@@ -2,34 +2,30 @@
 
 from __future__ import annotations
 
-from .. import _core, _simd  # noqa: F401  (_simd applies LFDVR_SIMD)
+import math
+
+from .. import _core, _memory, _simd  # noqa: F401  (_simd applies LFDVR_SIMD)
 from .._params import volume_args
 from . import Backend
 
-
-def available_memory() -> int | None:
-    """MemAvailable of /proc/meminfo in bytes, or None where the system does not say."""
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except (OSError, ValueError, IndexError):
-        pass
-    return None
+ADVICE = "use fewer views or pixels, or a larger brick size"
 
 
-def check_memory(needs: dict[str, int], method: str):
-    """MemoryError naming the parts, before a render maps more than the machine has:
-    the buffers are mapped lazily, so an overcommitted render would be killed, not refused."""
-    free = available_memory()
-    if free is None or sum(needs.values()) <= free:
-        return
-    gib = lambda n: f"{n / 1024**3:.2f} GiB"  # noqa: E731
-    parts = ", ".join(f"{k} {gib(v)}" for k, v in sorted(needs.items(), key=lambda kv: -kv[1]))
-    raise MemoryError(f"the CPU {method} render needs {gib(sum(needs.values()))} ({parts}) but "
-                      f"{gib(free)} of memory is available; use fewer views or pixels, or a larger "
-                      "brick size")
+def _regions(dims, size: int) -> int:
+    """Bricks (or leaves) of `size` cells over a volume of `dims` voxels."""
+    return math.prod(max(1, -(-(n - 1) // size)) for n in dims)
+
+
+def planning_needs(job) -> dict[str, int]:
+    """Upper bounds of the planning stages' memory (ESS, lists), before they run: every
+    brick seen by every view is the most the render lists can hold."""
+    c = job.camera
+    bricks = _regions(job.volume.dims, job.brick_size)
+    needs = {"brick ranges and flags": bricks * 17,
+             "render lists": bricks * c.nu * c.nv * 28}
+    if job.leaf_size:
+        needs["leaf ranges and flags"] = _regions(job.volume.dims, job.leaf_size) * 10
+    return needs
 
 
 def memory_needs(job, prepared) -> dict[str, int]:
@@ -43,8 +39,10 @@ def memory_needs(job, prepared) -> dict[str, int]:
         needs["sub-buffers"] = int(st["sub_buffer_bytes"])
         needs["early-termination map"] = pixels * 4 if job.march.ert < 1.0 else 0
         # Upper bound of the brick pool: every non-empty brick with its apron.
-        block = (job.brick_size + 1 + 2 * apron) ** 3
+        block = math.prod(min(job.brick_size, n - 1) + 1 + 2 * apron for n in job.volume.dims)
         needs["brick pool"] = int(st["nonempty_bricks"]) * block * job.volume.data.itemsize
+    elif job.method == "octree":
+        needs["octree"] = _regions(job.volume.dims, job.octree_leaf) * 11  # nodes: leaves * 8/7, 9 bytes
     return needs
 
 
@@ -56,17 +54,18 @@ class CpuBackend(Backend):
         """The brick renderer's planning stages for one step (a _core.PreparedBricks);
         a leaf size > 0 also classifies the leaves that the render skips inside bricks."""
         lo, hi = job.tf.value_range
-        return _core.prepare(*volume_args(job.volume), job.tf.table, lo, hi, job.camera, job.brick_size,
-                             job.leaf_size)
+        with _memory.reserve(planning_needs(job), "the CPU bricked render's planning", ADVICE):
+            return _core.prepare(*volume_args(job.volume), job.tf.table, lo, hi, job.camera, job.brick_size,
+                                 job.leaf_size)
 
     def run(self, job, prepared=None):
         self.sampling_mode(job.sampling)
         if job.method == "bricked" and prepared is None:
             prepared = self.prepare(job)
-        check_memory(memory_needs(job, prepared), job.method)
         lo, hi = job.tf.value_range
-        return _core.render(job.method, *volume_args(job.volume), job.tf.table, lo, hi, job.camera, job.march,
-                            job.octree_leaf, prepared)
+        with _memory.reserve(memory_needs(job, prepared), f"the CPU {job.method} render", ADVICE):
+            return _core.render(job.method, *volume_args(job.volume), job.tf.table, lo, hi, job.camera,
+                                job.march, job.octree_leaf, prepared)
 
 
 CPU = CpuBackend()
