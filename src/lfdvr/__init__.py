@@ -7,5 +7,13 @@ from .transfer import TransferFunction
 from .volume import Volume
 
 __all__ = ["Frame", "LightFieldCamera", "LightField", "Renderer", "Shading", "StepError",
-           "TransferFunction", "Volume", "render"]
+           "TransferFunction", "Volume", "render", "view"]
 __version__ = "0.1.0"
+
+
+def __getattr__(name):
+    if name == "view":  # lazily: the viewer needs aiohttp (lfdvr[viewer])
+        from .viewer import view
+
+        return view
+    raise AttributeError(f"module 'lfdvr' has no attribute {name!r}")

@@ -217,6 +217,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-plots", action="store_true", help="skip the matplotlib figures")
     p.set_defaults(func=cmd_bench)
 
+    from .viewer.cli import add_parser as add_view_parser
+    add_view_parser(sub)
+
     p = sub.add_parser("info", help="backends, devices, caches and the chosen brick size")
     p.set_defaults(func=cmd_info)
     return parser

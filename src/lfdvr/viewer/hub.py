@@ -1,0 +1,141 @@
+"""Fan-out of frames to WebSocket clients, with flow control by acknowledgement.
+
+Each client has a mailbox holding only the newest frame it has not been sent
+(a newer frame replaces it: latest wins), and at most `MAX_IN_FLIGHT` frames
+sent but not yet acknowledged. A client that stops reading stops acknowledging,
+so nothing more is sent to it and nothing queues for it; it is dropped when a
+send or an acknowledgement takes longer than its timeout. Each client has its
+own sender task: no lock is shared between clients.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import collections
+import json
+import logging
+import time
+
+log = logging.getLogger("lfdvr.viewer")
+
+MAX_IN_FLIGHT = 2
+MAX_TEXTS = 32  # queued text messages per client; the oldest go first when it lags
+
+
+class Client:
+    def __init__(self, ws, *, send_timeout: float, ack_timeout: float):
+        self.ws = ws
+        self.send_timeout, self.ack_timeout = send_timeout, ack_timeout
+        self.mailbox: tuple[int, bytes, float] | None = None
+        self.texts: collections.deque[str] = collections.deque(maxlen=MAX_TEXTS)
+        self.in_flight: dict[int, tuple[float, float]] = {}  # frame id -> (render done, sent)
+        self.wake = asyncio.Event()
+        self.sent = self.replaced = 0
+        self.latency = self.send_time = None  # seconds, smoothed
+        self.closed = False
+        self.task: asyncio.Task | None = None
+
+    def offer(self, frame_id: int, data: bytes, done: float):
+        if self.mailbox is not None:
+            self.replaced += 1
+        self.mailbox = (frame_id, data, done)
+        self.wake.set()
+
+    def say(self, message: dict):
+        self.texts.append(json.dumps(message, separators=(",", ":")))
+        self.wake.set()
+
+    def ack(self, frame_id: int) -> bool:
+        if frame_id not in self.in_flight:
+            return False
+        now = time.time()
+        for fid in [f for f in self.in_flight if f <= frame_id]:
+            done, _ = self.in_flight.pop(fid)
+            if fid == frame_id:
+                self.latency = _smooth(self.latency, now - done)
+        self.wake.set()
+        return True
+
+    def stats(self) -> dict:
+        ms = (lambda s: None if s is None else round(1000 * s, 2))
+        return {"type": "stats", "latency_ms": ms(self.latency), "send_ms": ms(self.send_time),
+                "replaced": self.replaced, "sent": self.sent}
+
+    async def run(self):
+        """Send what the mailbox and the text queue hold, within the in-flight window."""
+        last_stats = time.monotonic()
+        try:
+            while not self.closed:
+                if len(self.in_flight) >= MAX_IN_FLIGHT:
+                    oldest = min(sent for _, sent in self.in_flight.values())
+                    if time.monotonic() - oldest > self.ack_timeout:
+                        log.info("dropping a client: no acknowledgement for %.0f s",
+                                 self.ack_timeout)
+                        break
+                try:
+                    await asyncio.wait_for(self.wake.wait(), min(1.0, self.ack_timeout))
+                except asyncio.TimeoutError:
+                    pass
+                self.wake.clear()
+                if time.monotonic() - last_stats >= 1.0:
+                    last_stats = time.monotonic()
+                    self.texts.append(json.dumps(self.stats()))
+                while self.texts:
+                    await self._send(self.ws.send_str, self.texts.popleft())
+                if self.mailbox is not None and len(self.in_flight) < MAX_IN_FLIGHT:
+                    frame_id, data, done = self.mailbox
+                    self.mailbox = None
+                    self.in_flight[frame_id] = (done, time.monotonic())
+                    t0 = time.perf_counter()
+                    await self._send(self.ws.send_bytes, data)
+                    self.send_time = _smooth(self.send_time, time.perf_counter() - t0)
+                    self.sent += 1
+                    if self.mailbox is not None:
+                        self.wake.set()
+        except (asyncio.TimeoutError, ConnectionError, RuntimeError) as exc:
+            log.info("dropping a client: %s", type(exc).__name__)
+        finally:
+            self.closed = True
+            self.mailbox = None
+            self.texts.clear()
+            if not self.ws.closed:
+                await self.ws.close()
+
+    async def _send(self, send, payload):
+        await asyncio.wait_for(send(payload), self.send_timeout)
+
+
+class Hub:
+    """The set of connected clients; publish() and say_all() run on the event loop."""
+
+    def __init__(self, *, send_timeout: float = 10.0, ack_timeout: float = 30.0):
+        self.clients: set[Client] = set()
+        self.send_timeout, self.ack_timeout = send_timeout, ack_timeout
+        self.published = 0
+
+    def add(self, ws) -> Client:
+        client = Client(ws, send_timeout=self.send_timeout, ack_timeout=self.ack_timeout)
+        client.task = asyncio.get_running_loop().create_task(client.run())
+        self.clients.add(client)
+        return client
+
+    def remove(self, client: Client):
+        client.closed = True
+        client.wake.set()
+        self.clients.discard(client)
+
+    def publish(self, frame_id: int, data: bytes, done: float):
+        self.published += 1
+        for client in list(self.clients):
+            if client.closed:
+                self.clients.discard(client)
+            else:
+                client.offer(frame_id, data, done)
+
+    def say_all(self, message: dict):
+        for client in list(self.clients):
+            client.say(message)
+
+
+def _smooth(old, new, k=0.2):
+    return new if old is None else (1 - k) * old + k * new

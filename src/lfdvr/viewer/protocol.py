@@ -1,0 +1,135 @@
+"""The viewer's wire protocol: client messages (validated) and server frames (packed).
+
+Client -> server: JSON text messages, each an object with a "type" (see SCHEMA).
+Server -> client: JSON text messages ("info", "state", "stats", "error") and
+binary frames: b"LFV1", a little-endian uint32 header length, the JSON header,
+then the encoded atlas of views (docs/viewer.md).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import struct
+
+MAGIC = b"LFV1"
+MAX_MESSAGE_BYTES = 16 * 1024  # a client message above this is answered with an error
+MAX_TF_POINTS = 64
+
+
+class MessageError(ValueError):
+    """A client message that is not valid; the text is sent back in an error reply."""
+
+
+def _number(lo, hi):
+    def check(name, v):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise MessageError(f"{name} must be a finite number, got {v!r}")
+        if not lo <= v <= hi:
+            raise MessageError(f"{name} must lie in [{lo}, {hi}], got {v!r}")
+        return float(v)
+    return check
+
+
+def _integer(lo, hi):
+    def check(name, v):
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise MessageError(f"{name} must be an integer, got {v!r}")
+        if not lo <= v <= hi:
+            raise MessageError(f"{name} must lie in [{lo}, {hi}], got {v!r}")
+        return v
+    return check
+
+
+def _boolean(name, v):
+    if not isinstance(v, bool):
+        raise MessageError(f"{name} must be true or false, got {v!r}")
+    return v
+
+
+def _text(name, v):
+    if not isinstance(v, str) or not 0 < len(v) <= 64:
+        raise MessageError(f"{name} must be a short string, got {v!r}")
+    return v
+
+
+def _points(name, v):
+    if not isinstance(v, list) or not 2 <= len(v) <= MAX_TF_POINTS:
+        raise MessageError(f"{name} must be a list of 2 to {MAX_TF_POINTS} [x, opacity] pairs")
+    unit = _number(0.0, 1.0)
+    out = []
+    for k, p in enumerate(v):
+        if not isinstance(p, list) or len(p) != 2:
+            raise MessageError(f"{name}[{k}] must be an [x, opacity] pair, got {p!r}")
+        out.append((unit(f"{name}[{k}][0]", p[0]), unit(f"{name}[{k}][1]", p[1])))
+    xs = [x for x, _ in out]
+    if xs != sorted(xs):
+        raise MessageError(f"{name} must be sorted by x")
+    return out
+
+
+def _range(name, v):
+    if not isinstance(v, list) or len(v) != 2:
+        raise MessageError(f"{name} must be a [lo, hi] pair, got {v!r}")
+    lo, hi = (_number(-1e30, 1e30)(f"{name}[{k}]", x) for k, x in enumerate(v))
+    if not lo < hi:
+        raise MessageError(f"{name} must have lo < hi, got {v!r}")
+    return (lo, hi)
+
+
+# type -> {field: (checker, required)}
+SCHEMA = {
+    "ack": {"frame": (_integer(0, 2**53), True)},
+    "play": {},
+    "pause": {},
+    "step": {"delta": (_integer(-10_000, 10_000), True)},
+    "seek": {"step": (_integer(0, 2**31), True)},
+    "fps": {"fps": (_number(0.0, 240.0), True)},
+    "camera": {"azimuth": (_number(-1e6, 1e6), False), "elevation": (_number(-85.0, 85.0), False),
+               "zoom": (_number(0.1, 10.0), False), "cone": (_number(0.0, 90.0), False),
+               "interacting": (_boolean, False)},
+    "tf": {"preset": (_text, False), "points": (_points, False), "range": (_range, False),
+           "interacting": (_boolean, False)},
+}
+
+
+def parse_message(text) -> dict:
+    """A validated client message as a dict with "type"; raises MessageError."""
+    if isinstance(text, (bytes, bytearray)):
+        raise MessageError("binary messages are not accepted; send JSON text")
+    if len(text.encode("utf-8", "surrogatepass")) > MAX_MESSAGE_BYTES:
+        raise MessageError(f"message larger than {MAX_MESSAGE_BYTES} bytes")
+    try:
+        msg = json.loads(text)
+    except (json.JSONDecodeError, RecursionError) as exc:
+        raise MessageError(f"not valid JSON: {exc}") from None
+    if not isinstance(msg, dict):
+        raise MessageError("a message must be a JSON object")
+    kind = msg.get("type")
+    if not isinstance(kind, str) or kind not in SCHEMA:
+        raise MessageError(f"unknown message type {kind!r}; known: {', '.join(sorted(SCHEMA))}")
+    fields = SCHEMA[kind]
+    extra = set(msg) - set(fields) - {"type"}
+    if extra:
+        raise MessageError(f"{kind}: unknown field(s) {', '.join(sorted(extra))}")
+    out = {"type": kind}
+    for name, (check, required) in fields.items():
+        if name in msg:
+            out[name] = check(name, msg[name])
+        elif required:
+            raise MessageError(f"{kind}: missing field {name!r}")
+    return out
+
+
+def pack_frame(header: dict, payload: bytes) -> bytes:
+    """One binary frame: magic, header length, JSON header, encoded image."""
+    head = json.dumps(header, separators=(",", ":")).encode()
+    return MAGIC + struct.pack("<I", len(head)) + head + payload
+
+
+def unpack_frame(data: bytes) -> tuple[dict, bytes]:
+    """The inverse of pack_frame (for tests and Python clients)."""
+    if data[:4] != MAGIC:
+        raise ValueError("not a viewer frame (bad magic)")
+    (n,) = struct.unpack_from("<I", data, 4)
+    return json.loads(data[8:8 + n]), data[8 + n:]
