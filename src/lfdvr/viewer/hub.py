@@ -112,11 +112,14 @@ class Hub:
         self.clients: set[Client] = set()
         self.send_timeout, self.ack_timeout = send_timeout, ack_timeout
         self.published = 0
+        self.latest: tuple[int, bytes, float] | None = None  # what a new client sees first
 
     def add(self, ws) -> Client:
         client = Client(ws, send_timeout=self.send_timeout, ack_timeout=self.ack_timeout)
         client.task = asyncio.get_running_loop().create_task(client.run())
         self.clients.add(client)
+        if self.latest is not None:
+            client.offer(*self.latest)
         return client
 
     def remove(self, client: Client):
@@ -126,6 +129,7 @@ class Hub:
 
     def publish(self, frame_id: int, data: bytes, done: float):
         self.published += 1
+        self.latest = (frame_id, data, done)
         for client in list(self.clients):
             if client.closed:
                 self.clients.discard(client)

@@ -69,18 +69,22 @@ class ViewerServer:
 
     # -- the render side (its own thread) ---------------------------------------
     def _render_loop(self):
+        retry = False
         while not self._closing.is_set():
             try:
-                for frame in self.renderer.stream(self.player.volumes(), mode=self.mode):
+                volumes = self.player.volumes(render_current=not retry)
+                for frame in self.renderer.stream(volumes, mode=self.mode):
                     step, ingest = self.player.delivered(frame.index)
                     frame.timings["ingest"] = ingest
                     self._publish(frame, step)
                     if self._closing.is_set():
                         break
                 return
-            except StepError as exc:  # one bad step: say so and go on with the next
-                log.warning("%s", exc)
-                self._call_soon(self.hub.say_all, {"type": "error", "message": str(exc)})
+            except Exception as exc:  # noqa: BLE001 - one bad step: say so and go on
+                message = str(exc) if isinstance(exc, StepError) else f"{type(exc).__name__}: {exc}"
+                log.warning("viewer render: %s", message)
+                self._call_soon(self.hub.say_all, {"type": "error", "message": message})
+                retry = True
                 self._closing.wait(0.5)
 
     def _publish(self, frame, step: int):
@@ -254,6 +258,7 @@ class ViewerServer:
         app.router.add_get("/", self._page)
         app.router.add_get("/ws", self._ws)
         app.router.add_get("/static/{name}", self._static)
+        app.router.add_get("/favicon.ico", lambda request: web.Response(status=204))
         return app
 
     async def start_async(self):

@@ -125,7 +125,7 @@ class Player:
     only when asked to (`rerender`), e.g. after a camera or TF change.
     """
 
-    def __init__(self, steps: Steps, credits: int = 3, playing: bool = True):
+    def __init__(self, steps: Steps, credits: int = 2, playing: bool = True):
         self.steps = steps
         self.credits = credits
         self.playing = playing
@@ -185,12 +185,14 @@ class Player:
         self._notify(_closed=True)
 
     # -- the source of the stream (its ingest thread) ----------------------------
-    def volumes(self) -> Iterator[Volume]:
+    def volumes(self, render_current: bool = True) -> Iterator[Volume]:
+        """The steps to render; `render_current=False` after a failed step waits for the
+        next play, seek or change instead of retrying it."""
         with self._cond:
             self._seq_base = 0
             self.yielded.clear()
             self._in_flight = 0
-            self._pending = True
+            self._pending = render_current
         while True:
             with self._cond:
                 while not self._closed:
