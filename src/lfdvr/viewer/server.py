@@ -258,7 +258,7 @@ class ViewerServer:
         app.router.add_get("/", self._page)
         app.router.add_get("/ws", self._ws)
         app.router.add_get("/static/{name}", self._static)
-        app.router.add_get("/favicon.ico", lambda request: web.Response(status=204))
+        app.router.add_get("/favicon.ico", _no_content)
         return app
 
     async def start_async(self):
@@ -287,6 +287,10 @@ class ViewerServer:
         host = f"[{host}]" if ":" in host else host
         query = f"/?token={self.token}" if self.token else "/"
         return f"http://{host}:{self.port}{query}"
+
+
+async def _no_content(request):
+    return web.Response(status=204)
 
 
 def _type_of(text: str):
