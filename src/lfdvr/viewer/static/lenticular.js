@@ -18,7 +18,8 @@ out vec4 color;
 
 vec2 tileUV(vec2 uv, float view) {
   vec2 tile = vec2(mod(view, tiles.x), floor(view / tiles.x));  // row 0 at the bottom
-  return (tile + clamp(uv, margin, 1.0 - margin)) / tiles.xy;
+  vec2 p = (tile + clamp(uv, margin, 1.0 - margin)) / tiles.xy;
+  return vec2(p.x, 1.0 - p.y);  // the texture holds the quilt's top row first
 }
 
 void main() {
@@ -99,7 +100,7 @@ export class Lenticular {
   setQuilt(image, cols, rows, views) {
     const gl = this.gl;
     gl.bindTexture(gl.TEXTURE_2D, this.texture);
-    gl.pixelStorei(gl.UNPACK_FLIP_Y_WEBGL, true);  // texture row 0 = the quilt's bottom
+    gl.pixelStorei(gl.UNPACK_FLIP_Y_WEBGL, false);  // (ImageBitmaps ignore it anyway)
     gl.texImage2D(gl.TEXTURE_2D, 0, gl.RGBA8, gl.RGBA, gl.UNSIGNED_BYTE, image);
     this.tiles = [cols, rows, views || cols * rows];
     this.margin = [0.5 * cols / image.width, 0.5 * rows / image.height];
