@@ -118,8 +118,8 @@ class Hub:
         client = Client(ws, send_timeout=self.send_timeout, ack_timeout=self.ack_timeout)
         client.task = asyncio.get_running_loop().create_task(client.run())
         self.clients.add(client)
-        if self.latest is not None:
-            client.offer(*self.latest)
+        if self.latest is not None:  # its latency counts from now, not from its render
+            client.offer(self.latest[0], self.latest[1], time.time())
         return client
 
     def remove(self, client: Client):

@@ -88,7 +88,7 @@ class ViewerServer:
                 self._closing.wait(0.5)
 
     def _publish(self, frame, step: int):
-        t0 = time.perf_counter()
+        done, t0 = time.time(), time.perf_counter()  # the render is done
         images = frame.images
         nv, nu, H, W, _ = images.shape
         lay = encode.layout((nu, nv), self.quilt)
@@ -102,14 +102,14 @@ class ViewerServer:
         header = {
             "frame": self.frame_id, "step": step, "steps": self.steps.count(),
             "first": self.steps.first(), "time": self.steps.time_of(step),
-            "stamp": frame.timestamp, "views": [nu, nv], "view_size": [W, H], "layout": lay,
+            "stamp": frame.timestamp, "done": done, "views": [nu, nv], "view_size": [W, H], "layout": lay,
             "codec": "jpeg", "quality": quality, "full": full, "playing": self.player.playing,
             "dropped": self.pipeline_dropped,
             "timings": {k: round(1000 * v, 2) for k, v in
                         {**frame.timings, "encode": t_encode}.items()},
             "histogram": self._histogram(step),
         }
-        self._call_soon(self.hub.publish, self.frame_id, pack_frame(header, payload), time.time())
+        self._call_soon(self.hub.publish, self.frame_id, pack_frame(header, payload), done)
 
     def _histogram(self, step: int) -> dict:
         if step not in self._hist_cache:

@@ -9,7 +9,7 @@ const view = $("view"), ctx = view.getContext("2d");
 // Shared with tests and the benchmark (window.lfv).
 const S = window.lfv = {
   info: null, header: null, atlas: null, state: null,
-  view: [0, 0], mode: "view", frames: 0, drawn: [], clientDropped: 0, stats: {},
+  view: [0, 0], mode: "view", frames: 0, drawn: [], latencies: [], clientDropped: 0, stats: {},
   switchMs: null, lastError: null, calibration: null, lenticular: null,
 };
 
@@ -47,6 +47,9 @@ function onFrame(buf) {
     S.frames += 1;
     S.drawn.push(performance.now());
     if (S.drawn.length > 30) S.drawn.shift();
+    // Render done on the server to drawn here (one clock on loopback).
+    S.latencies.push(performance.timeOrigin + performance.now() - 1000 * header.done);
+    if (S.latencies.length > 1000) S.latencies.shift();
     send({ type: "ack", frame: header.frame });
     tfEditor.setHistogram(header.histogram);
     showStep(header);
