@@ -17,6 +17,14 @@ from lfdvr.viewer.hub import MAX_IN_FLIGHT
 from lfdvr.viewer.protocol import pack_frame, unpack_frame
 
 
+def run_async(coro):
+    """asyncio.run in a thread of its own: Playwright's sync API may hold this thread's loop."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(1) as pool:
+        return pool.submit(asyncio.run, coro).result()
+
+
 def ws_url(handle):
     base, _, query = handle.url.partition("?")
     return base.replace("http://", "ws://").rstrip("/") + "/ws" + (f"?{query}" if query else "")
@@ -119,7 +127,7 @@ def test_a_stalled_client_neither_grows_memory_nor_slows_another(viewer):
             shared, growth, stats = await phase(20_000, 250, stalled=True)
             return alone, shared, growth, stats
 
-    alone, shared, growth, stats = asyncio.run(run())
+    alone, shared, growth, stats = run_async(run())
     # The stalled client holds at most its window and one mailbox frame, nothing more.
     for in_flight, _, buffered in stats:
         assert in_flight <= MAX_IN_FLIGHT
@@ -147,7 +155,7 @@ def test_a_client_that_stops_acknowledging_is_dropped():
                         return True
                 return False
 
-        assert asyncio.run(run())
+        assert run_async(run())
         deadline = time.monotonic() + 10
         while server.hub.clients and time.monotonic() < deadline:
             time.sleep(0.05)
@@ -168,7 +176,7 @@ def test_a_disconnected_client_is_cleaned_up(viewer):
             await ws.close()
             return clients
 
-    clients = asyncio.run(run())
+    clients = run_async(run())
     deadline = time.monotonic() + 10
     while any(c in server.hub.clients or not c.task.done() for c in clients) \
             and time.monotonic() < deadline:
@@ -210,7 +218,7 @@ def test_bad_messages_get_error_replies_and_the_stream_goes_on(viewer):
                         break
                 return replies
 
-    replies = asyncio.run(run())
+    replies = run_async(run())
     for name, _, reason in BAD_MESSAGES:
         assert reason in replies[name]["message"], (name, replies[name])
     assert replies["out of range"]["request"] == "camera"
@@ -249,7 +257,7 @@ def test_a_non_loopback_server_requires_its_token_and_checks_origin():
                 await ws.close()
                 return codes
 
-        codes = asyncio.run(run())
+        codes = run_async(run())
         assert codes == {"none": 403, "wrong": 403, "right": 200, "ws none": 403,
                          "ws wrong": 403, "ws foreign origin": 403, "ws right": "info"}
     finally:
@@ -272,5 +280,5 @@ def test_a_loopback_server_refuses_foreign_origins_and_hosts(viewer):
                     out[name] = exc.status
             return out
 
-    assert asyncio.run(run()) == {"origin": 403, "host": 403}
+    assert run_async(run()) == {"origin": 403, "host": 403}
     assert viewer.server.token is None and "token" not in viewer.url
