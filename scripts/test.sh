@@ -5,4 +5,5 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ./scripts/setup.sh
+./scripts/setup-browser.sh  # Chromium for the viewer's browser tests
 .venv/bin/python -m pytest -q "$@"
