@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """CI check: every CUDA kernel variant compiles with NVRTC, no GPU needed.
 
-    python scripts/nvrtc_check.py                 # sm_80 and sm_90 cubins, all 16 variants
+    python scripts/nvrtc_check.py                 # sm_80 and sm_90 cubins, all 24 variants
     python scripts/nvrtc_check.py --arch sm_90 --ptx --json out.json
 
 Compiles src/lfdvr/kernels/cuda_entry.cu with exactly the options the CUDA

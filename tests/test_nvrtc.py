@@ -24,7 +24,7 @@ def test_every_variant_compiles():
         return binary
 
     variants = cc.all_variants()
-    assert len(variants) == 16
+    assert len(variants) == 24
     with cf.ThreadPoolExecutor(2) as pool:
         outputs = list(pool.map(ptx, variants))
     for variant, text in zip(variants, outputs):

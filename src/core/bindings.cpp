@@ -48,9 +48,11 @@ VolumeRef volume_from(const AnyArray& a, const std::vector<double>& spacing, con
     nb::dlpack::dtype dt = a.dtype();
     if (dt == nb::dtype<uint8_t>()) v.dtype = Dtype::U8;
     else if (dt == nb::dtype<uint16_t>()) v.dtype = Dtype::U16;
+    else if (dt == nb::dtype<int8_t>()) v.dtype = Dtype::I8;
+    else if (dt == nb::dtype<int16_t>()) v.dtype = Dtype::I16;
     else if (dt == nb::dtype<float>()) v.dtype = Dtype::F32;
     else if (dt.code == (uint8_t)nb::dlpack::dtype_code::Float && dt.bits == 16) v.dtype = Dtype::F16;
-    else throw std::invalid_argument("volume dtype must be uint8, uint16, float16 or float32");
+    else throw std::invalid_argument("volume dtype must be uint8, uint16, int8, int16, float16 or float32");
     v.grid = grid_from((int)a.shape(2), (int)a.shape(1), (int)a.shape(0), spacing, origin);
     return v;
 }

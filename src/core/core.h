@@ -10,7 +10,7 @@
 
 namespace lfdvr {
 
-enum class Dtype { U8, U16, F16, F32 };
+enum class Dtype { U8, U16, I8, I16, F16, F32 };
 
 struct VolumeRef {
     const void* data;

@@ -10,6 +10,8 @@ auto with_voxels(const VolumeRef& v, F&& f) {
     switch (v.dtype) {
         case Dtype::U8: return f(static_cast<const u8*>(v.data));
         case Dtype::U16: return f(static_cast<const u16*>(v.data));
+        case Dtype::I8: return f(static_cast<const i8*>(v.data));
+        case Dtype::I16: return f(static_cast<const i16*>(v.data));
         case Dtype::F16: return f(static_cast<const Half*>(v.data));
         default: return f(static_cast<const float*>(v.data));
     }

@@ -33,7 +33,8 @@ ENTRY = "cuda_entry.cu"
 KERNELS = ("lfdvr_naive", "lfdvr_octree", "lfdvr_bricked", "lfdvr_composite")
 
 #: numpy dtype name -> the LFDVR_SAMPLE_T spelling of kernels/device.h.
-SAMPLE_TYPES = {"float32": "float", "uint8": "u8", "uint16": "u16", "float16": "Half"}
+SAMPLE_TYPES = {"float32": "float", "uint8": "u8", "uint16": "u16", "int8": "i8", "int16": "i16",
+                "float16": "Half"}
 
 #: Options of every compile. No FMA contraction and no flush-to-zero, IEEE
 #: division and square root: the software path takes the CPU build's roundings

@@ -179,9 +179,10 @@ def pack_atlas(data: np.ndarray, launch: Launch, shape, dtype) -> np.ndarray:
 
 def texture_dtype(dtype) -> np.dtype:
     """What a 3D texture holds for a volume dtype: u8 / u16 as is (read as normalised
-    floats, scaled back in the kernel), float16 widened to float32 (exact)."""
+    floats, scaled back in the kernel); float16, int8 and int16 widened to float32
+    (exact; a signed normalised read cannot give back -128 or -32768)."""
     d = np.dtype(dtype)
-    return np.dtype(np.float32) if d.kind == "f" else d
+    return d if d.kind == "u" else np.dtype(np.float32)
 
 
 # -------------------------------------------------------------- memory sizing

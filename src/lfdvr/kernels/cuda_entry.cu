@@ -3,7 +3,7 @@
 // CPU backend runs too). Compiled at run time
 // by NVRTC (lfdvr/backends/cuda_compile.py), one module per variant:
 //
-//   -DLFDVR_SAMPLE_T=float|u8|u16|Half  voxel type of the volume / brick pool
+//   -DLFDVR_SAMPLE_T=float|u8|u16|i8|i16|Half  voxel type of the volume / brick pool
 //   -DLFDVR_SHADING=0|1                 headlight shading compiled out or in
 //   -DLFDVR_TEXTURE=0|1                 software trilinear from global memory,
 //                                       or hardware trilinear from a 3D texture
@@ -47,8 +47,8 @@ typedef LFDVR_SAMPLE_T Voxel;
 // coordinates, linear filtering, clamp addressing). Texel centres sit at
 // integer + 0.5, so voxel index q maps to texel coordinate q + 0.5 (shifted by
 // the block's place in the atlas). u8 / u16 volumes are read as normalised
-// floats (v / 255, v / 65535) and scaled back; float16 volumes are uploaded
-// as float32 (exact); float32 is read as is.
+// floats (v / 255, v / 65535) and scaled back; float16, int8 and int16
+// volumes are uploaded as float32 (exact); float32 is read as is.
 struct TexSample {};
 
 template <typename T> struct TexScale { static constexpr float value = 1.0f; };

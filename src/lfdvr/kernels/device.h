@@ -22,6 +22,8 @@ namespace lfdvr {
 
 typedef unsigned char u8;
 typedef unsigned short u16;
+typedef signed char i8;
+typedef short i16;
 typedef long long i64;
 
 // float16 voxels are stored as raw bits; the conversion is exact on both sides.
@@ -55,6 +57,8 @@ LFDVR_HD float half_to_float(u16 h) {
 LFDVR_HD float load_voxel(const float* p, i64 i) { return p[i]; }
 LFDVR_HD float load_voxel(const u8* p, i64 i) { return (float)p[i]; }
 LFDVR_HD float load_voxel(const u16* p, i64 i) { return (float)p[i]; }
+LFDVR_HD float load_voxel(const i8* p, i64 i) { return (float)p[i]; }
+LFDVR_HD float load_voxel(const i16* p, i64 i) { return (float)p[i]; }
 LFDVR_HD float load_voxel(const Half* p, i64 i) { return half_to_float(p[i].bits); }
 
 LFDVR_HD int clampi(int v, int lo, int hi) { return v < lo ? lo : (v > hi ? hi : v); }
