@@ -40,7 +40,7 @@ from .volume import Volume
 Mode = Literal["lossless", "latest"]
 
 #: Longest single wait (s) of a stage; waits also end at once when the stream stops.
-_TICK = 0.25
+_TICK = 0.1
 #: How long close() waits (s) for a step that is being planned or rendered (the
 #: compiled core cannot be interrupted mid-step); a longer one finishes in the
 #: background, and its result is discarded.
