@@ -16,10 +16,11 @@ import lfdvr
 STEPS = int(os.environ.get("LFDVR_SOAK_STEPS", "3000"))
 WARMUP = max(200, STEPS // 10)
 SAMPLE_EVERY = 100
-#: Allowed RSS growth after warm-up. A leak of one step (a 2x2x2 volume, a plan and
-#: a 2x2 light field: a few kB with their Python objects) per step would pass this
-#: after some thousands of steps; a leaked thread or queue of steps would pass it sooner.
-RSS_GROWTH_MB = 30
+#: Allowed RSS growth after warm-up: 30 MB, or 2 kB a step for a shorter soak. A
+#: leaked frame (its light field, stats and timings) is about 6 kB a step here, so a
+#: leak of one frame a step fails even the 3,000-step soak; measured growth is 0.0 MB.
+RSS_GROWTH_MB = 30.0
+RSS_GROWTH_PER_STEP_KB = 2.0
 
 pytestmark = pytest.mark.skipif(not os.path.exists("/proc/self/status"),
                                 reason="reads VmRSS and Threads from /proc/self/status")
@@ -75,7 +76,8 @@ def test_a_long_stream_of_tiny_steps_keeps_memory_and_threads_flat(mode):
           f"RSS {samples[0][1]:.1f} -> {samples[-1][1]:.1f} MB (max growth {growth:.1f} MB), "
           f"OS threads {sorted({s[2] for s in samples})}, "
           f"Python threads {sorted({s[3] for s in samples})}")
-    assert growth < RSS_GROWTH_MB
+    bound = min(RSS_GROWTH_MB, max(4.0, RSS_GROWTH_PER_STEP_KB * (STEPS - WARMUP) / 1024))
+    assert growth < bound, f"RSS grew {growth:.1f} MB in {STEPS - WARMUP} steps (bound {bound:.1f})"
     # Flat: never more threads than at warm-up (fewer once the source is exhausted
     # and the stages finish one after the other).
     assert max(s[2] for s in samples) == samples[0][2], "threads were added during the stream"
