@@ -38,7 +38,8 @@ def iter_volumes(source, *, spacing=(1.0, 1.0, 1.0), origin=(0.0, 0.0, 0.0),
         return read_sequence(source, dataset=dataset)
     if isinstance(source, Iterable):
         return _coerce(iter(source), spacing, origin, copy)
-    raise TypeError(f"source must be a Volume, an array, a path or an iterable, got {type(source).__name__}")
+    raise TypeError("source must be a Volume, an array, a path or an iterable, "
+                    f"got {type(source).__name__}")
 
 
 def copy_volume(volume: Volume) -> Volume:

@@ -311,6 +311,8 @@ class _Pipeline:
 
     def close(self):
         with self._start_lock:
+            if self.stop.is_set():
+                return  # closed already (the first close waits for the threads)
             self.stop.set()
         for ch in (self.ingested, self.prepared, self.done):
             ch.clear()
