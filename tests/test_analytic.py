@@ -127,3 +127,22 @@ def test_naive_matches_float64_reference(rng, shading):
                            shading=None if shading is None else (0.25, 0.65, 0.35, 24.0))
     np.testing.assert_allclose(ours, ref, atol=REFERENCE)
     assert ref[..., 3].max() > 0.2
+
+
+def test_jitter_moves_each_rays_samples_by_less_than_a_step():
+    # A slab whose opacity grows linearly along z: a ray's colour depends on where
+    # its samples fall, so jitter changes pixels, each ray by its own amount, but
+    # only within what one step of the ramp can change; off, nothing moves.
+    n = 24
+    data = np.tile(np.linspace(0.0, 1.0, n, dtype=np.float32)[:, None, None], (1, n, n))
+    vol = lfdvr.Volume(data)
+    tf = lfdvr.TransferFunction(np.array([[1, 1, 1, 0.0], [1, 1, 1, 0.2]]), (0.0, 1.0))
+    cam = lfdvr.LightFieldCamera((11.5, 11.5, -40), (11.5, 11.5, 11.5), views=(2, 2), view_size=(16, 16),
+                                 baseline=(1.0, 1.0), fov_y=20)
+    plain = lfdvr.render(vol, cam, tf, method="naive").images
+    jit = {m: lfdvr.render(vol, cam, tf, method=m, jitter=True).images for m in ("naive", "octree", "bricked")}
+    diff = np.abs(jit["naive"] - plain)[..., 3]
+    assert 0 < diff.max() < 0.05 and np.unique(np.round(diff, 6)).size > 20  # per-ray offsets
+    for m in ("octree", "bricked"):
+        np.testing.assert_allclose(jit[m], jit["naive"], atol=1e-4)
+    np.testing.assert_array_equal(lfdvr.render(vol, cam, tf, method="naive", jitter=False).images, plain)

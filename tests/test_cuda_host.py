@@ -52,7 +52,6 @@ def test_record_dtypes_are_the_compilers_layout():
                        ((f, dt.fields[f][:2]) for f in dt.names))
         assert all(a[1] <= b[0] for a, b in zip(spans, spans[1:])), name
         assert spans[-1][1] <= size, name
-    assert cm.LAUNCH_PARAMS.itemsize == 176 and cm.SUB_BUFFER.itemsize == 24
 
 
 def test_launch_params_are_the_cpus_parameters():

@@ -19,18 +19,21 @@ def scenes(draw):
     brick = draw(st.sampled_from(BRICK_SIZES))
     shading = draw(st.sampled_from([None, True, lfdvr.Shading(ka=0.1, kd=0.9, ks=0.6, shininess=3.0)]))
     step = draw(st.sampled_from([None, 0.37, 0.8]))
-    return vol, tf, cam, brick, shading, step
+    jitter = draw(st.booleans())
+    return vol, tf, cam, brick, shading, step, jitter
 
 
 
 
-def render_all(backend, vol, tf, cam, brick, shading, step, ert=1.0):
-    return {name: backend.render(vol, cam, tf, brick_size=brick, shading=shading, step=step, ert=ert, **kw)
+def render_all(backend, vol, tf, cam, brick, shading, step, jitter, ert=1.0):
+    return {name: backend.render(vol, cam, tf, brick_size=brick, shading=shading, step=step, ert=ert,
+                                 jitter=jitter, **kw)
             for name, kw in RENDERERS.items()}
 
 
-def cpu_render(name, vol, tf, cam, brick, shading, step, ert=1.0):
-    return lfdvr.render(vol, cam, tf, brick_size=brick, shading=shading, step=step, ert=ert, **RENDERERS[name])
+def cpu_render(name, vol, tf, cam, brick, shading, step, jitter, ert=1.0):
+    return lfdvr.render(vol, cam, tf, brick_size=brick, shading=shading, step=step, ert=ert, jitter=jitter,
+                        **RENDERERS[name])
 
 
 def unsaturated(lf) -> bool:
@@ -39,8 +42,8 @@ def unsaturated(lf) -> bool:
 
 @given(scenes())
 def test_renderers_agree_without_ert(backend, scene):
-    vol, tf, cam, brick, shading, step = scene
-    note(f"{vol!r} {tf!r} {cam!r} brick={brick} shading={shading} step={step}")
+    vol, tf, cam, brick, shading, step, jitter = scene
+    note(f"{vol!r} {tf!r} {cam!r} brick={brick} shading={shading} step={step} jitter={jitter}")
     ref = cpu_render("naive", *scene)
     assert np.isfinite(ref.images).all()
     lf = render_all(backend, *scene)
@@ -67,7 +70,7 @@ def test_renderers_agree_with_ert(backend, scene, ert):
 
 @given(scenes())
 def test_minimised_plans_pass_the_checker(scene):
-    vol, tf, cam, brick, shading, step = scene
+    vol, tf, cam, brick, shading, step, _ = scene
     plan = make_plan(vol, cam, tf, brick)
     bad, report = check_plan(vol, cam, plan, step=step)
     assert bad == 0, report

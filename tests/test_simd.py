@@ -60,15 +60,17 @@ def float_scenes(draw):
     same_ref = draw(st.booleans())
     ert = draw(st.sampled_from([1.0, 0.9, 0.3]))
     renderer = draw(st.sampled_from(sorted(RENDERERS)))
-    return vol, tf, cam, brick, same_ref, ert, renderer
+    jitter = draw(st.booleans())
+    return vol, tf, cam, brick, same_ref, ert, renderer, jitter
 
 
 @given(float_scenes())
 def test_simd_is_bitwise_scalar(scene):
-    vol, tf, cam, brick, same_ref, ert, renderer = scene
-    note(f"{vol!r} {tf!r} {cam!r} brick={brick} same_ref={same_ref} ert={ert} {renderer}")
+    vol, tf, cam, brick, same_ref, ert, renderer, jitter = scene
+    note(f"{vol!r} {tf!r} {cam!r} brick={brick} same_ref={same_ref} ert={ert} {renderer} jitter={jitter}")
     step = float(min(vol.spacing)) * 0.5
-    kw = dict(step=step, ref_step=step if same_ref else None, ert=ert, brick_size=brick, **RENDERERS[renderer])
+    kw = dict(step=step, ref_step=step if same_ref else None, ert=ert, brick_size=brick, jitter=jitter,
+              **RENDERERS[renderer])
     assert_simd_is_scalar(vol, cam, tf, **kw)
 
 
@@ -89,16 +91,17 @@ def test_simd_on_a_shell_with_nan_voxels(renderer):
 
 
 def test_simd_rays_longer_than_a_packet_list():
-    # A step of 1/2000 voxel gives a ray ~30 000 samples in a brick: more than
-    # a packet lists (kMaxListed), so those rays are marched one by one.
+    # A step of 1/1000 voxel (the smallest allowed) gives a diagonal ray ~19 000
+    # samples in a brick: more than a packet lists (kMaxListed, 16 384), so those
+    # rays are marched one by one.
     rng = np.random.default_rng(5)
     vol = lfdvr.Volume(rng.random((12, 12, 12)).astype(np.float32))
     tf = lfdvr.TransferFunction.preset("fire", (0.0, 1.0))
     cam = lfdvr.LightFieldCamera.orbit(vol, step=4, views=(2, 1), view_size=(6, 5))
-    scalar = assert_simd_is_scalar(vol, cam, tf, step=1 / 2000, brick_size=16)
-    assert scalar.stats["samples"] > 30_000 * 10
+    scalar = assert_simd_is_scalar(vol, cam, tf, step=1 / 1000, brick_size=16)
+    assert scalar.stats["samples"] > 16_384 * 10
     # Both paths march those rays with the same code; the naive renderer does not.
-    naive = lfdvr.render(vol, cam, tf, step=1 / 2000, method="naive")
+    naive = lfdvr.render(vol, cam, tf, step=1 / 1000, method="naive")
     assert naive.stats["samples"] == scalar.stats["samples"]
     np.testing.assert_allclose(scalar.images, naive.images, atol=PARITY)
 

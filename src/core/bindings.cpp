@@ -237,6 +237,8 @@ NB_MODULE(_core, m) {
         .def_rw("step", &MarchParams::step)
         .def_rw("opacity_exponent", &MarchParams::opacity_exponent)
         .def_rw("ert", &MarchParams::ert)
+        .def_prop_rw("jitter", [](const MarchParams& p) { return p.jitter != 0; },
+                     [](MarchParams& p, bool on) { p.jitter = on ? 1 : 0; })
         .def_prop_rw("shading", [](const MarchParams& p) { return p.shading.enabled != 0; },
                      [](MarchParams& p, bool on) { p.shading.enabled = on ? 1 : 0; })
         .def_prop_rw("ka", [](const MarchParams& p) { return p.shading.ka; },

@@ -191,7 +191,9 @@ private:
         i64 samples = 0;
         const int lanes = simd_->lanes;
         const ListParams listing{b.bounds.owner, mask_};
-        const V3 q0 = pixel_ray(c_, g_, in_.march, pe.view, 0, 0).q0;  // every ray of a view starts there
+        V3 o0, d0;  // every ray of a view starts at the same q0 (before its jitter)
+        view_ray(c_, pe.view % c_.nu, pe.view / c_.nu, 0, 0, o0, d0);
+        const V3 q0 = index_ray(g_, in_.march, o0, d0).q0;
         RayBatch& rays = batch.rays;
         for (int y = pe.rect.y0; y < pe.rect.y1; ++y) {
             for (int x0 = pe.rect.x0; x0 < pe.rect.x1; x0 += lanes) {
@@ -207,8 +209,10 @@ private:
                     r.q0 = q0, r.dq = v3(dq[0][l], dq[1][l], dq[2][l]);
                     r.inv_dq = v3(inv_dq[0][l], inv_dq[1][l], inv_dq[2][l]);
                     r.dir = v3(0.0f, 0.0f, 0.0f);  // unused: shaded renders are scalar
+                    if (in_.march.jitter) jitter_ray(r, ray_jitter(pe.view, x, y));
                     // The listing tests every sample: a range two samples wider
-                    // than the box's estimate either way holds all it can take.
+                    // than the box's estimate either way (less than a step of
+                    // jitter included) holds all it can take.
                     const int k0 = (int)maxf(floorf(kmin[l]) - 2.0f, 0.0f);
                     const int k1 = (int)minf(floorf(kmax[l]) + 3.0f, 2.0e9f);
                     if (k1 - k0 > kMaxListed) {  // a tiny step

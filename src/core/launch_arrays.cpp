@@ -131,6 +131,7 @@ std::vector<RecordLayout> record_layouts() {
         LFDVR_NESTED(LaunchParams, M, step, march);
         LFDVR_NESTED(LaunchParams, M, opacity_exponent, march);
         LFDVR_NESTED(LaunchParams, M, ert, march);
+        LFDVR_NESTED(LaunchParams, M, jitter, march);
         const long sh = (long)(offsetof(LaunchParams, march) + offsetof(M, shading));
         add_field<int>(r, "shading", "march.shading.enabled", sh + (long)offsetof(S, enabled));
         add_field<float>(r, "ka", "march.shading.ka", sh + (long)offsetof(S, ka));

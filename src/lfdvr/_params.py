@@ -81,8 +81,10 @@ def camera_params(cam: LightFieldCamera, volume: Volume | None = None) -> _core.
     return p
 
 
-def march_params(volume: Volume, step=None, ref_step=None, ert=1.0, shading=None) -> _core.MarchParams:
-    """Step, opacity exponent, early ray termination and shading as kernels/shared.h's MarchParams."""
+def march_params(volume: Volume, step=None, ref_step=None, ert=1.0, shading=None,
+                 jitter=False) -> _core.MarchParams:
+    """Step, opacity exponent, early ray termination, jitter and shading as kernels/shared.h's
+    MarchParams."""
     smallest = float(volume.spacing.min())
     step = 0.5 * smallest if step is None else positive_float("step", step)
     ref_step = smallest if ref_step is None else positive_float("ref_step", ref_step)
@@ -96,7 +98,9 @@ def march_params(volume: Volume, step=None, ref_step=None, ert=1.0, shading=None
     if samples > MAX_SAMPLES_PER_RAY:
         raise ValueError(f"step {step} is absurdly small for this volume ({samples:.3g} samples per ray)")
     p = _core.MarchParams()
-    p.step, p.opacity_exponent, p.ert = step, step / ref_step, float(ert)
+    if not isinstance(jitter, (bool, np.bool_)):
+        raise TypeError(f"jitter must be True or False, got {jitter!r}")
+    p.step, p.opacity_exponent, p.ert, p.jitter = step, step / ref_step, float(ert), bool(jitter)
     s = shading_values(shading)
     p.shading = s is not None
     if s is not None:

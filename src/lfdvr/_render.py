@@ -68,12 +68,12 @@ def _brick_size(value) -> int:
 def make_job(volume: Volume, camera: LightFieldCamera, tf: TransferFunction,
              method: Method = "bricked", backend: BackendName = "cpu", step=None, ref_step=None,
              ert: float = 1.0, shading=None, brick_size: int | None = None,
-             leaf_skip: bool = True, sampling: str | None = None) -> RenderJob:
+             leaf_skip: bool = True, sampling: str | None = None, jitter: bool = False) -> RenderJob:
     """Validates the arguments of `render` (see there) into a RenderJob."""
     _check_types(volume, camera, tf)
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
-    march = march_params(volume, step, ref_step, ert, shading)
+    march = march_params(volume, step, ref_step, ert, shading, jitter)
     nu, nv = camera.views
     W, H = camera.view_size
     image_bytes = nu * nv * W * H * 16
@@ -116,7 +116,7 @@ def run_job(job: RenderJob, prepared=None) -> LightField:
 def render(volume: Volume, camera: LightFieldCamera, tf: TransferFunction,
            method: Method = "bricked", backend: BackendName = "cpu", step=None, ref_step=None,
            ert: float = 1.0, shading=None, brick_size: int | None = None,
-           leaf_skip: bool = True, sampling: str | None = None) -> LightField:
+           leaf_skip: bool = True, sampling: str | None = None, jitter: bool = False) -> LightField:
     """Render `volume` through every view of `camera` with transfer function `tf`.
 
     `method` is "bricked" (the paper's brick-major pipeline), "octree"
@@ -133,6 +133,10 @@ def render(volume: Volume, camera: LightFieldCamera, tf: TransferFunction,
     The images are the same either way. `sampling` is None or "software"
     (trilinear from voxels, the CPU's formula) or "hardware" (CUDA only: 3D
     texture filtering, 9-bit weights, a looser tolerance; docs/cuda.md).
+    `jitter=True` starts each ray's samples at its own fraction of a step
+    (fixed per pixel, the same for every renderer and backend), which turns
+    the wood-grain rings of view-aligned sampling into fine noise; off, the
+    samples sit at multiples of the step from each camera (docs/conventions.md).
     """
     return run_job(make_job(volume, camera, tf, method, backend, step, ref_step, ert, shading,
-                            brick_size, leaf_skip, sampling))
+                            brick_size, leaf_skip, sampling, jitter))

@@ -43,6 +43,23 @@ LFDVR_HD IndexRay index_ray(const GridParams& g, const MarchParams& m, V3 origin
     return r;
 }
 
+// A fraction of a step in [0, 1), fixed per pixel (view, x, y): with jitter
+// on, ray samples sit at t = (k + j) * step instead of k * step, which turns
+// the wood-grain rings of view-aligned sampling into fine noise. An integer
+// hash, so that every renderer and backend gives each ray the same offset.
+LFDVR_HD float ray_jitter(int view, int x, int y) {
+    unsigned h = (unsigned)view * 0x9E3779B1u ^ (unsigned)x * 0x85EBCA77u ^ (unsigned)y * 0xC2B2AE3Du;
+    h ^= h >> 16;
+    h *= 0x7FEB352Du;
+    h ^= h >> 15;
+    h *= 0x846CA68Bu;
+    h ^= h >> 16;
+    return (float)(h >> 8) * (1.0f / 16777216.0f);  // 24 bits: exact in float
+}
+
+// Moves the ray's first sample by j of a step along it.
+LFDVR_HD void jitter_ray(IndexRay& r, float j) { r.q0 = r.q0 + j * r.dq; }
+
 LFDVR_HD bool in_domain(const GridParams& g, V3 q) {
     return q.x >= 0.0f && q.y >= 0.0f && q.z >= 0.0f && q.x <= (float)(g.nx - 1) &&
            q.y <= (float)(g.ny - 1) && q.z <= (float)(g.nz - 1);

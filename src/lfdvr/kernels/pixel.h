@@ -16,12 +16,15 @@ LFDVR_HD void store(float* image, const CameraParams& c, int view, int x, int y,
     o[0] = acc.r, o[1] = acc.g, o[2] = acc.b, o[3] = acc.a;
 }
 
-// The index-space ray of pixel (x, y) of `view` (view = row * nu + column).
+// The index-space ray of pixel (x, y) of `view` (view = row * nu + column),
+// its first sample jittered where the march asks for it.
 LFDVR_HD IndexRay pixel_ray(const CameraParams& c, const GridParams& g, const MarchParams& m, int view, int x,
                             int y) {
     V3 o, d;
     view_ray(c, view % c.nu, view / c.nu, x, y, o, d);
-    return index_ray(g, m, o, d);
+    IndexRay r = index_ray(g, m, o, d);
+    if (m.jitter) jitter_ray(r, ray_jitter(view, x, y));
+    return r;
 }
 
 // The naive ray caster's march: every sample of the ray in the domain.

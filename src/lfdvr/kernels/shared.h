@@ -43,6 +43,7 @@ struct MarchParams {
     float step;              // world distance between samples
     float opacity_exponent;  // step / ref_step
     float ert;               // stop once alpha >= ert (1 disables)
+    int jitter;              // 1: each ray's samples start at its own fraction of a step (ray_jitter)
     ShadingParams shading;
 };
 
