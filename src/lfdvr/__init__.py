@@ -5,6 +5,7 @@ from .render import LightField, Shading, render
 from .stream import Frame, Renderer, StepError
 from .transfer import TransferFunction
 from .volume import Volume
+from . import io
 
 __all__ = ["Frame", "LightFieldCamera", "LightField", "Renderer", "Shading", "StepError",
            "TransferFunction", "Volume", "render"]

@@ -382,7 +382,11 @@ def test_nrrd_roundtrip_space_directions(tmp_path):
     }
     p = str(tmp_path / "a.nrrd")
     nrrd.write(p, d, hdr, index_order="C")
-    check(read_volume(p), d.astype(np.float32), (0.5, 0.75, 3.0), (1, -2, 4))
+    v = read_volume(p)
+    # LPS in the file, RAS in lfdvr: x and y of origin and direction are negated
+    check(v, d.astype(np.float32), (0.5, 0.75, 3.0), (-1, 2, 4))
+    np.testing.assert_allclose(v.direction, np.diag([-1.0, -1.0, 1.0]))
+    assert v.oriented
 
 
 def test_nrrd_spacings_and_4d(tmp_path):
@@ -556,13 +560,14 @@ def test_dicom_series(tmp_path):
     write_dicom_series(folder, d, (0.7, 0.6, 2.5), (-5.0, 3.0, 10.0), slope=2.0, intercept=-1024.0)
     (tmp_path / "series" / "README.txt").write_text("not dicom")
     v = read_volume(folder)
-    check(v, d.astype(np.float32) * 2 - 1024, (0.7, 0.6, 2.5), (-5, 3, 10))
+    # an integer rescale keeps integers (int16, widened to float32 by Volume for now)
+    check(v, d.astype(np.float32) * 2 - 1024, (0.7, 0.6, 2.5), (5, -3, 10))  # LPS -> RAS
     # a single slice file reads its whole series
     one = min(glob.glob(os.path.join(folder, "IM*")))
     check(read_volume(one, format="dicom"), v.data, (0.7, 0.6, 2.5))
     # two series in one folder: ambiguous
     write_dicom_series(folder, d, (1, 1, 1), (0, 0, 0), series_uid="1.2.3.4.5", prefix="B")
-    with pytest.raises(ValueError, match="several DICOM series.*1.2.3.4.5"):
+    with pytest.raises(ValueError, match=r"2 DICOM series.*1\.2\.3\.4\.5.*4 slices"):
         read_volume(folder)
     check(read_volume(folder, dataset="1.2.3.4.5"), d.astype(np.float32), (1, 1, 1), (0, 0, 0))
 

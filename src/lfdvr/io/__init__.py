@@ -2,10 +2,13 @@
 
 Readers need optional libraries per format (see :mod:`lfdvr.io.readers`); a missing one
 raises ImportError naming the extra to install (``pip install lfdvr[nifti]`` etc.).
+A file that cannot be read (truncated, corrupt, inconsistent) raises :class:`ReadError`,
+a ``ValueError`` whose message names the file, the format and the problem.
 """
 
 from .readers import (
     SUPPORTED,
+    ReadError,
     detect_format,
     open_source,
     probe,
@@ -30,6 +33,7 @@ from .writers import (
 
 __all__ = [
     "SUPPORTED",
+    "ReadError",
     "detect_format",
     "grid",
     "open_source",

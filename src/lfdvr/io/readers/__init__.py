@@ -33,7 +33,9 @@ import re
 from collections.abc import Iterator
 
 from ...volume import Volume
-from ._common import Source, to_volume
+import numpy as np
+
+from ._common import ReadError, Source
 
 _FORMATS = [
     # (format name, extensions, opener module, opener function)
@@ -60,76 +62,180 @@ def supported_formats() -> str:
     return ", ".join(items)
 
 
-def detect_format(path) -> str:
-    """The format name of ``path`` from its extension (folders: Zarr store or DICOM series)."""
-    p = os.fspath(path)
+_DATASET_FORMATS = ("hdf5", "zarr", "npz", "vti", "dicom")
+_OPTIONS = ("allow_external", "allow_missing_chunks")
+_NOT_DATA = (".txt", ".md", ".json", ".xml", ".csv", ".html", ".pdf", ".png", ".jpg", ".raw",
+             ".zraw", ".gz", ".log", ".ini", ".py")
+
+
+def _by_extension(p: str):
     low = p.lower().rstrip("/\\")
     for name, exts, _, _ in _FORMATS:
         if any(low.endswith(e) for e in exts):
             return name
+    return None
+
+
+def _is_dicom_file(p: str) -> bool:
+    if os.path.splitext(p)[1].lower() in (".dcm", ".dicom", ".ima"):
+        return True
+    try:
+        with open(p, "rb") as f:
+            head = f.read(132)
+    except OSError:
+        return False
+    return head[128:132] == b"DICM"
+
+
+def _folder_files(folder: str) -> tuple[str, list[str]]:
+    """What a folder is: ("zarr", [folder]), ("dicom", [folder]) or (format, its files)."""
+    markers = (".zarray", ".zgroup", "zarr.json")
+    if any(os.path.exists(os.path.join(folder, m)) for m in markers):
+        return "zarr", [folder]
+    names = sorted((n for n in os.listdir(folder) if not n.startswith(".")), key=_natural_key)
+    paths = [os.path.join(folder, n) for n in names]
+    files = [p for p in paths if os.path.isfile(p)]
+    if any(_is_dicom_file(p) for p in files):
+        return "dicom", [folder]
+    found: dict[str, list[str]] = {}
+    for p in paths:
+        fmt = _by_extension(p)
+        if fmt is not None and (os.path.isfile(p) or fmt == "zarr"):
+            found.setdefault(fmt, []).append(p)
+    if len(found) > 1:
+        raise ValueError(
+            f"folder {folder!r} holds files of several formats "
+            f"({', '.join(f'{len(v)} {k}' for k, v in sorted(found.items()))}); "
+            "pass a pattern such as 'folder/*.nrrd'"
+        )
+    if found:
+        ((fmt, members),) = found.items()
+        return fmt, members
+    # no known extension: slices without a DICOM preamble are still DICOM to pydicom
+    return "dicom", [folder]
+
+
+def detect_format(path) -> str:
+    """The format name of ``path``: by extension; a folder by its content (a Zarr store,
+    a DICOM series when it holds DICOM files, else the format of the files it holds)."""
+    p = os.fspath(path)
+    fmt = _by_extension(p)
+    if fmt is not None:
+        return fmt
     if os.path.isdir(p):
-        markers = (".zarray", ".zgroup", "zarr.json")
-        if any(os.path.exists(os.path.join(p, m)) for m in markers):
-            return "zarr"
-        return "dicom"
+        return _folder_files(p)[0]
     raise ValueError(f"unknown volume format for {p!r}; supported: {supported_formats()}")
 
 
-def open_source(path, *, dataset=None, format=None) -> Source:
-    """Open ``path`` as a (lazy) :class:`Source`; ``format`` overrides the extension."""
+def _check_options(options):
+    unknown = set(options) - set(_OPTIONS)
+    if unknown:
+        raise TypeError(f"unknown reader option(s) {sorted(unknown)}; known: {list(_OPTIONS)}")
+
+
+def open_source(path, *, dataset=None, format=None, **options) -> Source:
+    """Open one file (or Zarr store, or DICOM folder) as a lazy :class:`Source`.
+
+    ``format`` overrides the extension. ``options``: ``allow_external=True`` lets HDF5
+    external storage, MetaImage and detached NRRD data files outside the file's folder be
+    read; ``allow_missing_chunks=True`` reads absent Zarr chunks as the fill value.
+    """
     import importlib
 
+    _check_options(options)
     p = os.fspath(path)
+    if not os.path.exists(p):
+        raise FileNotFoundError(f"no such file or folder: {p!r}")
     fmt = format or detect_format(p)
     for name, _, module, fn in _FORMATS:
         if name == fmt:
             break
     else:
         raise ValueError(f"unknown format {fmt!r}; supported: {supported_formats()}")
-    if not os.path.exists(p):
-        raise FileNotFoundError(f"no such file or folder: {p!r}")
+    if dataset is not None and fmt not in _DATASET_FORMATS:
+        raise ValueError(
+            f"{p!r} is a {fmt} file, which holds one array: dataset={dataset!r} does not "
+            f"apply (dataset= picks an array in {', '.join(_DATASET_FORMATS)} files)"
+        )
     opener = getattr(importlib.import_module(f".{module}", __name__), fn)
-    return opener(p, dataset=dataset)
+    return opener(p, dataset=dataset, **options)
 
 
-def read_volume(path, *, dataset=None, time=None, format=None) -> Volume:
+def _steps(files, dataset, format, options) -> Iterator[tuple[Source, int | None]]:
+    for f in files:
+        src = open_source(f, dataset=dataset, format=format, **options)
+        try:
+            if src.nframes is None:
+                yield src, None
+            else:
+                for t in range(src.nframes):
+                    yield src, t
+        finally:
+            src.close()
+
+
+def read_volume(path, *, dataset=None, time=None, format=None, **options) -> Volume:
     """Read one 3D volume.
 
-    ``dataset``: the array inside a container (HDF5/Zarr path, .npz key, VTI array name,
-    DICOM SeriesInstanceUID). ``time``: the frame of a 4D file (default: the first;
-    negative counts from the end). ``format``: force a format name (see ``SUPPORTED``).
+    ``path``: a file, a folder or a pattern (as for :func:`read_sequence`; a sequence gives
+    its step ``time``). ``dataset``: the array inside a container (HDF5/Zarr path, .npz key,
+    VTI array name, DICOM SeriesInstanceUID). ``time``: the step of a 4D file or sequence
+    (default: the first; negative counts from the end). ``format``: force a format name
+    (see ``SUPPORTED``). ``options``: see :func:`open_source`.
     """
-    src = open_source(path, dataset=dataset, format=format)
-    try:
-        if src.nframes is None:
-            if time not in (None, 0, -1):
-                raise ValueError(f"{src.path!r} is a 3D volume; it has no time step {time}")
-            data = src.frame(None)
-        else:
-            t = 0 if time is None else int(time)
-            if t < 0:
-                t += src.nframes
-            if not 0 <= t < src.nframes:
-                raise ValueError(
-                    f"{src.path!r} has {src.nframes} time steps; time={time} is out of range"
-                )
-            data = src.frame(t)
-        return to_volume(data, src.spacing, src.origin, src.path)
-    finally:
-        src.close()
+    _check_options(options)
+    files = input_files(path, format=format)
+    if len(files) == 1:
+        src = open_source(files[0], dataset=dataset, format=format, **options)
+        try:
+            if src.nframes is None:
+                if time not in (None, 0, -1):
+                    raise ValueError(f"{src.path!r} is a 3D volume; it has no time step {time}")
+                return src.volume(None)
+            t = _step_index(time, src.nframes, src.path)
+            return src.volume(t)
+        finally:
+            src.close()
+    t = _step_index(time, len(files), f"{path!r} ({len(files)} files)")
+    return read_volume(files[t], dataset=dataset, format=format, **options)
 
 
-def probe(path, *, dataset=None, format=None) -> dict:
-    """Format, per-frame shape (z, y, x), frame count (None: 3D), dtype, spacing, origin."""
-    src = open_source(path, dataset=dataset, format=format)
+def _step_index(time, n, what):
+    t = 0 if time is None else int(time)
+    if t < 0:
+        t += n
+    if not 0 <= t < n:
+        raise ValueError(f"{what} has {n} time steps; time={time} is out of range")
+    return t
+
+
+def probe(path, *, dataset=None, format=None, **options) -> dict:
+    """What a file, folder or pattern holds, without reading the voxels.
+
+    Keys: ``format``, ``shape`` (per step, (z, y, x)), ``nframes`` (None: one 3D volume;
+    for a sequence of files, the number of steps, counting the first file's frames per
+    file), ``files``, ``dtype``, ``spacing``, ``origin``, ``direction`` (3x3, RAS),
+    ``oriented`` and ``frame_time`` (seconds between steps where the file says, else None).
+    """
+    _check_options(options)
+    files = input_files(path, format=format)
+    src = open_source(files[0], dataset=dataset, format=format, **options)
     try:
+        nframes = src.nframes
+        if len(files) > 1:
+            nframes = len(files) * (src.nframes or 1)
+        direction = np.eye(3) if src.direction is None else np.asarray(src.direction)
         return {
             "format": src.format,
-            "shape": src.shape,
-            "nframes": src.nframes,
+            "shape": tuple(src.shape),
+            "nframes": nframes,
+            "files": len(files),
             "dtype": src.dtype,
             "spacing": tuple(float(s) for s in src.spacing[:3]),
             "origin": tuple(float(o) for o in src.origin[:3]),
+            "direction": direction.tolist(),
+            "oriented": bool(src.oriented),
+            "frame_time": src.frame_time,
         }
     finally:
         src.close()
@@ -146,7 +252,11 @@ def expand_pattern(pattern) -> list[str]:
     """The files of a glob (``frames/*.nrrd``, natural order) or printf pattern
     (``frame_%03d.mhd``, counting up from 0 or 1 until a number is missing)."""
     p = os.fspath(pattern)
-    if _PRINTF.search(p):
+    if _PRINTF.search(p) and not os.path.exists(p):
+        try:
+            p % 0
+        except (TypeError, ValueError):
+            raise ValueError(f"{p!r} is not a printf pattern with one %d") from None
         start = next((s for s in (0, 1) if os.path.exists(p % s)), None)
         if start is None:
             raise FileNotFoundError(f"no file matches {p!r} (tried {p % 0!r} and {p % 1!r})")
@@ -155,7 +265,7 @@ def expand_pattern(pattern) -> list[str]:
             out.append(p % i)
             i += 1
         return out
-    if any(c in p for c in "*?["):
+    if any(c in p for c in "*?[") and not os.path.exists(p):
         files = sorted(_glob.glob(p), key=_natural_key)
         if not files:
             raise FileNotFoundError(f"no file matches {p!r}")
@@ -163,45 +273,48 @@ def expand_pattern(pattern) -> list[str]:
     return [p]
 
 
-def read_sequence(path_or_pattern, *, dataset=None, format=None) -> Iterator[Volume]:
-    """Iterate over the time steps of a 4D file, or over a sequence of files.
-
-    ``path_or_pattern``: one file (4D: each frame; 3D: the one volume), a glob
-    (``"frames/*.nrrd"``), a printf pattern (``"frame_%03d.mhd"``), or a list of paths.
-    Missing files are reported at once; frames are read lazily, one per step.
-    """
+def input_files(path_or_pattern, *, format=None) -> list[str]:
+    """The files of an input, in step order: a list of paths, a glob, a printf pattern,
+    a folder of files (a Zarr store or a DICOM series is one input), or one file."""
     if isinstance(path_or_pattern, (list, tuple)):
         files = [os.fspath(f) for f in path_or_pattern]
         if not files:
-            raise ValueError("read_sequence: the list of files is empty")
+            raise ValueError("the list of files is empty")
     else:
         files = expand_pattern(path_or_pattern)
+    if len(files) == 1 and os.path.isdir(files[0]) and format is None:
+        kind, members = _folder_files(files[0])
+        files = members
+        if not files:
+            raise ValueError(f"folder {path_or_pattern!r} holds no volume files")
     for f in files:
         if not os.path.exists(f):
             raise FileNotFoundError(f"no such file or folder: {f!r}")
         if format is None:
             detect_format(f)  # unknown extensions fail now, not mid-stream
-    return _iterate(files, dataset, format)
+    return files
 
 
-def _iterate(files, dataset, format):
-    for f in files:
-        src = open_source(f, dataset=dataset, format=format)
-        try:
-            if src.nframes is None:
-                yield to_volume(src.frame(None), src.spacing, src.origin, src.path)
-            else:
-                for t in range(src.nframes):
-                    yield to_volume(src.frame(t), src.spacing, src.origin, src.path)
-        finally:
-            src.close()
+def read_sequence(path_or_pattern, *, dataset=None, format=None, **options) -> Iterator[Volume]:
+    """Iterate over the time steps of a 4D file, or over a sequence of files.
+
+    ``path_or_pattern``: one file (4D: each frame; 3D: the one volume), a glob
+    (``"frames/*.nrrd"``), a printf pattern (``"frame_%03d.mhd"``), a folder (a DICOM
+    series, a Zarr store, or a folder of files of one format, in natural order), or a
+    list of paths. Missing files are reported at once; frames are read lazily.
+    """
+    _check_options(options)
+    files = input_files(path_or_pattern, format=format)
+    return (src.volume(t) for src, t in _steps(files, dataset, format, options))
 
 
 __all__ = [
     "SUPPORTED",
     "Source",
     "detect_format",
+    "ReadError",
     "expand_pattern",
+    "input_files",
     "open_source",
     "probe",
     "read_sequence",

@@ -1,11 +1,21 @@
-"""DICOM series through pydicom: a folder of single-frame slices, or one multi-frame file.
+"""DICOM through pydicom: a folder of single-frame slices (one series), or one
+multi-frame file (Enhanced CT/MR functional groups, RT dose, plain multi-frame).
 
-Slices are grouped by SeriesInstanceUID (``dataset=`` picks one when the folder holds
-several) and sorted by their ImagePositionPatient projected on the slice normal.
-Spacing: x, y from PixelSpacing (row spacing is y), z from the slice positions (or
-SpacingBetweenSlices / SliceThickness). Origin: the first slice's position.
-RescaleSlope/RescaleIntercept are applied (the result is float32 unless they are the
-identity). Orientation (ImageOrientationPatient) is not applied to the grid.
+Slices are grouped by SeriesInstanceUID (``dataset=`` picks one; a folder holding several
+is refused with the list of series) and sorted along the slice normal
+(ImageOrientationPatient row x column) by ImagePositionPatient. Geometry: spacing x, y
+from PixelSpacing (row spacing is y), z from the positions; direction from
+ImageOrientationPatient; origin from the first slice's position. DICOM's world is LPS:
+direction and origin are turned to RAS (x and y negated). Multi-frame files take the
+same from their shared / per-frame functional groups; RT dose from
+GridFrameOffsetVector. RescaleSlope/RescaleIntercept (and DoseGridScaling) are applied;
+integer data with an integer rescale stay integers.
+
+Refused, with one error that says why: slices of different orientations, irregular slice
+gaps (the gaps are listed; lfdvr does not resample), several images at one position (a
+time series in one series), a tilted (sheared) stack, colour pixel data (RGB, YBR,
+palette), unreadable slices (the file is named), non-finite rescale values, and pixel
+data whose codec is not installed (the package to install is named).
 """
 
 from __future__ import annotations
@@ -14,113 +24,386 @@ import os
 
 import numpy as np
 
-from ._common import array_source, require, wrap_errors
+from ._common import LPS_TO_RAS, ReadError, array_source, require, wrap_errors
+
+WHAT = "DICOM"
+_SKIP_EXT = (".txt", ".md", ".json", ".xml", ".csv", ".html", ".htm", ".pdf", ".png", ".jpg",
+             ".jpeg", ".log", ".ini", ".py", ".zip", ".nii", ".gz", ".bak")
+
+#: Transfer syntax UID prefix -> (codec name, packages that decode it with pydicom).
+_CODECS = {
+    "1.2.840.10008.1.2.4.5": ("JPEG", "pylibjpeg pylibjpeg-libjpeg"),
+    "1.2.840.10008.1.2.4.7": ("JPEG Lossless", "pylibjpeg pylibjpeg-libjpeg"),
+    "1.2.840.10008.1.2.4.8": ("JPEG-LS", "pylibjpeg pylibjpeg-libjpeg (or pyjpegls)"),
+    "1.2.840.10008.1.2.4.9": ("JPEG 2000", "pylibjpeg pylibjpeg-openjpeg"),
+    "1.2.840.10008.1.2.4.20": ("HTJ2K", "pylibjpeg pylibjpeg-openjpeg"),
+    "1.2.840.10008.1.2.5": ("RLE Lossless", "pylibjpeg pylibjpeg-rle"),
+}
 
 
-def _rescale(arr, ds):
-    slope = float(getattr(ds, "RescaleSlope", 1.0) or 1.0)
-    inter = float(getattr(ds, "RescaleIntercept", 0.0) or 0.0)
+def _fail(where, problem):
+    raise ReadError(where, WHAT, problem)
+
+
+def _floats(where, name, value, n):
+    try:
+        v = [float(x) for x in value]
+    except (TypeError, ValueError):
+        _fail(where, f"{name} is not numeric: {value!r}")
+    if len(v) != n or not all(np.isfinite(v)):
+        _fail(where, f"{name} must be {n} finite numbers, got {v}")
+    return v
+
+
+def _pixel_spacing(where, ps):
+    if ps is None:
+        return 1.0, 1.0
+    row, col = _floats(where, "PixelSpacing", ps, 2)
+    if row <= 0 or col <= 0:
+        _fail(where, f"PixelSpacing must be > 0, got {[row, col]}")
+    return col, row  # (x = column spacing, y = row spacing)
+
+
+def _check_grayscale(where, ds):
+    spp = int(getattr(ds, "SamplesPerPixel", 1) or 1)
+    pi = str(getattr(ds, "PhotometricInterpretation", "MONOCHROME2")).strip().upper()
+    if spp != 1 or not pi.startswith("MONOCHROME"):
+        _fail(
+            where,
+            f"colour pixel data ({pi}, {spp} samples per pixel); lfdvr renders scalar "
+            "volumes: convert it to one grey channel first",
+        )
+
+
+def _rescale_values(where, item):
+    """(slope, intercept) from a dataset or functional-group item, checked finite."""
+    slope = getattr(item, "RescaleSlope", None)
+    inter = getattr(item, "RescaleIntercept", None)
+    try:
+        slope = 1.0 if slope in (None, "") else float(slope)
+        inter = 0.0 if inter in (None, "") else float(inter)
+    except (TypeError, ValueError):
+        _fail(where, f"RescaleSlope/Intercept are not numbers: {slope!r}, {inter!r}")
+    if not (np.isfinite(slope) and np.isfinite(inter)) or slope == 0:
+        _fail(where, f"RescaleSlope = {slope}, RescaleIntercept = {inter}: need finite, slope != 0")
+    return slope, inter
+
+
+def _rescale(where, arr, slope, inter):
+    """Apply a rescale; integers stay integers when the rescale and the result allow."""
     if slope == 1.0 and inter == 0.0:
         return arr
+    lo, hi = (float(arr.min()), float(arr.max())) if arr.size else (0.0, 0.0)
+    ends = [lo * slope + inter, hi * slope + inter]
+    if not all(np.isfinite(e) and abs(e) < 3.4e38 for e in ends):
+        _fail(where, f"RescaleSlope = {slope}, RescaleIntercept = {inter} give values {ends}")
+    if arr.dtype.kind in "iu" and slope.is_integer() and inter.is_integer():
+        for dt in (np.int16, np.uint16, np.int32):
+            info = np.iinfo(dt)
+            if info.min <= min(ends) and max(ends) <= info.max:
+                return (arr.astype(np.int64) * int(slope) + int(inter)).astype(dt)
     return arr.astype(np.float32) * np.float32(slope) + np.float32(inter)
 
 
-def _pixel_spacing(ds):
-    ps = getattr(ds, "PixelSpacing", None)
-    if ps is None:
-        return 1.0, 1.0
-    return float(ps[1]), float(ps[0])  # (x = column spacing, y = row spacing)
+def _pixels(where, ds):
+    """ds.pixel_array, with a missing codec named as such."""
+    tsyntax = str(getattr(getattr(ds, "file_meta", None), "TransferSyntaxUID", ""))
+    try:
+        with wrap_errors(where, WHAT):
+            return ds.pixel_array
+    except ReadError as e:
+        codec = next((v for k, v in _CODECS.items() if tsyntax.startswith(k)), None)
+        text = str(e).lower()
+        if codec and any(w in text for w in ("plugin", "missing", "dependenc", "install",
+                                             "decoder", "handler", "not supported")):
+            raise ReadError(
+                where,
+                WHAT,
+                f"its pixel data are {codec[0]}-compressed (transfer syntax {tsyntax}) and no "
+                f"decoder is installed: pip install {codec[1]}",
+            ) from None
+        raise
+
+
+def _looks_like_text(path) -> bool:
+    try:
+        with open(path, "rb") as f:
+            head = f.read(512)
+    except OSError:
+        return False
+    return bool(head) and b"\x00" not in head
+
+
+def _stack(where, iop, positions, names, fallback_sz):
+    """Sort planes along the slice normal and check the stack is a regular grid.
+
+    Returns (order, sz, origin LPS, direction LPS or None).
+    """
+    n = len(positions)
+    if iop is None or any(p is None for p in positions):
+        return list(range(n)), fallback_sz, (0.0, 0.0, 0.0), None
+    row = np.asarray(iop[:3], dtype=np.float64)
+    col = np.asarray(iop[3:], dtype=np.float64)
+    normal = np.cross(row, col)
+    if abs(np.linalg.norm(row) - 1) > 1e-3 or abs(np.linalg.norm(col) - 1) > 1e-3 \
+            or abs(np.dot(row, col)) > 1e-3:
+        _fail(where, f"ImageOrientationPatient {list(iop)} is not two orthonormal vectors")
+    pos = np.asarray(positions, dtype=np.float64)
+    dist = pos @ normal
+    order = [int(i) for i in np.argsort(dist, kind="stable")]
+    origin = tuple(float(v) for v in pos[order[0]])
+    d = np.diff(dist[order])
+    if n < 2:
+        return order, fallback_sz, origin, np.column_stack([row, col, normal])
+    small = float(np.max(np.abs(dist))) * 1e-9 + 1e-6
+    if np.any(d <= small):
+        i = int(np.argmax(d <= small))
+        _fail(
+            where,
+            f"several images at one position ({names[order[i]]} and {names[order[i + 1]]} "
+            f"at {dist[order[i]]:.4g} mm along the normal): a time series or repeated "
+            "acquisition in one series is not supported; split it into one series per step",
+        )
+    sz = float(np.median(d))
+    tol = max(0.01 * sz, 1e-3)
+    if np.any(np.abs(d - sz) > tol):
+        gaps, counts = np.unique(np.round(d, 3), return_counts=True)
+        listed = ", ".join(f"{g:g} mm x{c}" for g, c in zip(gaps, counts))
+        _fail(
+            where,
+            f"irregular slice gaps ({listed}); lfdvr reads only regular grids and does not "
+            "resample: resample the series to one gap, or read the regular part as its own "
+            "series",
+        )
+    step = (pos[order[-1]] - pos[order[0]]) / (n - 1)
+    if np.linalg.norm(step - sz * normal) > 1e-3 * sz + 1e-4:
+        _fail(
+            where,
+            "the slices are offset sideways along the stack (gantry tilt: a sheared grid); "
+            "resample the series to an orthogonal grid first",
+        )
+    return order, sz, origin, np.column_stack([row, col, normal])
 
 
 def _z_fallback(ds):
     for key in ("SpacingBetweenSlices", "SliceThickness"):
         v = getattr(ds, key, None)
         if v not in (None, ""):
-            return float(v)
+            try:
+                v = float(v)
+            except (TypeError, ValueError):
+                continue
+            if np.isfinite(v) and v > 0:
+                return v
     return 1.0
 
 
-def _pixels(ds, path):
-    with wrap_errors(path, "DICOM"):
-        return ds.pixel_array
+def _source(where, vol, sx, sy, sz, origin, direction, frame_time=None):
+    if direction is None:
+        return array_source(where, WHAT, vol, spacing=(sx, sy, sz), frame_time=frame_time)
+    return array_source(
+        where,
+        WHAT,
+        vol,
+        spacing=(sx, sy, sz),
+        origin=tuple(LPS_TO_RAS @ np.asarray(origin)),
+        direction=LPS_TO_RAS @ direction,
+        frame_time=frame_time,
+    )
 
 
-def open_dicom(path, dataset=None):
-    pydicom = require("pydicom", "DICOM")
-    path = os.fspath(path)
-    if os.path.isfile(path):
-        with wrap_errors(path, "DICOM"):
-            ds = pydicom.dcmread(path)
-        if int(getattr(ds, "NumberOfFrames", 1) or 1) > 1:
-            arr = _rescale(_pixels(ds, path), ds)
-            sx, sy = _pixel_spacing(ds)
-            pos = getattr(ds, "ImagePositionPatient", None)
-            origin = tuple(float(v) for v in pos) if pos is not None else (0.0, 0.0, 0.0)
-            return array_source(
-                path, "dicom", arr, spacing=(sx, sy, _z_fallback(ds)), origin=origin
-            )
-        folder, dataset = (
-            os.path.dirname(path) or ".",
-            dataset or getattr(ds, "SeriesInstanceUID", None),
-        )
+def _item(seq_owner, name):
+    seq = getattr(seq_owner, name, None)
+    return seq[0] if seq else None
+
+
+def _open_multiframe(path, ds):
+    """One file with NumberOfFrames > 1: Enhanced functional groups, RT dose or plain."""
+    _check_grayscale(path, ds)
+    nframes = int(ds.NumberOfFrames)
+    shared = _item(ds, "SharedFunctionalGroupsSequence")
+    per = getattr(ds, "PerFrameFunctionalGroupsSequence", None) or []
+    if per and len(per) != nframes:
+        _fail(path, f"{len(per)} per-frame functional groups for {nframes} frames")
+
+    def group(name, i):
+        """The functional-group item `name` of frame i (per-frame wins over shared)."""
+        if per:
+            it = _item(per[i], name)
+            if it is not None:
+                return it
+        return _item(shared, name) if shared is not None else None
+
+    measures = group("PixelMeasuresSequence", 0)
+    sx, sy = _pixel_spacing(path, getattr(measures or ds, "PixelSpacing", None))
+    fallback = _z_fallback(measures) if measures is not None else _z_fallback(ds)
+    names = [f"frame {i}" for i in range(nframes)]
+    slopes = []
+    if per or shared is not None:  # Enhanced: orientation and positions per frame
+        iops = [getattr(group("PlaneOrientationSequence", i), "ImageOrientationPatient", None)
+                for i in range(nframes)]
+        if iops[0] is not None:
+            first = _floats(path, "ImageOrientationPatient", iops[0], 6)
+            for i, o in enumerate(iops):
+                if o is None or np.abs(np.subtract(_floats(path, "ImageOrientationPatient",
+                                                           o, 6), first)).max() > 1e-4:
+                    _fail(path, f"frames of different orientations (frame 0 and frame {i}); "
+                          "split them into one volume per orientation")
+        positions = []
+        for i in range(nframes):
+            pp = getattr(group("PlanePositionSequence", i), "ImagePositionPatient", None)
+            positions.append(None if pp is None else _floats(path, "ImagePositionPatient",
+                                                              pp, 3))
+        iop = None if iops[0] is None else _floats(path, "ImageOrientationPatient", iops[0], 6)
+        for i in range(nframes):
+            t = group("PixelValueTransformationSequence", i)
+            slopes.append(_rescale_values(f"{path} ({names[i]})", t if t is not None else ds))
     else:
-        folder = path
+        iop = getattr(ds, "ImageOrientationPatient", None)
+        ipp = getattr(ds, "ImagePositionPatient", None)
+        offsets = getattr(ds, "GridFrameOffsetVector", None)
+        iop = None if iop is None else _floats(path, "ImageOrientationPatient", iop, 6)
+        ipp = None if ipp is None else _floats(path, "ImagePositionPatient", ipp, 3)
+        if offsets is not None and iop is not None and ipp is not None:  # RT dose
+            offsets = _floats(path, "GridFrameOffsetVector", offsets, nframes)
+            normal = np.cross(iop[:3], iop[3:])
+            positions = [list(np.asarray(ipp) + o * normal) for o in offsets]
+        else:
+            positions = [None] * nframes
+            if ipp is not None and iop is not None:
+                positions = None  # plain multi-frame: regular stack from the first position
+        slopes = [_rescale_values(path, ds)] * nframes
+    arr = _pixels(path, ds)
+    if arr.ndim != 3 or arr.shape[0] != nframes:
+        _fail(path, f"pixel data of shape {arr.shape} for {nframes} frames")
+    if positions is None:
+        order, sz, origin = list(range(nframes)), fallback, tuple(ipp)
+        direction = np.column_stack([iop[:3], iop[3:], np.cross(iop[:3], iop[3:])])
+    else:
+        order, sz, origin, direction = _stack(path, iop, positions, names, fallback)
+    scale = float(getattr(ds, "DoseGridScaling", 1.0) or 1.0)
+    if not np.isfinite(scale) or scale <= 0:
+        _fail(path, f"DoseGridScaling = {scale} must be finite and > 0")
+    if len({s for s in slopes}) == 1:
+        vol = _rescale(path, arr[order], slopes[0][0] * scale, slopes[0][1] * scale)
+    else:
+        vol = np.stack([_rescale(path, arr[i], s * scale, b * scale)
+                        for i, (s, b) in ((i, slopes[i]) for i in order)]).astype(np.float32)
+    ft = getattr(ds, "FrameTime", None)
+    frame_time = float(ft) / 1000.0 if ft not in (None, "") and float(ft) > 0 else None
+    return _source(path, vol, sx, sy, sz, origin, direction, frame_time)
+
+
+def _scan(pydicom, folder):
+    """{series uid: [(file, header dataset)]} of the image slices in a folder."""
     series = {}
     for name in sorted(os.listdir(folder)):
         f = os.path.join(folder, name)
-        if not os.path.isfile(f):
+        if name.startswith(".") or not os.path.isfile(f):
+            continue
+        if os.path.splitext(name)[1].lower() in _SKIP_EXT or _looks_like_text(f):
             continue
         try:
             ds = pydicom.dcmread(f, stop_before_pixels=True)
-        except Exception:  # noqa: BLE001, S112  (not DICOM: a README, a DICOMDIR...): skip
-            continue
-        if not hasattr(ds, "Rows"):  # not an image (e.g. a structured report)
-            continue
+        except Exception as e:  # noqa: BLE001  (pydicom raises many types on bad files)
+            _fail(f, f"not a readable DICOM file (empty, truncated or corrupt: "
+                  f"{type(e).__name__}: {e}); remove it from the folder if it is not a slice")
+        if not hasattr(ds, "Rows") and "PixelData" not in ds:
+            continue  # not an image (a DICOMDIR, a structured report...)
         series.setdefault(str(getattr(ds, "SeriesInstanceUID", "")), []).append((f, ds))
+    return series
+
+
+def _describe(series):
+    return "; ".join(
+        f"{uid} ({str(getattr(sl[0][1], 'SeriesDescription', '') or 'no description')!r}, "
+        f"{len(sl)} slices)"
+        for uid, sl in sorted(series.items())
+    )
+
+
+def open_dicom(path, dataset=None, **_):
+    pydicom = require("pydicom", "DICOM")
+    path = os.fspath(path)
+    if os.path.isfile(path):
+        with wrap_errors(path, WHAT):
+            ds = pydicom.dcmread(path)
+            nframes = int(getattr(ds, "NumberOfFrames", 1) or 1)
+        if nframes > 1:
+            return _open_multiframe(path, ds)
+        folder = os.path.dirname(path) or "."
+        dataset = dataset or str(getattr(ds, "SeriesInstanceUID", ""))
+    else:
+        folder = path
+    series = _scan(pydicom, folder)
     if not series:
-        raise ValueError(f"no DICOM image slices found in {folder!r}")
+        _fail(folder, "no DICOM image slices found in the folder")
     if dataset is None:
         if len(series) > 1:
-            raise ValueError(
-                f"{folder!r} holds several DICOM series; pass dataset= one of {sorted(series)}"
+            _fail(
+                folder,
+                f"the folder holds {len(series)} DICOM series; pass dataset= (--dataset) one "
+                f"of: {_describe(series)}",
             )
         dataset = next(iter(series))
     if str(dataset) not in series:
-        raise ValueError(f"{folder!r} has no DICOM series {dataset!r}; it holds {sorted(series)}")
+        _fail(folder, f"no DICOM series {dataset!r}; the folder holds: {_describe(series)}")
     slices = series[str(dataset)]
-    if len(slices) < 2:
-        raise ValueError(f"DICOM series {dataset!r} in {folder!r} has only one slice")
-    first = slices[0][1]
-    iop = getattr(first, "ImageOrientationPatient", None)
-    normal = (
-        np.cross(np.asarray(iop[:3], float), np.asarray(iop[3:], float))
-        if iop
-        else (np.array([0.0, 0.0, 1.0]))
-    )
+    if len(slices) == 1:
+        f, ds = slices[0]
+        if int(getattr(ds, "NumberOfFrames", 1) or 1) > 1:
+            with wrap_errors(f, WHAT):
+                full = pydicom.dcmread(f)
+            return _open_multiframe(f, full)
+        _fail(folder, f"DICOM series {dataset!r} has only one slice ({f})")
+    return _open_series(pydicom, folder, slices)
+
+
+def _open_series(pydicom, folder, slices):
+    first_file, first = slices[0]
+    names = [os.path.basename(f) for f, _ in slices]
+    for f, ds in slices:
+        _check_grayscale(f, ds)
+        if int(getattr(ds, "NumberOfFrames", 1) or 1) > 1:
+            _fail(f, "a multi-frame file inside a series of slices; read it on its own")
+    rows, cols = int(first.Rows), int(first.Columns)
+    iop0 = getattr(first, "ImageOrientationPatient", None)
+    iop = None if iop0 is None else _floats(first_file, "ImageOrientationPatient", iop0, 6)
     positions = []
     for f, ds in slices:
+        o = getattr(ds, "ImageOrientationPatient", None)
+        if (o is None) != (iop is None) or (
+            o is not None
+            and np.abs(np.subtract(_floats(f, "ImageOrientationPatient", o, 6), iop)).max() > 1e-4
+        ):
+            _fail(
+                folder,
+                f"slices of different orientations ({os.path.basename(first_file)}: {iop}, "
+                f"{os.path.basename(f)}: {None if o is None else [float(v) for v in o]}); "
+                "a volume needs one orientation: split the series (e.g. a localizer) by "
+                "orientation",
+            )
         ipp = getattr(ds, "ImagePositionPatient", None)
-        if ipp is None:
-            pos = np.array([0.0, 0.0, float(getattr(ds, "InstanceNumber", 0) or 0)])
-        else:
-            pos = np.asarray([float(v) for v in ipp])
-        positions.append(pos)
-    dist = np.array([float(np.dot(p, normal)) for p in positions])
-    order = np.argsort(dist, kind="stable")
-    files = [slices[i][0] for i in order]
-    d = np.diff(dist[order])
-    sz = float(np.median(np.abs(d))) if len(d) and np.median(np.abs(d)) > 0 else _z_fallback(first)
-    sx, sy = _pixel_spacing(first)
-    origin = tuple(positions[order[0]])
-    rows, cols = int(first.Rows), int(first.Columns)
+        positions.append(None if ipp is None else _floats(f, "ImagePositionPatient", ipp, 3))
+        if (int(ds.Rows), int(ds.Columns)) != (rows, cols):
+            _fail(f, f"slice is {int(ds.Rows)} x {int(ds.Columns)}, the series is {rows} x {cols}")
+    if any(p is None for p in positions):
+        inst = [int(getattr(ds, "InstanceNumber", 0) or 0) for _, ds in slices]
+        order = [int(i) for i in np.argsort(inst, kind="stable")]
+        sz, origin, direction = _z_fallback(first), (0.0, 0.0, 0.0), None
+    else:
+        order, sz, origin, direction = _stack(folder, iop, positions, names, _z_fallback(first))
+    sx, sy = _pixel_spacing(first_file, getattr(first, "PixelSpacing", None))
     planes = []
-    for f in files:
-        with wrap_errors(f, "DICOM"):
+    for i in order:
+        f = slices[i][0]
+        with wrap_errors(f, WHAT):
             ds = pydicom.dcmread(f)
-            a = ds.pixel_array
+        a = _pixels(f, ds)
         if a.shape != (rows, cols):
-            raise ValueError(f"DICOM slice {f!r} is {a.shape}, the series is {(rows, cols)}")
-        planes.append(_rescale(a, ds))
+            _fail(f, f"pixel data are {a.shape}, the series is {(rows, cols)}")
+        slope, inter = _rescale_values(f, ds)
+        planes.append(_rescale(f, a, slope, inter))
     dtype = np.result_type(*planes)
     vol = np.stack([p.astype(dtype, copy=False) for p in planes])
-    return array_source(folder, "dicom", vol, spacing=(sx, sy, sz), origin=origin)
+    return _source(folder, vol, sx, sy, sz, origin, direction)

@@ -3,7 +3,11 @@
 Supported keys: NDims, DimSize, ElementType, ElementSpacing (or ElementSize),
 ElementDataFile (a file name relative to the header, or LOCAL), BinaryDataByteOrderMSB /
 ElementByteOrderMSB, Offset (or Position / Origin), HeaderSize, CompressedData (zlib),
-ElementNumberOfChannels (must be 1). 4D files (x, y, z, t) are time series.
+ElementNumberOfChannels (must be 1), TransformMatrix (or Rotation / Orientation).
+4D files (x, y, z, t) are time series. With a TransformMatrix, the world is ITK's LPS:
+direction and origin are turned to RAS (x and y negated). Without one, the grid is
+read in the file's own frame (identity direction, origin as written, not oriented). The data's size must match the header exactly; compressed
+data are inflated to the declared size and no further.
 """
 
 from __future__ import annotations
@@ -13,7 +17,20 @@ import zlib
 
 import numpy as np
 
-from ._common import array_source
+from ._common import (
+    LPS_TO_RAS,
+    ReadError,
+    array_source,
+    check_compressed_size,
+    check_dims,
+    geometry_vector,
+    inflate,
+    inside_folder,
+    nbytes_of,
+    split_axes,
+)
+
+WHAT = "MetaImage"
 
 MET_TYPES = {
     "MET_UCHAR": "u1",
@@ -45,96 +62,125 @@ def read_header(path):
         if not text:
             continue
         if "=" not in text:
-            raise ValueError(f"MetaImage header {os.fspath(path)!r}: cannot parse line {text!r}")
+            raise ReadError(path, WHAT, f"cannot parse header line {text[:80]!r}")
         key, value = (s.strip() for s in text.split("=", 1))
         fields[key.upper()] = value
         if key.upper() == "ELEMENTDATAFILE":
             return fields, pos
-    raise ValueError(f"MetaImage header {os.fspath(path)!r} has no ElementDataFile line")
+    raise ReadError(path, WHAT, "the header has no ElementDataFile line (not MetaImage?)")
 
 
 def _numbers(fields, key, n, path, default=None, cast=float):
     if key not in fields:
         if default is None:
-            raise ValueError(f"MetaImage header {os.fspath(path)!r} lacks {key}")
+            raise ReadError(path, WHAT, f"the header lacks {key}")
         return list(default)
     try:
         vals = [cast(v) for v in fields[key].split()]
-    except ValueError:
-        raise ValueError(
-            f"MetaImage header {os.fspath(path)!r}: bad {key} = {fields[key]!r}"
-        ) from None
+    except (ValueError, OverflowError):
+        raise ReadError(path, WHAT, f"bad {key} = {fields[key][:80]!r}") from None
     if len(vals) < n:
-        raise ValueError(f"MetaImage header {os.fspath(path)!r}: {key} needs {n} values")
+        raise ReadError(path, WHAT, f"{key} needs {n} values, got {fields[key][:80]!r}")
     return vals[:n]
 
 
-def open_metaimage(path, dataset=None):
+def _direction(fields, path):
+    """RAS direction (columns: world directions of i, j, k) or None when not given.
+
+    MetaImage (ITK) stores LPS; each group of three TransformMatrix numbers is the world
+    direction of one index axis.
+    """
+    key = next((k for k in ("TRANSFORMMATRIX", "ROTATION", "ORIENTATION") if k in fields), None)
+    if key is None:
+        return None
+    ndims = len(fields["DIMSIZE"].split())
+    vals = _numbers(fields, key, ndims * ndims, path)
+    m = np.asarray(vals, dtype=np.float64).reshape(ndims, ndims)[:3, :3].T  # rows -> columns
+    _, unit = split_axes(path, WHAT, m)
+    return LPS_TO_RAS @ unit
+
+
+def open_metaimage(path, dataset=None, allow_external=False, **_):
     path = os.fspath(path)
     fields, local_offset = read_header(path)
     ndims = int(_numbers(fields, "NDIMS", 1, path, cast=int)[0])
     if ndims not in (3, 4):
-        raise ValueError(f"MetaImage {path!r}: NDims = {ndims}; only 3D and 4D are supported")
+        raise ReadError(path, WHAT, f"NDims = {ndims}; only 3D and 4D images are supported")
     dims = _numbers(fields, "DIMSIZE", ndims, path, cast=int)
+    check_dims(path, WHAT, dims)
     etype = fields.get("ELEMENTTYPE", "").upper()
     if etype not in MET_TYPES:
-        raise ValueError(
-            f"MetaImage {path!r}: unsupported ElementType {etype!r} "
-            f"(supported: {', '.join(MET_TYPES)})"
+        raise ReadError(
+            path, WHAT, f"unsupported ElementType {etype[:40]!r} (supported: {', '.join(MET_TYPES)})"
         )
-    if int(fields.get("ELEMENTNUMBEROFCHANNELS", "1")) != 1:
-        raise ValueError(f"MetaImage {path!r}: only single-channel (scalar) images are supported")
+    channels = _numbers(fields, "ELEMENTNUMBEROFCHANNELS", 1, path, default=(1,), cast=int)[0]
+    if channels != 1:
+        raise ReadError(path, WHAT, f"{channels} channels; only scalar images are supported")
     msb = fields.get("BINARYDATABYTEORDERMSB", fields.get("ELEMENTBYTEORDERMSB", "False"))
     dtype = np.dtype(MET_TYPES[etype]).newbyteorder(">" if msb.lower() in _TRUE else "<")
     key = "ELEMENTSPACING" if "ELEMENTSPACING" in fields else "ELEMENTSIZE"
-    spacing = _numbers(fields, key, 3, path, default=(1.0, 1.0, 1.0))
+    spacing = geometry_vector(
+        path, WHAT, key, _numbers(fields, key, 3, path, default=(1.0, 1.0, 1.0)), positive=True
+    )
     okey = next((k for k in ("OFFSET", "POSITION", "ORIGIN") if k in fields), "OFFSET")
-    origin = _numbers(fields, okey, 3, path, default=(0.0, 0.0, 0.0))
+    origin = geometry_vector(path, WHAT, okey, _numbers(fields, okey, 3, path, (0.0, 0.0, 0.0)))
+    direction = _direction(fields, path)
+    if direction is not None:  # without one, the grid stays in the file's own frame
+        origin = tuple(LPS_TO_RAS @ np.asarray(origin))
+    header_size = _numbers(fields, "HEADERSIZE", 1, path, default=(0,), cast=int)[0]
+    if header_size < -1:
+        raise ReadError(path, WHAT, f"HeaderSize = {header_size}; it must be >= 0 (or -1)")
 
     datafile = fields["ELEMENTDATAFILE"]
     if datafile.upper() == "LOCAL":
         datapath, offset = path, local_offset
     elif datafile.upper().startswith("LIST") or "%" in datafile:
-        raise ValueError(
-            f"MetaImage {path!r}: ElementDataFile {datafile!r} (slice lists) "
-            "is not supported; use read_sequence on the slice files"
+        raise ReadError(
+            path,
+            WHAT,
+            f"ElementDataFile {datafile[:80]!r} (slice lists) is not supported; "
+            "use read_sequence on the slice files",
         )
     else:
         datapath = os.path.join(os.path.dirname(path), datafile)
         offset = 0
-        if not os.path.exists(datapath):
+        if not os.path.isfile(datapath):
             raise FileNotFoundError(f"MetaImage {path!r}: data file {datapath!r} not found")
-    header_size = int(fields.get("HEADERSIZE", "0"))
-    count = int(np.prod(dims))
-    nbytes = count * dtype.itemsize
+        if not allow_external and not inside_folder(path, datapath):
+            raise ReadError(
+                path,
+                WHAT,
+                f"ElementDataFile {datafile!r} lies outside the header's folder; pass "
+                "allow_external=True if that is intended",
+            )
+    count = int(np.prod([int(d) for d in dims], dtype=object))
+    nbytes = nbytes_of(dims, dtype)
     shape = tuple(dims[::-1])  # (t,) z, y, x
     have = os.path.getsize(datapath)
-    if fields.get("COMPRESSEDDATA", "False").lower() in _TRUE:
+    compressed = fields.get("COMPRESSEDDATA", "False").lower() in _TRUE
+    start = offset + max(header_size, 0)
+    if compressed:
+        if header_size == -1:
+            raise ReadError(path, WHAT, "HeaderSize = -1 with CompressedData is ambiguous")
+        check_compressed_size(path, WHAT, nbytes, have - start)
         with open(datapath, "rb") as f:
-            f.seek(offset + max(header_size, 0))
+            f.seek(start)
             comp = f.read()
-        try:
-            buf = zlib.decompress(comp)
-        except zlib.error as e:
-            raise ValueError(
-                f"MetaImage {path!r}: corrupted compressed data in {datapath!r}: {e}"
-            ) from None
-        if len(buf) < nbytes:
-            raise ValueError(
-                f"MetaImage {path!r}: data in {datapath!r} is truncated: "
-                f"{len(buf)} bytes, header needs {nbytes}"
-            )
+        buf = inflate(path, WHAT, comp, nbytes)
         arr = np.frombuffer(buf, dtype=dtype, count=count).reshape(shape)
     else:
         if header_size == -1:  # data at the end of the file
-            offset = have - nbytes
-        else:
-            offset += header_size
-        if have - offset < nbytes:
-            raise ValueError(
-                f"MetaImage {path!r}: data file {datapath!r} is truncated: "
-                f"{max(have - offset, 0)} bytes, header needs {nbytes} "
-                f"({' x '.join(map(str, dims))} {etype})"
+            start = have - nbytes
+        payload = have - start
+        if payload != nbytes:
+            problem = "truncated" if payload < nbytes else "larger than the header declares"
+            raise ReadError(
+                path,
+                WHAT,
+                f"data in {datapath!r} are {problem}: {max(payload, 0)} bytes, the header "
+                f"({' x '.join(map(str, dims))} {etype}) needs {nbytes}",
             )
-        arr = np.memmap(datapath, dtype=dtype, mode="r", offset=offset, shape=shape)
-    return array_source(path, "metaimage", arr, time_axis=0, spacing=spacing, origin=origin)
+        arr = np.memmap(datapath, dtype=dtype, mode="r", offset=start, shape=shape)
+    return array_source(
+        path, WHAT, arr, time_axis=0, spacing=spacing, origin=origin, direction=direction
+    )

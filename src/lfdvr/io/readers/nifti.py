@@ -1,49 +1,100 @@
-"""NIfTI-1/2 (.nii, .nii.gz) through nibabel; 3D or 4D (x, y, z, t)."""
+"""NIfTI-1/2 (.nii, .nii.gz) through nibabel; 3D or 4D (x, y, z, t).
+
+Geometry from nibabel's affine (the sform when its code is set, else the qform, else
+pixdim): the affine's 3x3 part is split into direction (unit columns, mirroring kept)
+and spacing (column lengths); a sheared affine is refused. NIfTI's world is RAS, which
+is lfdvr's. ``oriented`` is True when the sform or qform code is set. The time step
+(pixdim[4], in xyzt_units) is the source's ``frame_time`` in seconds.
+"""
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 
-from ._common import array_source, require, wrap_errors
+from ._common import (
+    ReadError,
+    array_source,
+    check_compressed_size,
+    check_dims,
+    nbytes_of,
+    split_axes,
+    wrap_errors,
+)
+
+WHAT = "NIfTI"
+_TIME_UNITS = {8: 1.0, 16: 1e-3, 24: 1e-6}  # NIfTI xyzt_units: sec, msec, usec
 
 
-def open_nifti(path, dataset=None):
-    nib = require("nibabel", "NIfTI")
-    with wrap_errors(path, "NIfTI"):
-        img = nib.load(str(path))
-        shape = img.shape
-        zooms = tuple(float(z) for z in img.header.get_zooms()[:3])
-        zooms = zooms + (1.0,) * (3 - len(zooms))
-        affine = img.affine
-        origin = tuple(float(o) for o in affine[:3, 3]) if affine is not None else (0, 0, 0)
-        # touch the data's size: a truncated file fails here, not later
-        _check_size(path, img)
+def open_nifti(path, dataset=None, **_):
+    nib = require_nibabel()
+    p = os.fspath(path)
+    with wrap_errors(p, WHAT):
+        img = nib.load(p)
+        hdr = img.header
+        shape = tuple(int(s) for s in img.shape)
+        dtype = np.dtype(img.get_data_dtype())
+        affine = np.asarray(img.affine, dtype=np.float64)
+        codes = (int(hdr["sform_code"]), int(hdr["qform_code"]))
+        offset = int(getattr(img.dataobj, "offset", 0))
+        sizeof_hdr = int(hdr["sizeof_hdr"])
+        slope, inter = float(hdr["scl_slope"]), float(hdr["scl_inter"])
+        pixdim4 = float(hdr["pixdim"][4]) if len(shape) > 3 else 0.0
+        tunits = int(hdr["xyzt_units"]) & 0x38
     if len(shape) < 3:
-        raise ValueError(f"NIfTI file {str(path)!r}: expected 3D or 4D data, got shape {shape}")
+        raise ReadError(p, WHAT, f"expected 3D or 4D data, got shape {shape}")
+    check_dims(p, WHAT, shape)
+    _check_size(p, offset, sizeof_hdr, shape, dtype)
+    # NIfTI: slope 0 or NaN means "no scaling"; anything else must give finite values
+    if np.isfinite(slope) and slope != 0 and not np.isfinite(inter):
+        raise ReadError(p, WHAT, f"scl_inter = {inter} is not finite")
+    if np.isinf(slope):
+        raise ReadError(p, WHAT, f"scl_slope = {slope} is not finite")
+    if not np.all(np.isfinite(affine)):
+        raise ReadError(p, WHAT, f"the affine is not finite: {affine.tolist()}")
+    spacing, direction = split_axes(p, WHAT, affine[:3, :3])
     proxy = img.dataobj
 
     class _Checked:
-        # nibabel raises on truncated data only when slicing: name the file then
         shape = proxy.shape
         dtype = np.dtype(img.get_data_dtype())
 
         def __getitem__(self, idx):
-            with wrap_errors(path, "NIfTI"):
-                return np.asarray(proxy[idx])
+            return np.asarray(proxy[idx])
 
+    frame_time = pixdim4 * _TIME_UNITS[tunits] if pixdim4 > 0 and tunits in _TIME_UNITS else None
     return array_source(
-        path, "nifti", _Checked(), time_axis=-1, spacing=zooms, origin=origin, xyz=True
+        p,
+        WHAT,
+        _Checked(),
+        time_axis=-1,
+        spacing=spacing,
+        origin=tuple(float(o) for o in affine[:3, 3]),
+        direction=direction if any(codes) else None,
+        xyz=True,
+        frame_time=frame_time,
     )
 
 
-def _check_size(path, img):
-    """Uncompressed .nii: compare the file size with what the header promises."""
-    import os
+def require_nibabel():
+    from ._common import require
 
-    p = str(path)
-    if p.endswith(".nii"):
-        hdr = img.header
-        need = int(hdr.get_data_offset()) + int(np.prod(img.shape)) * hdr.get_data_dtype().itemsize
-        have = os.path.getsize(p)
-        if have < need:
-            raise ValueError(f"NIfTI file {p!r} is truncated: {have} bytes, header needs {need}")
+    return require("nibabel", "NIfTI")
+
+
+def _check_size(p, offset, sizeof_hdr, shape, dtype):
+    """The header's data offset and size against what the file holds."""
+    need = nbytes_of(shape, dtype)
+    single = not (p.endswith(".hdr") or p.endswith(".img"))
+    if single and offset < sizeof_hdr:
+        raise ReadError(
+            p, WHAT, f"vox_offset = {offset} points inside the {sizeof_hdr}-byte header"
+        )
+    have = os.path.getsize(p)
+    if p.endswith(".gz"):
+        check_compressed_size(p, WHAT, offset + need, have)
+    elif have < offset + need:
+        raise ReadError(
+            p, WHAT, f"truncated: {have} bytes, the header needs {offset + need}"
+        )
