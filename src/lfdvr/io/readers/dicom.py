@@ -294,8 +294,14 @@ def _open_multiframe(path, ds):
     return _source(path, vol, sx, sy, sz, origin, direction, frame_time)
 
 
-def _scan(pydicom, folder):
-    """{series uid: [(file, header dataset)]} of the image slices in a folder."""
+def _scan(pydicom, folder, strict=True):
+    """{series uid: [(file, header dataset)]} of the image slices in a folder.
+
+    `strict` (a folder was given): a file that looks like DICOM but cannot be read is
+    refused, naming it, rather than silently dropped. Not strict (one slice was given, its
+    series is gathered from its folder): such files are skipped, since they cannot be
+    told to belong to the series; a dropped inner slice still shows as an irregular gap.
+    """
     series = {}
     for name in sorted(os.listdir(folder)):
         f = os.path.join(folder, name)
@@ -306,9 +312,18 @@ def _scan(pydicom, folder):
         try:
             ds = pydicom.dcmread(f, stop_before_pixels=True)
         except Exception as e:  # noqa: BLE001  (pydicom raises many types on bad files)
+            if not strict:
+                continue
             _fail(f, f"not a readable DICOM file (empty, truncated or corrupt: "
                   f"{type(e).__name__}: {e}); remove it from the folder if it is not a slice")
-        if not hasattr(ds, "Rows") and "PixelData" not in ds:
+        if not hasattr(ds, "Rows"):
+            sop = getattr(ds, "SOPClassUID", None) or getattr(
+                getattr(ds, "file_meta", None), "MediaStorageSOPClassUID", None)
+            is_image = sop is not None and "Image Storage" in str(getattr(sop, "name", ""))
+            dicomdir = str(sop) == "1.2.840.10008.1.3.10"
+            if strict and not dicomdir and (is_image or not hasattr(ds, "SeriesInstanceUID")):
+                _fail(f, "a DICOM file without image rows or a series (truncated or corrupt?); "
+                      "remove it from the folder if it is not a slice")
             continue  # not an image (a DICOMDIR, a structured report...)
         series.setdefault(str(getattr(ds, "SeriesInstanceUID", "")), []).append((f, ds))
     return series
@@ -333,9 +348,10 @@ def open_dicom(path, dataset=None, **_):
             return _open_multiframe(path, ds)
         folder = os.path.dirname(path) or "."
         dataset = dataset or str(getattr(ds, "SeriesInstanceUID", ""))
+        strict = False
     else:
-        folder = path
-    series = _scan(pydicom, folder)
+        folder, strict = path, True
+    series = _scan(pydicom, folder, strict)
     if not series:
         _fail(folder, "no DICOM image slices found in the folder")
     if dataset is None:
@@ -351,6 +367,7 @@ def open_dicom(path, dataset=None, **_):
     slices = series[str(dataset)]
     if len(slices) == 1:
         f, ds = slices[0]
+        _check_grayscale(f, ds)
         if int(getattr(ds, "NumberOfFrames", 1) or 1) > 1:
             with wrap_errors(f, WHAT):
                 full = pydicom.dcmread(f)
