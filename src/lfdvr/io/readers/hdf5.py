@@ -69,9 +69,10 @@ def open_hdf5(path, dataset=None, allow_external=False, **_):
                     what = "no 3D/4D dataset" if not found else f"several datasets {found}"
                     raise ReadError(p, WHAT, f"the file holds {what}; pass dataset='/path/in/file'")
                 dataset = found[0]
-            if dataset not in f or not isinstance(f[dataset], h5py.Dataset):
+            if dataset not in f or f.get(dataset, getclass=True) is not h5py.Dataset:
                 raise ReadError(p, WHAT, f"the file has no dataset {dataset!r}")
-            ds = f[dataset]
+            # opened once, with external and virtual files resolved against the file's folder
+            ds = _open_relative(h5py, f, dataset)
             others = _external_files(p, ds)
             if others:
                 folder = os.path.dirname(os.path.realpath(p))
@@ -84,7 +85,6 @@ def open_hdf5(path, dataset=None, allow_external=False, **_):
                         f"({', '.join(repr(n) for n in outside[:3])}); pass "
                         "allow_external=True if that is intended",
                     )
-                ds = _reopen_relative(h5py, f, dataset)
             spacing, origin, direction = geometry(p, WHAT, [ds.attrs, f.attrs])
             shape, dtype = ds.shape, ds.dtype
             if dtype.kind not in "uifb":
@@ -106,10 +106,10 @@ def open_hdf5(path, dataset=None, allow_external=False, **_):
         raise
 
 
-def _reopen_relative(h5py, f, dataset):
+def _open_relative(h5py, f, dataset):
     """The dataset opened so that external/virtual files resolve against the file's folder."""
     dapl = h5py.h5p.create(h5py.h5p.DATASET_ACCESS)
-    dapl.set_efile_prefix(b"$ORIGIN")
-    dapl.set_virtual_prefix(b"$ORIGIN")
+    dapl.set_efile_prefix(b"${ORIGIN}")
+    dapl.set_virtual_prefix(b"${ORIGIN}")
     dsid = h5py.h5d.open(f.id, dataset.encode(), dapl=dapl)
     return h5py.Dataset(dsid)

@@ -46,6 +46,7 @@ def open_nifti(path, dataset=None, **_):
         raise ReadError(p, WHAT, f"expected 3D or 4D data, got shape {shape}")
     check_dims(p, WHAT, shape)
     _check_size(p, offset, sizeof_hdr, shape, dtype)
+    _check_pixdim(p)
     # NIfTI: slope 0 or NaN means "no scaling"; anything else must give finite values
     if np.isfinite(slope) and slope != 0 and not np.isfinite(inter):
         raise ReadError(p, WHAT, f"scl_inter = {inter} is not finite")
@@ -81,6 +82,31 @@ def require_nibabel():
     from ._common import require
 
     return require("nibabel", "NIfTI")
+
+
+def _check_pixdim(p):
+    """pixdim[1:4] as stored: nibabel quietly turns 0 into 1; lfdvr refuses it."""
+    import gzip
+    import struct
+
+    opener = gzip.open if p.endswith(".gz") else open
+    with wrap_errors(p, WHAT), opener(p, "rb") as f:
+        b = f.read(168)
+    if len(b) < 108:
+        raise ReadError(p, WHAT, "truncated header")
+    for e in "<>":
+        size = struct.unpack(e + "i", b[:4])[0]
+        if size == 348:
+            pix = struct.unpack(e + "8f", b[76:108])
+            break
+        if size == 540 and len(b) >= 168:
+            pix = struct.unpack(e + "8d", b[104:168])
+            break
+    else:
+        return  # not NIfTI-1/2 as far as we can tell: nibabel has already said what it is
+    sp = np.asarray(pix[1:4], dtype=np.float64)
+    if not np.all(np.isfinite(sp)) or np.any(sp <= 0):
+        raise ReadError(p, WHAT, f"voxel sizes pixdim[1:4] = {sp.tolist()} must be finite and > 0")
 
 
 def _check_size(p, offset, sizeof_hdr, shape, dtype):
