@@ -145,7 +145,7 @@ def open_metaimage(path, dataset=None, allow_external=False, **_):
         datapath = os.path.join(os.path.dirname(path), datafile)
         offset = 0
         if not os.path.isfile(datapath):
-            raise FileNotFoundError(f"MetaImage {path!r}: data file {datapath!r} not found")
+            raise ReadError(path, WHAT, f"its data file {datapath!r} is missing")
         if not allow_external and not inside_folder(path, datapath):
             raise ReadError(
                 path,

@@ -114,7 +114,7 @@ def _read_data(p, header, fh, dtype, shape, allow_external):
             raise ReadError(p, WHAT, f"data file lists ({datafile[:60]!r}) are not supported")
         dpath = os.path.join(os.path.dirname(p), datafile)
         if not os.path.isfile(dpath):
-            raise FileNotFoundError(f"NRRD {p!r}: data file {dpath!r} not found")
+            raise ReadError(p, WHAT, f"its data file {dpath!r} is missing")
         if not allow_external and not inside_folder(p, dpath):
             raise ReadError(
                 p, WHAT, f"data file {datafile!r} lies outside the header's folder; pass "
