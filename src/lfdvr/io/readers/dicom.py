@@ -311,6 +311,8 @@ def _scan(pydicom, folder, strict=True):
             continue
         try:
             ds = pydicom.dcmread(f, stop_before_pixels=True)
+            for _ in ds.iterall():  # decode every element now: bad values name this file
+                pass
         except Exception as e:  # noqa: BLE001  (pydicom raises many types on bad files)
             if not strict:
                 continue
@@ -345,7 +347,8 @@ def open_dicom(path, dataset=None, **_):
             ds = pydicom.dcmread(path)
             nframes = int(getattr(ds, "NumberOfFrames", 1) or 1)
         if nframes > 1:
-            return _open_multiframe(path, ds)
+            with wrap_errors(path, WHAT):
+                return _open_multiframe(path, ds)
         folder = os.path.dirname(path) or "."
         dataset = dataset or str(getattr(ds, "SeriesInstanceUID", ""))
         strict = False
@@ -370,10 +373,10 @@ def open_dicom(path, dataset=None, **_):
         _check_grayscale(f, ds)
         if int(getattr(ds, "NumberOfFrames", 1) or 1) > 1:
             with wrap_errors(f, WHAT):
-                full = pydicom.dcmread(f)
-            return _open_multiframe(f, full)
+                return _open_multiframe(f, pydicom.dcmread(f))
         _fail(folder, f"DICOM series {dataset!r} has only one slice ({f})")
-    return _open_series(pydicom, folder, slices)
+    with wrap_errors(folder, WHAT):
+        return _open_series(pydicom, folder, slices)
 
 
 def _open_series(pydicom, folder, slices):
