@@ -16,13 +16,27 @@ NumPy              .npy .npz                   -
 DICOM series       a folder of slices, .dcm    pydicom   (lfdvr[dicom])
 =================  ==========================  ==============================
 
+Inputs: a file, a 4D file, a glob (``"frames/*.nrrd"``), a printf pattern
+(``"step_%03d.nrrd"``), a list of paths, or a folder: a Zarr store, a DICOM series
+(only when the folder holds DICOM files), or a folder of files of one format (a
+sequence, in natural order). ``dataset=`` picks an array in HDF5/Zarr/.npz/VTI files
+and a series (SeriesInstanceUID) in a DICOM folder; it is refused for formats that hold
+one array.
+
 Arrays are returned as :class:`lfdvr.volume.Volume` in our (z, y, x) order with spacing
-and origin in (x, y, z) world units. 4D files are time series: NIfTI and MetaImage
-store (x, y, z, t) (time last on disk), HDF5/Zarr/NumPy/TIFF arrays are read as
-(t, z, y, x). Orientation matrices (NIfTI affine rotation, NRRD space directions,
-DICOM orientation) are not applied: spacing is the length of each axis' step and
-origin the world position of voxel 0. Sample types other than uint8, uint16,
-float16 and float32 (e.g. int16) are converted to float32.
+and origin in (x, y, z) world units and ``direction`` (3x3, columns: the world
+directions of the index axes) in RAS world space; voxel ``[k, j, i]`` sits at
+``origin + direction @ ((i, j, k) * spacing)``. Orientation is read from NIfTI affines,
+NRRD space directions, MetaImage TransformMatrix, DICOM ImageOrientationPatient and
+VTI Direction; LPS formats (DICOM, MetaImage, NRRD in LPS) are turned to RAS by negating
+x and y. 4D files are time series: NIfTI and MetaImage store (x, y, z, t) (time last on
+disk), HDF5/Zarr/NumPy/TIFF arrays are read as (t, z, y, x).
+
+A file that cannot be read raises :class:`ReadError` (a ``ValueError``) naming the file,
+the format and the problem: declared sizes are checked against what is there before
+anything is read, compressed data are inflated to the declared size and no further,
+and spacing, rescale values and orientations are checked, never patched. See
+docs/readers.md.
 """
 
 from __future__ import annotations
