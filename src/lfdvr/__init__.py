@@ -7,6 +7,7 @@ from .camera import LightFieldCamera
 from .stream import Frame, Renderer, StepError
 from .transfer import TransferFunction
 from .volume import Volume
+from . import io
 
 __all__ = ["Frame", "LightFieldCamera", "LightField", "Renderer", "Shading", "StepError",
            "TransferFunction", "Volume", "render", "set_simd", "simd_isa", "view"]
