@@ -7,7 +7,7 @@ from hypothesis import strategies as st
 
 import lfdvr
 
-DTYPES = [np.float32, np.uint8, np.uint16, np.float16]
+DTYPES = [np.float32, np.uint8, np.uint16, np.int8, np.int16, np.float16]
 BRICK_SIZES = [2, 3, 5, 8, 13, 16, 40]
 
 
@@ -26,8 +26,10 @@ def volumes(draw, max_side=20):
             hi = [min(s, l + rng.integers(1, max(2, s // 2) + 1)) for l, s in zip(lo, shape)]
             mask[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]] = True
         field = np.where(mask, field, 0.0)
-    scale = {np.uint8: 255, np.uint16: 4000}.get(dtype, 1.0)
-    data = (field * scale).astype(dtype)
+    # Signed types span negative values too (CT's Hounsfield units are int16).
+    scale = {np.uint8: 255, np.uint16: 4000, np.int8: 120, np.int16: 3000}.get(dtype, 1.0)
+    shift = {np.int8: -60, np.int16: -1000}.get(dtype, 0)
+    data = (field * scale + shift).astype(dtype)
     # Non-finite voxels (float dtypes): transparent wherever they reach.
     if dtype in (np.float32, np.float16) and draw(st.integers(0, 4)) == 0:
         flat = data.reshape(-1)

@@ -10,7 +10,7 @@ import numpy as np
 
 from ._validate import finite_vector, positive_vector
 
-SAMPLE_DTYPES = (np.uint8, np.uint16, np.float16, np.float32)
+SAMPLE_DTYPES = (np.uint8, np.uint16, np.int8, np.int16, np.float16, np.float32)
 
 #: How far ``direction.T @ direction`` may stray from the identity: rounding in a file's
 #: header (6 printed digits) is re-orthonormalised, anything larger is refused.
@@ -25,14 +25,10 @@ def _sample_array(data: np.ndarray) -> np.ndarray:
         data = data.astype(data.dtype.newbyteorder("="))
     if data.dtype == np.float64:
         data = data.astype(np.float32)
-    if data.dtype in (np.int8, np.int16):
-        # int8/int16 kernels: see render core. Until the core samples them natively,
-        # they are widened here, and only here (one float32 copy).
-        data = data.astype(np.float32)
     if data.dtype.type not in SAMPLE_DTYPES:
         raise TypeError(
-            "data dtype must be one of uint8, uint16, float16, float32 (or int8, int16, "
-            f"float64, which are converted to float32), got {data.dtype}"
+            "data dtype must be one of uint8, uint16, int8, int16, float16, float32 (or float64, "
+            f"which is converted to float32), got {data.dtype}"
         )
     return data
 
@@ -72,7 +68,8 @@ class Volume:
     space as RAS: +x towards the patient's right, +y anterior, +z superior.
 
     The data are a C-contiguous array of one of the sample dtypes (uint8, uint16,
-    float16, float32); float64, int8 and int16 are converted to float32, big-endian
+    int8, int16, float16, float32: the kernels sample each natively); float64 is
+    converted to float32, big-endian
     arrays to native byte order. ``Volume(data)`` does not copy when it can avoid it:
     it keeps a read-only *view* of the caller's array, so writing into that array later
     changes the volume (copy it first if the buffer is reused). NaN and infinite voxels
