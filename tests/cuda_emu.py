@@ -123,7 +123,7 @@ class EmuBackend(Backend):
     def prepare(self, job):
         return cuda.CUDA.prepare(job)
 
-    def run(self, job, prepared=None):
+    def run(self, job, prepared=None, progress=None):
         work = cuda.host_work(job, prepared)
         dev = EmuDevice(self.builds.get(job.volume.data.dtype, bool(job.march.shading)))
         images, extra = cuda.execute(dev, work, job)

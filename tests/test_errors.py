@@ -163,3 +163,17 @@ def test_cpu_render_refuses_what_memory_cannot_hold(monkeypatch):
             lfdvr.render(vol, cam, tf, method=method, brick_size=8)
     monkeypatch.setattr(_memory, "available", lambda: None)  # unknown: no check
     assert lfdvr.render(vol, cam, tf, method="bricked", brick_size=8).images.shape == (4, 4, 32, 32, 4)
+
+
+@pytest.mark.parametrize("method", ["naive", "octree", "bricked"])
+def test_progress_moves_during_a_single_render(method):
+    from lfdvr import scenes
+
+    vol = scenes.supernova(48)
+    cam = lfdvr.LightFieldCamera.orbit(vol, views=(6, 6), view_size=(48, 48))
+    seen = []
+    lf = lfdvr.render(vol, cam, lfdvr.TransferFunction.preset("fire"), method=method, brick_size=8,
+                      progress=seen.append)
+    assert seen[-1] == 1.0 and all(0 <= f <= 1 for f in seen) and seen == sorted(seen)
+    np.testing.assert_array_equal(lf.images, lfdvr.render(vol, cam, lfdvr.TransferFunction.preset("fire"),
+                                                           method=method, brick_size=8).images)

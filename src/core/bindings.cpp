@@ -253,8 +253,8 @@ NB_MODULE(_core, m) {
     m.def("render",
           [](const std::string& method, AnyArray volume, std::vector<double> spacing, std::vector<double> origin,
              FloatArray table, double lo, double hi, const CameraParams& camera, const MarchParams& march,
-             int octree_leaf, const PreparedBricks* prepared) {
-              RenderInputs in{volume_from(volume, spacing, origin), tf_from(table, lo, hi), march, camera};
+             int octree_leaf, const PreparedBricks* prepared, Progress* progress) {
+              RenderInputs in{volume_from(volume, spacing, origin), tf_from(table, lo, hi), march, camera, progress};
               const CameraParams& c = in.camera;
               const size_t nfloat = (size_t)c.nu * c.nv * c.height * c.width * 4;
               BigBuffer<float> image(nfloat);
@@ -275,7 +275,12 @@ NB_MODULE(_core, m) {
           },
           nb::arg("method"), nb::arg("volume"), nb::arg("spacing"), nb::arg("origin"), nb::arg("table"),
           nb::arg("lo"), nb::arg("hi"), nb::arg("camera"), nb::arg("march"), nb::arg("octree_leaf"),
-          nb::arg("prepared") = nb::none());
+          nb::arg("prepared") = nb::none(), nb::arg("progress") = nb::none());
+
+    nb::class_<Progress>(m, "Progress", "How far a render has come: done of total work units, read from any thread.")
+        .def(nb::init<>())
+        .def_prop_ro("done", [](const Progress& p) { return p.done.load(std::memory_order_relaxed); })
+        .def_prop_ro("total", [](const Progress& p) { return p.total.load(std::memory_order_relaxed); });
 
     nb::class_<PreparedBricks>(m, "PreparedBricks",
                                "The plan of one time step for the brick renderer (ESS, order, lists, sub-buffers).")

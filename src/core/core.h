@@ -1,6 +1,7 @@
 // Host-side types of the CPU core: the volume reference, empty-space
 // information, the per-time-step render plan, and the CPU renderers.
 #pragma once
+#include <atomic>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -126,11 +127,20 @@ struct RenderStats {
     i64 octree_nodes = 0, empty_nodes = 0;
 };
 
+// How far a render has come, for a progress bar polled from another thread:
+// `done` of `total` work units (image rows of the ray casters, bricks of the
+// brick pass). Relaxed atomics, one update per unit: it costs the render nothing.
+struct Progress {
+    std::atomic<i64> done{0};
+    std::atomic<i64> total{0};
+};
+
 struct RenderInputs {
     VolumeRef volume;
     TFParams tf;
     MarchParams march;
     CameraParams camera;
+    Progress* progress = nullptr;  // optional
 };
 
 // The renderers; `image` holds nv * nu * H * W * 4 floats.

@@ -17,13 +17,15 @@ namespace {
 
 // Rows of all views are the work items of the ray casters.
 template <class PerPixel>
-i64 for_each_pixel(const CameraParams& c, PerPixel&& per_pixel) {
+i64 for_each_pixel(const CameraParams& c, Progress* progress, PerPixel&& per_pixel) {
     const i64 rows = (i64)c.nu * c.nv * c.height;
+    if (progress) progress->total = rows;
     i64 samples = 0;
 #pragma omp parallel for schedule(dynamic, 1) reduction(+ : samples)
     for (i64 row = 0; row < rows; ++row) {
         int view = (int)(row / c.height), y = (int)(row % c.height);
         for (int x = 0; x < c.width; ++x) samples += per_pixel(view, x, y);
+        if (progress) progress->done.fetch_add(1, std::memory_order_relaxed);
     }
     return samples;
 }
@@ -39,7 +41,7 @@ i64 cast_all(const T* data, const RenderInputs& in, const March& march, float* i
     SimdRun storage;
     const SimdRun* simd = simd_params(storage, g, in.tf, in.march, std::is_same_v<T, float>, voxel_count(g));
     auto make_body = [&](V3 dir) { return cpu_body(&vol, &g, &in.tf, &in.march, dir, {0, 0, 0, 0}, simd); };
-    return for_each_pixel(c, [&](int view, int x, int y) -> i64 {
+    return for_each_pixel(c, in.progress, [&](int view, int x, int y) -> i64 {
         return cast_pixel(c, g, in.march, view, x, y, image, march, make_body);
     });
 }
@@ -97,6 +99,8 @@ public:
 
     i64 run(const std::vector<std::vector<i64>>& brick_entries) {
         i64 samples = 0;
+        Progress* progress = in_.progress;
+        if (progress) progress->total = (i64)plan_.render_order.size();
 #pragma omp parallel reduction(+ : samples)
         {
             Batch batch;
@@ -109,6 +113,8 @@ public:
                     samples += simd_ ? packet_entry(brick, pe, batch) : scalar_entry(brick, pe);
                 }
                 if (batch.rays.rays) samples += flush(brick, batch);
+#pragma omp master
+                if (progress) progress->done.fetch_add(1, std::memory_order_relaxed);
 #pragma omp barrier
                 // (the next brick may share these sub-buffers)
             }

@@ -149,7 +149,20 @@ class MarchParams:
     @shininess.setter
     def shininess(self, arg: float, /) -> None: ...
 
-def render(method: str, volume: Annotated[NDArray, dict(order='C', device='cpu', writable=False)], spacing: Sequence[float], origin: Sequence[float], table: Annotated[NDArray[numpy.float32], dict(order='C', device='cpu', writable=False)], lo: float, hi: float, camera: CameraParams, march: MarchParams, octree_leaf: int, prepared: PreparedBricks | None = None) -> tuple: ...
+def render(method: str, volume: Annotated[NDArray, dict(order='C', device='cpu', writable=False)], spacing: Sequence[float], origin: Sequence[float], table: Annotated[NDArray[numpy.float32], dict(order='C', device='cpu', writable=False)], lo: float, hi: float, camera: CameraParams, march: MarchParams, octree_leaf: int, prepared: PreparedBricks | None = None, progress: Progress | None = None) -> tuple: ...
+
+class Progress:
+    """
+    How far a render has come: done of total work units, read from any thread.
+    """
+
+    def __init__(self) -> None: ...
+
+    @property
+    def done(self) -> int: ...
+
+    @property
+    def total(self) -> int: ...
 
 class PreparedBricks:
     """

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import threading
 import time
 from typing import Literal
 
@@ -99,9 +100,42 @@ def prepare_job(job: RenderJob):
     return job.backend.prepare(job) if job.method == "bricked" else None
 
 
-def run_job(job: RenderJob, prepared=None) -> LightField:
+class _ProgressPoller:
+    """Calls `report(fraction)` about every `interval` s from its own thread while a render
+    advances a _core.Progress (the core never calls into Python), and 1.0 at the end."""
+
+    def __init__(self, report, interval: float = 0.2):
+        self.report, self.interval = report, interval
+        self.counter = _core.Progress()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._poll, name="lfdvr-progress", daemon=True)
+
+    def _poll(self):
+        while not self._stop.wait(self.interval):
+            total = self.counter.total
+            if total:
+                self.report(min(self.counter.done / total, 1.0))
+
+    def __enter__(self):
+        self._thread.start()
+        return self.counter
+
+    def __exit__(self, exc_type, *_):
+        self._stop.set()
+        self._thread.join()
+        if exc_type is None:
+            self.report(1.0)
+
+
+def run_job(job: RenderJob, prepared=None, progress=None) -> LightField:
+    """Runs the job on its backend; `progress`, if given, is called with the fraction done
+    (0..1) a few times a second from another thread, and with 1.0 at the end."""
     t0 = time.perf_counter()
-    images, stats = job.backend.run(job, prepared)
+    if progress is None:
+        images, stats = job.backend.run(job, prepared)
+    else:
+        with _ProgressPoller(progress) as counter:
+            images, stats = job.backend.run(job, prepared, counter)
     stats["t_total"] = time.perf_counter() - t0
     stats["method"] = job.method
     stats["backend"] = job.backend.name
@@ -116,7 +150,8 @@ def run_job(job: RenderJob, prepared=None) -> LightField:
 def render(volume: Volume, camera: LightFieldCamera, tf: TransferFunction,
            method: Method = "bricked", backend: BackendName = "cpu", step=None, ref_step=None,
            ert: float = 1.0, shading=None, brick_size: int | None = None,
-           leaf_skip: bool = True, sampling: str | None = None, jitter: bool = False) -> LightField:
+           leaf_skip: bool = True, sampling: str | None = None, jitter: bool = False,
+           progress=None) -> LightField:
     """Render `volume` through every view of `camera` with transfer function `tf`.
 
     `method` is "bricked" (the paper's brick-major pipeline), "octree"
@@ -137,6 +172,8 @@ def render(volume: Volume, camera: LightFieldCamera, tf: TransferFunction,
     (fixed per pixel, the same for every renderer and backend), which turns
     the wood-grain rings of view-aligned sampling into fine noise; off, the
     samples sit at multiples of the step from each camera (docs/conventions.md).
+    `progress`, a callable, receives the fraction done (0..1) while the
+    render runs (from another thread; image rows or bricks counted by the core).
     """
     return run_job(make_job(volume, camera, tf, method, backend, step, ref_step, ert, shading,
-                            brick_size, leaf_skip, sampling, jitter))
+                            brick_size, leaf_skip, sampling, jitter), progress=progress)

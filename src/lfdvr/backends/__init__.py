@@ -3,7 +3,8 @@
 A backend is a small object: its `name`, the sampling modes it has, whether
 it can run here, `prepare(job)` (the CPU planning half of a bricked render,
 which a stream overlaps with the previous step's render) and
-`run(job, prepared)` -> (images, stats).
+`run(job, prepared, progress)` -> (images, stats), where `progress` is a
+`_core.Progress` the backend may advance (or None).
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ class Backend:
     def prepare(self, job):
         raise NotImplementedError
 
-    def run(self, job, prepared=None):
+    def run(self, job, prepared=None, progress=None):
         raise NotImplementedError
 
     def __repr__(self) -> str:

@@ -58,14 +58,14 @@ class CpuBackend(Backend):
             return _core.prepare(*volume_args(job.volume), job.tf.table, lo, hi, job.camera, job.brick_size,
                                  job.leaf_size)
 
-    def run(self, job, prepared=None):
+    def run(self, job, prepared=None, progress=None):
         self.sampling_mode(job.sampling)
         if job.method == "bricked" and prepared is None:
             prepared = self.prepare(job)
         lo, hi = job.tf.value_range
         with _memory.reserve(memory_needs(job, prepared), f"the CPU {job.method} render", ADVICE):
             return _core.render(job.method, *volume_args(job.volume), job.tf.table, lo, hi, job.camera,
-                                job.march, job.octree_leaf, prepared)
+                                job.march, job.octree_leaf, prepared, progress)
 
 
 CPU = CpuBackend()

@@ -393,7 +393,8 @@ class CudaBackend(Backend):
         """The CPU half of the pipeline: a stream plans step t + 1 while the GPU renders step t."""
         return cpu_backend.CPU.prepare(job)
 
-    def run(self, job, prepared=None):
+    def run(self, job, prepared=None, progress=None):
+        # (progress: a GPU render is over in a blink; nothing to report meanwhile)
         reason = unavailable_reason()
         if reason:
             raise RuntimeError(f"backend='cuda' is not available: {reason}")
