@@ -1,4 +1,4 @@
-"""An independent float64 numpy renderer written straight from DESIGN.md's conventions.
+"""An independent float64 numpy renderer written straight from docs/conventions.md's conventions.
 
 It shares no code with the kernels: the oracle for the naive renderer on
 small cases (the other renderers are checked against naive).

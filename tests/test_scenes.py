@@ -123,6 +123,6 @@ def test_get_unknown_lists_names():
 
 
 def test_supernova_large_smoke():
-    # DESIGN.md: tests never assert timings; 256^3 takes ~0.6 s (see the report / bench)
+    # docs/conventions.md: tests never assert timings; 256^3 takes ~0.6 s (see the report / bench)
     v = scenes.supernova(96, t=0.5)
     assert v.data.shape == (96, 96, 96) and float(v.data.max()) > 0.5

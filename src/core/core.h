@@ -85,7 +85,7 @@ struct PlanEntry {
     PixelRect rect;
 };
 
-// The render plan of one time step for one rig (DESIGN.md steps 3-5).
+// The render plan of one time step for one rig (the pipeline's steps 3-5, docs/architecture.md).
 struct Plan {
     BrickGrid bricks;
     std::vector<int> render_order;           // non-empty brick ids, in render order

@@ -1,4 +1,4 @@
-// The per-time-step plan (DESIGN.md steps 3-5): global render order,
+// The per-time-step plan (the pipeline's steps 3-5, docs/architecture.md): global render order,
 // per-view front-to-back lists and sub-buffer minimisation, and an exact,
 // ray-by-ray checker of any plan. See docs/subbuffers.md for the proof that
 // the plans made here keep front-to-back order for every pixel.

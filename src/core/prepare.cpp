@@ -1,4 +1,4 @@
-// The planning half of the brick renderer (DESIGN.md steps 2-5) for one
+// The planning half of the brick renderer (the paper's steps 2-5, docs/architecture.md) for one
 // time step: ESS of bricks (and of the leaves skipped inside them), then the
 // plan. It runs without the GIL, so a stream plans step t + 1 meanwhile.
 #include "core.h"

@@ -1,6 +1,6 @@
 """The brick pipeline's plan for one time step, and its exact checker.
 
-`make_plan` runs DESIGN.md steps 2-5 (ESS, render order, per-view lists,
+`make_plan` runs the pipeline's steps 2-5 (docs/architecture.md) (ESS, render order, per-view lists,
 sub-buffer minimisation) on the CPU and returns them as arrays; `check_plan`
 verifies any plan, made here or by hand, ray by ray. docs/subbuffers.md
 proves that the plans `make_plan` makes always pass.

@@ -3,7 +3,7 @@
 This is how VTK's Looking Glass module, ParaView and 3D Slicer make a quilt:
 ``vtkFixedPointVolumeRayCastMapper`` renders every view of the rig in turn,
 each a full single-view ray cast. ``render_views_vtk`` reproduces lfdvr's rig
-(DESIGN.md's camera: parallel cameras on a plane sharing one window on the
+(docs/conventions.md's camera: parallel cameras on a plane sharing one window on the
 focal plane) with one vtkCamera per view and an off-axis frustum, so the two
 renderers' images can be compared pixel for pixel and timed side by side.
 

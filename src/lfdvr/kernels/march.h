@@ -66,7 +66,7 @@ LFDVR_HD bool in_domain(const GridParams& g, V3 q) {
 }
 
 // Index of the region of size `size` that owns coordinate c >= 0 along an
-// axis cut into `count` regions (the last one closed), as DESIGN.md fixes.
+// axis cut into `count` regions (the last one closed), as docs/conventions.md fixes.
 // inv is exact_inverse(size): with it (not 0), region_index multiplies
 // instead of dividing, the same number (scaling by a power of two rounds
 // once, as the division does) at a fraction of the cost.

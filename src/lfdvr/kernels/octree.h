@@ -104,7 +104,7 @@ LFDVR_HD int march_octree(const IndexRay& r, const GridParams& g, const OctreePa
     return taken;
 }
 
-// Empty flags of the leaves (regions of `leaf` cells, owned as DESIGN.md
+// Empty flags of the leaves (regions of `leaf` cells, owned as docs/conventions.md
 // fixes) that the brick renderer skips inside a non-empty brick: the paper
 // samples every cell of a non-empty brick; skipping the empty leaves takes
 // the octree's samples at the brick renderer's memory locality.

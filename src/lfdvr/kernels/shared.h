@@ -4,7 +4,7 @@
 
 namespace lfdvr {
 
-// The light-field rig of DESIGN.md, as unit vectors of the rig frame.
+// The light-field rig of docs/conventions.md, as unit vectors of the rig frame.
 struct CameraParams {
     V3 center, forward, right, up;
     float focus, half_w, half_h;  // shared window on the focal plane

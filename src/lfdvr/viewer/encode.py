@@ -10,7 +10,7 @@ import numpy as np
 def layout(views, quilt: tuple[int, int] | None) -> dict:
     """Where each view sits in the atlas.
 
-    "grid": view (i, j) at column i, row j from the top (DESIGN.md's order);
+    "grid": view (i, j) at column i, row j from the top (docs/conventions.md's order);
     "quilt": a horizontal rig as a Looking Glass quilt, tile 0 bottom-left.
     """
     nu, nv = views
