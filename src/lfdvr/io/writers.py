@@ -26,6 +26,8 @@ __all__ = [
     "quilt",
     "quilt_filename",
     "quilt_layout",
+    "QuiltVideoWriter",
+    "parse_color",
     "read_quilt_metadata",
     "to_uint8",
     "write_exr",
@@ -266,52 +268,119 @@ def write_quilt_video(
     multi-threaded OpenBLAS call (numpy in a source) deadlocks in OpenBLAS's
     fork handler.
     """
-    try:
-        import imageio_ffmpeg
-    except ImportError as e:
-        raise ImportError(
-            "writing quilt video needs imageio-ffmpeg: pip install lfdvr[video]"
-        ) from e
-    if background is None:
-        raise ValueError("video cannot keep alpha: pass a background colour")
-    _mkdir_for(path)
+    with QuiltVideoWriter(path, fps, columns=columns, rows=rows, background=background,
+                          quality=quality, size=size) as video:
+        for fr in frames:
+            video.write(fr)
+    return os.fspath(path)
 
-    def even(w, h):
+
+class QuiltVideoWriter:
+    """An H.264 MP4 of quilts written one frame at a time (see ``write_quilt_video``):
+    ``write(light_field)`` per frame, then ``close()`` (or use it as a context manager).
+
+    With ``size`` (quilt width, height) the encoder starts at once, before any render
+    thread runs; without it, at the first frame. ``fps`` is any positive number.
+    """
+
+    def __init__(self, path, fps=30, *, columns=None, rows=None, background=(0.0, 0.0, 0.0),
+                 quality=8, size=None):
+        try:
+            import imageio_ffmpeg
+        except ImportError as e:
+            raise ImportError(
+                "writing quilt video needs imageio-ffmpeg: pip install lfdvr[video]"
+            ) from e
+        if background is None:
+            raise ValueError("video cannot keep alpha: pass a background colour")
+        if isinstance(fps, bool) or not isinstance(fps, (int, float, np.integer, np.floating)) \
+                or not np.isfinite(fps) or fps <= 0:
+            raise ValueError(f"fps must be a positive number, got {fps!r}")
+        self._ffmpeg = imageio_ffmpeg
+        self.path, self.fps, self.quality = os.fspath(path), float(fps), quality
+        self.columns, self.rows, self.background = columns, rows, background
+        self.frames = 0
+        self._encoder = None
+        self._expected = None
+        _mkdir_for(self.path)
+        if size is not None:
+            self._start(*size)
+
+    @staticmethod
+    def _even(w, h):
         return w + w % 2, h + h % 2
 
-    def start(w, h):
-        enc = imageio_ffmpeg.write_frames(
-            os.fspath(path), even(w, h), fps=fps, codec="libx264", quality=quality,
+    def _start(self, w, h):
+        enc = self._ffmpeg.write_frames(
+            self.path, self._even(w, h), fps=self.fps, codec="libx264", quality=self.quality,
             macro_block_size=1, pix_fmt_in="rgb24", pix_fmt_out="yuv420p")
         enc.send(None)  # runs ffmpeg now
-        return enc
+        self._encoder, self._expected = enc, self._even(w, h)
 
-    encoder = start(*size) if size is not None else None
-    expected = even(*size) if size is not None else None
-    n = 0
+    def write(self, frame):
+        """Append one light field (horizontal-only rig) as a quilt frame."""
+        img = to_uint8(quilt(frame, self.columns, self.rows), self.background)
+        h, w = img.shape[:2]
+        ph, pw = h % 2, w % 2
+        if ph or pw:
+            bg8 = to_uint8(np.zeros((1, 1, 4), np.float32), self.background)[0, 0]
+            pad = np.empty((h + ph, w + pw, 3), np.uint8)
+            pad[...] = bg8
+            pad[ph:, :w] = img
+            img = pad
+        if self._encoder is None:
+            self._start(w, h)
+        if (img.shape[1], img.shape[0]) != self._expected:
+            raise ValueError(f"frame {self.frames} is a {w}x{h} quilt, the video is "
+                             f"{self._expected[0]}x{self._expected[1]}")
+        self._encoder.send(np.ascontiguousarray(img))
+        self.frames += 1
+
+    def close(self):
+        """Finish the file (waits for the encoder); a video without frames is an error."""
+        if self._encoder is not None:
+            enc, self._encoder = self._encoder, None
+            enc.close()
+        if self.frames == 0:
+            raise ValueError("write_quilt_video: no frames")
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc_type is None:
+            self.close()
+        elif self._encoder is not None:
+            enc, self._encoder = self._encoder, None
+            try:
+                enc.close()
+            except Exception:  # the original error matters more than the encoder's
+                pass
+        return False
+
+
+def parse_color(text):
+    """A background colour from text: a name ("black", "white"), "#rrggbb", "r,g,b" in 0..1,
+    or "none"/"transparent" (None: PNGs keep their alpha)."""
+    t = str(text).strip().lower()
+    if t in ("none", "transparent"):
+        return None
+    if "," in t:
+        try:
+            rgb = tuple(float(v) for v in t.split(","))
+        except ValueError:
+            rgb = ()
+        if len(rgb) != 3 or not all(0.0 <= v <= 1.0 for v in rgb):
+            raise ValueError(f"colour {text!r}: give r,g,b as three numbers in [0, 1]")
+        return rgb
+    from PIL import ImageColor
+
     try:
-        for fr in frames:
-            img = to_uint8(quilt(fr, columns, rows), background)
-            h, w = img.shape[:2]
-            ph, pw = h % 2, w % 2
-            if ph or pw:
-                bg8 = to_uint8(np.zeros((1, 1, 4), np.float32), background)[0, 0]
-                pad = np.empty((h + ph, w + pw, 3), np.uint8)
-                pad[...] = bg8
-                pad[ph:, :w] = img
-                img = pad
-            if encoder is None:
-                encoder, expected = start(w, h), even(w, h)
-            if (img.shape[1], img.shape[0]) != expected:
-                raise ValueError(f"frame {n} is a {w}x{h} quilt, the video is {expected[0]}x{expected[1]}")
-            encoder.send(np.ascontiguousarray(img))
-            n += 1
-    finally:
-        if encoder is not None:
-            encoder.close()
-    if n == 0:
-        raise ValueError("write_quilt_video: no frames")
-    return os.fspath(path)
+        rgb = ImageColor.getrgb(t)
+    except ValueError:
+        raise ValueError(f"unknown colour {text!r}: give a name (black, white), #rrggbb, "
+                         "r,g,b in [0, 1], or none") from None
+    return tuple(c / 255.0 for c in rgb[:3])
 
 
 def write_exr(image, path, *, half=False) -> str:
