@@ -164,7 +164,8 @@ class LightFieldCamera:
 
         Framing: whatever of `distance` and `fov_y` is not given is chosen so that the
         volume's bounding sphere (radius enlarged by `margin`) lies inside every view of
-        the rig, at every orbit position; with neither given, `fov_y` is 30 degrees.
+        the rig, inside the border pixels, at every orbit position; with neither given,
+        `fov_y` is 30 degrees (and with `focus` too, `fov_y` is fitted to it).
         `zoom` then magnifies the images about the centre (2: twice as large).
 
         `up` defaults to the data's superior axis (+z of RAS world space) when the volume
@@ -217,11 +218,16 @@ class LightFieldCamera:
             fov_y = positive_float("fov_y", fov_y)
             if fov_y >= 180.0:
                 raise ValueError(f"fov_y must be below 180 degrees, got {fov_y}")
-        frame = _Framing(sphere, (nu, nv), W / H, cone, baseline, focus)
+        frame = _Framing(sphere, (nu, nv), (W, H), cone, baseline, focus)
+        fit_fov = fov_y is None
         if distance is None:
+            # The distance for the focal plane through the centre; another focal plane then
+            # changes only the field of view (a focus far from the centre has no distance).
+            centred = _Framing(sphere, (nu, nv), (W, H), cone, baseline, None)
+            distance = centred.fit_distance(DEFAULT_FOV_Y if fov_y is None else fov_y)
             fov_y = DEFAULT_FOV_Y if fov_y is None else fov_y
-            distance = frame.fit_distance(fov_y)
-        elif fov_y is None:
+            fit_fov = fit_fov and focus is not None
+        if fit_fov:
             fov_y = frame.fit_fov(distance)
         if zoom is not None:
             zoom = positive_float("zoom", zoom)
@@ -277,15 +283,19 @@ class _Framing:
     """Fits the distance or the field of view so that a sphere at the look-at point lies
     inside every view of a rig.
 
-    Per axis the test is 2D: the frustum's side plane through the outermost camera
-    (offset X from the rig's centre) and the window's edge (half-size w on the focal plane
+    Per axis the test is 2D: the frustum's side plane through an outermost camera (offset
+    -X or +X from the rig's centre) and the window's edge (half-size w on the focal plane
     at F) must stay at least the radius from the sphere's centre (at depth d):
-    ((w + X) d - X F) / sqrt(F^2 + (w + X)^2) >= radius.
+    ((w + X) d - X F) / sqrt(F^2 + (w + X)^2) >= radius, and the same with -X. The
+    window fitted is the one inside the border pixels, so that they stay clear.
     """
 
-    def __init__(self, radius, views, aspect, cone, baseline, focus):
-        self.radius, self.views, self.aspect = radius, views, aspect
+    def __init__(self, radius, views, view_size, cone, baseline, focus):
+        W, H = view_size
+        self.radius, self.views, self.aspect = radius, views, W / H
         self.cone, self.baseline, self.focus = cone, baseline, focus
+        # The share of each half-window inside its border pixels (all of it below 3 pixels).
+        self.inner = (1.0 - 2.0 / W if W > 2 else 1.0, 1.0 - 2.0 / H if H > 2 else 1.0)
 
     def _geometry(self, d):
         F = d if self.focus is None else self.focus
@@ -297,15 +307,16 @@ class _Framing:
                 offsets.append(F * math.tan(math.radians(self.cone) / 2.0) if n > 1 else 0.0)
         return F, offsets
 
-    def _clearance(self, half, offset, d, F):
-        s = half + offset
-        return (s * d - offset * F) / math.hypot(F, s)
+    @staticmethod
+    def _clearance(half, offset, d, F):
+        return min(((half + o) * d - o * F) / math.hypot(F, half + o) for o in (offset, -offset))
 
     def _fits(self, d, tan_y):
         F, (X, Y) = self._geometry(d)
         h = F * tan_y
         w = h * self.aspect
-        return min(self._clearance(w, X, d, F), self._clearance(h, Y, d, F)) >= self.radius
+        return min(self._clearance(w * self.inner[0], X, d, F),
+                   self._clearance(h * self.inner[1], Y, d, F)) >= self.radius
 
     def fit_distance(self, fov_y) -> float:
         tan_y = math.tan(math.radians(fov_y) / 2.0)
@@ -339,7 +350,7 @@ class _Framing:
                 lo, hi = (lo, mid) if self._clearance(mid, offset, d, F) >= self.radius else (mid, hi)
             return hi
 
-        h = max(half_needed(Y), half_needed(X) / self.aspect)
+        h = max(half_needed(Y) / self.inner[1], half_needed(X) / self.inner[0] / self.aspect)
         fov = math.degrees(2.0 * math.atan(h / F))
         if fov >= 179.0:
             raise ValueError(f"framing the volume at distance {d:.4g} needs fov_y={fov:.1f} "

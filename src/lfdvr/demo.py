@@ -18,18 +18,19 @@ from .transfer import TransferFunction
 QUILT_VIEWS = (48, 1)  # Looking Glass Portrait: 8 x 6 tiles, horizontal parallax only
 QUILT_VIEW_SIZE = (96, 128)  # aspect 0.75, as the Portrait's views
 BACKGROUND = (0.0, 0.0, 0.0)  # displays show light on black
+# The supernova's shell stays within 0.65 of the volume's bounding sphere: a zoom of 1.4 on
+# the default framing (the whole sphere in every view) fills the views without cropping it.
+ZOOM = 1.4
 
 
 def _quilt_camera(volume, step, view_size):
-    # Views differ only horizontally: an off-axis row of cameras, no vertical baseline.
-    radius = 0.5 * float((volume.extent**2).sum() ** 0.5)
+    # Views differ only horizontally: an off-axis row of cameras over a 40 degree view cone.
     return LightFieldCamera.orbit(volume, step=step, steps=200, views=QUILT_VIEWS,
-                                  view_size=view_size, baseline=(1.2 * radius / 47, 0.0),
-                                  elevation=10.0)
+                                  view_size=view_size, elevation=10.0, zoom=ZOOM)
 
 
 def run_demo(out="out", size=128, steps=12, backend="auto", log=print):
-    from tqdm import tqdm
+    from .progress import Progress
 
     os.makedirs(out, exist_ok=True)
     tf = TransferFunction.preset("fire")
@@ -37,7 +38,7 @@ def run_demo(out="out", size=128, steps=12, backend="auto", log=print):
     renderer = Renderer(_quilt_camera(first, 0, QUILT_VIEW_SIZE), tf, backend=backend, shading=True)
     t0 = time.perf_counter()
     times = [0.2 + 0.8 * k / max(steps - 1, 1) for k in range(steps)]
-    bar = tqdm(total=steps, desc="supernova quilt video", unit="step", disable=None)
+    bar = Progress(steps, "supernova quilt video")
     stats = {}
 
     def quilts():
@@ -62,7 +63,8 @@ def run_demo(out="out", size=128, steps=12, backend="auto", log=print):
                           columns=8, rows=6, background=BACKGROUND)
     log(f"wrote {path}")
 
-    grid_cam = LightFieldCamera.orbit(still_volume, step=6, views=(5, 5), view_size=(160, 160))
+    grid_cam = LightFieldCamera.orbit(still_volume, step=6, views=(5, 5), view_size=(160, 160),
+                                      zoom=ZOOM)
     grid = Renderer(grid_cam, tf, backend=backend, shading=True).render(still_volume)
     path = io.write_grid(grid.images, os.path.join(out, "supernova_grid_5x5.png"),
                          background=BACKGROUND)

@@ -1,0 +1,161 @@
+"""LightFieldCamera: default framing, the orbit's options, immutability, and geometries that
+float32 rays cannot render."""
+
+import math
+
+import numpy as np
+import pytest
+
+import lfdvr
+
+OPAQUE = lfdvr.TransferFunction(np.ones((2, 4)), (0.0, 2.0))  # every sample fully opaque
+
+
+def cube(shape=(16, 16, 16), spacing=(1.0, 1.0, 1.0)):
+    return lfdvr.Volume(np.ones(shape, np.float32), spacing=spacing)
+
+
+def coverage(volume, cam):
+    a = lfdvr.render(volume, cam, OPAQUE, method="naive").images[..., 3]
+    border = np.concatenate([a[..., 0, :], a[..., -1, :], a[..., :, 0], a[..., :, -1]], axis=-1)
+    return border.max(), a.max(axis=(-1, -2)).min()
+
+
+class Oriented(lfdvr.Volume):
+    """A stand-in for a volume read with an orientation (world space RAS)."""
+    oriented = True
+
+
+RIGS = [((12, 1), (12, 16)), ((4, 3), (16, 12)), ((1, 1), (20, 10))]
+
+
+@pytest.mark.parametrize("views, size", RIGS)
+@pytest.mark.parametrize("volume", [cube(), cube((8, 20, 12), (1.0, 0.5, 2.0))],
+                         ids=["cube", "anisotropic"])
+def test_default_framing_keeps_every_border_pixel_clear_at_every_orbit_position(views, size, volume):
+    for step in range(50):
+        cam = lfdvr.LightFieldCamera.orbit(volume, step=step, views=views, view_size=size)
+        border, least_peak = coverage(volume, cam)
+        assert border == 0.0, (step, cam)
+        assert least_peak == 1.0  # and every view sees the volume
+
+
+@pytest.mark.parametrize("kw", [dict(distance=60.0), dict(fov_y=12.0), dict(elevation=70.0),
+                                dict(up=(1.0, 1.0, 0.0)), dict(view_cone=90.0),
+                                dict(baseline=(3.0, 0.0)), dict(focus=70.0),
+                                dict(distance=50.0, focus=40.0)])
+def test_framing_holds_for_each_option(kw):
+    vol = cube()
+    for step in range(0, 50, 7):
+        cam = lfdvr.LightFieldCamera.orbit(vol, step=step, views=(9, 1), view_size=(12, 16), **kw)
+        assert coverage(vol, cam)[0] == 0.0, (kw, step)
+
+
+def test_zoom_magnifies_and_the_border_check_can_fail():
+    vol = cube()
+    cam = lfdvr.LightFieldCamera.orbit(vol, views=(6, 1), view_size=(12, 16), zoom=1.6)
+    assert coverage(vol, cam)[0] > 0.0
+    base = lfdvr.LightFieldCamera.orbit(vol, views=(6, 1), view_size=(12, 16))
+    assert math.tan(math.radians(cam.fov_y) / 2) == pytest.approx(
+        math.tan(math.radians(base.fov_y) / 2) / 1.6)
+
+
+def test_view_cone_defaults_suit_the_rig():
+    vol = cube()
+    quilt = lfdvr.LightFieldCamera.orbit(vol, views=(48, 1), view_size=(24, 32))
+    grid = lfdvr.LightFieldCamera.orbit(vol, views=(5, 5), view_size=(16, 16))
+    assert quilt.view_cone == pytest.approx((40.0, 0.0))
+    assert grid.view_cone == pytest.approx((20.0, 20.0))
+    assert lfdvr.LightFieldCamera.orbit(vol, views=(8, 1), view_cone=35.0).view_cone[0] == \
+        pytest.approx(35.0)
+    with pytest.raises(ValueError, match="baseline or view_cone"):
+        lfdvr.LightFieldCamera.orbit(vol, baseline=(1, 1), view_cone=30)
+
+
+def test_focal_plane_passes_through_the_centre_by_default():
+    vol = cube()
+    cam = lfdvr.LightFieldCamera.orbit(vol, step=9, views=(8, 1))
+    assert np.allclose(cam.center + cam.focus * cam.forward, vol.center)
+    assert lfdvr.LightFieldCamera.orbit(vol, focus=30.0).focus == 30.0
+
+
+def test_up_defaults_to_superior_for_oriented_data_and_the_orbit_turns_about_it():
+    vol = Oriented(np.ones((8, 8, 8), np.float32))
+    heights, cams = [], []
+    for step in range(0, 50, 5):
+        cam = lfdvr.LightFieldCamera.orbit(vol, step=step, views=(4, 1))
+        assert tuple(cam.up) == (0.0, 0.0, 1.0)
+        heights.append(np.dot(cam.center - vol.center, cam.up))
+        cams.append(cam)
+    assert np.allclose(heights, heights[0]) and heights[0] > 0  # elevation 15: above
+    front = cams[0]
+    # Step 0 looks from the front (anterior, +y), the patient's right on the left of the image.
+    assert front.center[1] > vol.center[1] and front.right[0] < 0
+    assert tuple(lfdvr.LightFieldCamera.orbit(cube()).up) == (0.0, 1.0, 0.0)
+
+
+def test_step_zero_with_up_y_is_where_it_always_was():
+    vol = cube()
+    cam = lfdvr.LightFieldCamera.orbit(vol, step=0, elevation=0.0)
+    d = cam.center - vol.center
+    assert np.allclose(d / np.linalg.norm(d), (0, 0, 1))
+
+
+def test_orbit_takes_an_array_and_says_what_to_pass_otherwise():
+    cam = lfdvr.LightFieldCamera.orbit(np.zeros((6, 7, 8), np.float32), views=(2, 2))
+    assert np.allclose(cam.look_at, (3.5, 3.0, 2.5))
+    with pytest.raises(TypeError, match=r"lfdvr\.Volume"):
+        lfdvr.LightFieldCamera.orbit([[1, 2], [3, 4]])
+    with pytest.raises(ValueError, match="3D"):
+        lfdvr.LightFieldCamera.orbit(np.zeros((4, 4)))
+
+
+@pytest.mark.parametrize("kw, words", [
+    (dict(distance=5.0), "inside the volume's bounding sphere"),
+    (dict(elevation=90.0), "elevation"),
+    (dict(steps=0), "steps"),
+    (dict(zoom=0.0), "zoom"),
+    (dict(view_cone=175.0), "view_cone"),
+    (dict(distance=1e9, fov_y=30.0), "sample steps"),
+    (dict(distance=1e9), "float32"),
+])
+def test_orbit_refuses_what_it_cannot_frame(kw, words):
+    with pytest.raises(ValueError, match=words):
+        lfdvr.LightFieldCamera.orbit(cube(), **kw)
+
+
+def test_camera_is_immutable_and_replace_revalidates():
+    cam = lfdvr.LightFieldCamera((0, 0, 10), (0, 0, 0), views=(3, 2), baseline=(0.1, 0.1))
+    for name, value in [("views", (0, 0)), ("focus", 0.0), ("fov_y", 500.0), ("center", (1, 2, 3))]:
+        with pytest.raises(AttributeError, match="immutable"):
+            setattr(cam, name, value)
+    with pytest.raises(ValueError, match="read-only"):
+        cam.center[0] = np.nan
+    with pytest.raises(ValueError, match="views"):
+        cam.replace(views=(0, 0))
+    moved = cam.replace(center=(0, 0, 20))
+    assert moved.focus == 20.0 and cam.focus == 10.0 and moved.views == (3, 2)
+    with pytest.raises(TypeError, match="unknown"):
+        cam.replace(colour="red")
+
+
+@pytest.mark.parametrize("kw, words", [
+    (dict(focus=1e-300), "pixel spans"),
+    (dict(baseline=(1e30, 0.0)), "spreads the cameras"),
+    (dict(baseline=(0.0, 1e30)), "spreads the cameras"),
+    (dict(center=(0.0, 0.0, 1e9), fov_y=1e-6), "float32"),
+    (dict(center=(0.0, 0.0, 1e20)), "float32"),
+    (dict(fov_y=1e-30), "pixel spans"),
+])
+def test_extreme_geometries_are_refused(kw, words):
+    args = dict(center=(0.0, 0.0, 100.0), look_at=(0.0, 0.0, 0.0), views=(4, 3))
+    args.update(kw)
+    with pytest.raises(ValueError, match=words):
+        lfdvr.LightFieldCamera(**args)
+
+
+def test_check_reach_refuses_a_camera_too_far_for_float32_samples():
+    cam = lfdvr.LightFieldCamera((0.0, 0.0, 1e9), (0.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match="sample steps"):
+        cam.check_reach(cube())
+    cam.check_reach(lfdvr.Volume(np.ones((4, 4, 4), np.float32), spacing=(1e4, 1e4, 1e4)))
