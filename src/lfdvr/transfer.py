@@ -134,7 +134,10 @@ def _value_range(value_range) -> tuple[float, float]:
     if lo >= hi:
         raise ValueError(f"value_range must have lo < hi, got {(lo, hi)}")
     # The kernels divide by hi - lo in float32.
-    if not np.isfinite(np.float32(hi) - np.float32(lo)) or np.float32(hi) <= np.float32(lo):
+    with np.errstate(over="ignore", invalid="ignore"):
+        lo32, hi32 = np.float32(lo), np.float32(hi)
+        narrow_or_wide = not np.isfinite(hi32 - lo32) or hi32 <= lo32
+    if narrow_or_wide:
         raise ValueError(f"value_range {(lo, hi)} is not a float32 interval (too wide or too narrow)")
     return lo, hi
 
