@@ -141,8 +141,8 @@ def _rig(args, formats, error) -> Rig:
         views, layout, size = (c * r, 1), (c, r), DEFAULT_VIEW_SIZE
     else:
         views = args.views or (8, 6)
-        layout = quilt_layout(views[0]) if views[1] == 1 else None
-        size = DEFAULT_VIEW_SIZE
+        size = args.view_size or DEFAULT_VIEW_SIZE
+        layout = quilt_layout(views[0], aspect=size[0] / size[1]) if views[1] == 1 else None
     if args.view_size is not None:
         size = args.view_size
     elif args.total is not None:
