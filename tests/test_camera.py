@@ -141,8 +141,9 @@ def test_camera_is_immutable_and_replace_revalidates():
 
 @pytest.mark.parametrize("kw, words", [
     (dict(focus=1e-300), "pixel spans"),
-    (dict(baseline=(1e30, 0.0)), "spreads the cameras"),
-    (dict(baseline=(0.0, 1e30)), "spreads the cameras"),
+    (dict(baseline=(1e30, 0.0)), "lower the baseline"),
+    (dict(baseline=(0.0, 1e30)), "lower the baseline"),
+    (dict(baseline=(1e12, 0.0)), "baseline"),
     (dict(center=(0.0, 0.0, 1e9), fov_y=1e-6), "float32"),
     (dict(center=(0.0, 0.0, 1e20)), "float32"),
     (dict(fov_y=1e-30), "pixel spans"),

@@ -96,7 +96,7 @@ def test_simd_rays_longer_than_a_packet_list():
     rng = np.random.default_rng(5)
     vol = lfdvr.Volume(rng.random((12, 12, 12)).astype(np.float32))
     tf = lfdvr.TransferFunction.preset("fire", (0.0, 1.0))
-    cam = lfdvr.LightFieldCamera.orbit(vol, step=4, views=(2, 1), view_size=(6, 5))
+    cam = lfdvr.LightFieldCamera.orbit(vol, step=4, views=(2, 1), view_size=(6, 5), zoom=2.5)
     scalar = assert_simd_is_scalar(vol, cam, tf, step=1 / 2000, brick_size=16)
     assert scalar.stats["samples"] > 30_000 * 10
     # Both paths march those rays with the same code; the naive renderer does not.

@@ -16,7 +16,7 @@ _EPS32 = float(np.finfo(np.float32).eps)
 MAX_COORDINATE = 1e15
 MIN_PIXEL_ULPS = 4.0
 MAX_RAY_STEPS = 2.0**20
-MAX_VIEW_CONE = 170.0  # degrees: beyond it the outer views no longer see the shared window
+MAX_VIEW_CONE = 170.0  # degrees: the widest view cone `orbit` spreads a rig over
 
 # Defaults of `orbit`: the spread of the rig seen from the focal plane, per rig kind.
 QUILT_VIEW_CONE = 40.0  # Looking Glass displays (horizontal-only rigs)
@@ -34,8 +34,8 @@ class LightFieldCamera:
 
     A camera is immutable (its arrays are read-only): `replace(**changes)` returns a
     changed, re-validated copy. Geometries that float32 rays cannot render (a focus
-    that underflows, a camera far beyond what its pixels resolve, a baseline that
-    spreads the views over more than 170 degrees) are refused.
+    that underflows, coordinates or a baseline beyond 1e15, a camera so far away that
+    its pixels are below float32 resolution) are refused.
     """
 
     def __init__(self, center, look_at, up=(0.0, 1.0, 0.0), views=(1, 1), view_size=(256, 256),
@@ -98,12 +98,6 @@ class LightFieldCamera:
         nu, nv = self.views
         X = 0.5 * (nu - 1) * float(self.baseline[0])
         Y = 0.5 * (nv - 1) * float(self.baseline[1])
-        cone = max(self.view_cone)
-        if cone > MAX_VIEW_CONE:
-            raise ValueError(
-                f"baseline {self.baseline.tolist()} spreads the cameras over {cone:.1f} degrees "
-                f"as seen from the focal plane (at most {MAX_VIEW_CONE:g}): lower the baseline "
-                "or raise focus")
         size = max(float(np.abs(self.center).max()), float(np.abs(self.look_at).max()))
         reach = size + self.focus + math.hypot(X, Y)
         if reach > MAX_COORDINATE:
@@ -118,7 +112,8 @@ class LightFieldCamera:
             raise ValueError(
                 f"a pixel spans {pixel:.3g} world units on the focal plane (focus={self.focus:.3g}, "
                 f"fov_y={self.fov_y:.3g}), below what float32 rays resolve at coordinates of "
-                f"{reach:.3g}: raise focus or fov_y, or move the camera closer to what it looks at")
+                f"{reach:.3g}: raise focus or fov_y, or bring the cameras (center, baseline) "
+                "closer to what they look at")
 
     def check_reach(self, volume, step=None):
         """Refuse rays too long for float32 sample positions: the farthest point of `volume`
