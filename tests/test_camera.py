@@ -32,7 +32,7 @@ RIGS = [((12, 1), (12, 16)), ((4, 3), (16, 12)), ((1, 1), (20, 10))]
 @pytest.mark.parametrize("views, size", RIGS)
 @pytest.mark.parametrize("volume", [cube(), cube((8, 20, 12), (1.0, 0.5, 2.0))],
                          ids=["cube", "anisotropic"])
-def test_default_framing_keeps_every_border_pixel_clear_at_every_orbit_position(views, size, volume):
+def test_default_framing_keeps_border_pixels_clear_at_every_orbit_position(views, size, volume):
     for step in range(50):
         cam = lfdvr.LightFieldCamera.orbit(volume, step=step, views=views, view_size=size)
         border, least_peak = coverage(volume, cam)

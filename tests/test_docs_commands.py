@@ -3,8 +3,9 @@
 Commands run as written, in a fresh folder holding the files they name (FIXTURES), with
 documented small-size flags appended so that the suite stays quick: `--preview` for
 `lfdvr render`, `--size`/`--steps` for `lfdvr demo`, the bench's own size flags for
-`lfdvr bench` (and only the first study of its preset). A `$ lfdvr ...` line followed by output must print that output. Python
-blocks run as written. A command naming a file that has no fixture fails: add one here.
+`lfdvr bench` (and only the first study of its preset). A `$ lfdvr ...` line followed by
+output must print that output. Python blocks run as written. A command naming a file that
+has no fixture fails: add one here.
 """
 
 from __future__ import annotations
@@ -114,7 +115,8 @@ FIXTURES = {
     "step_%03d.nrrd": lambda d: _nrrd_frames(d, "step_%03d.nrrd"),
     "tf.json": lambda d: _tf_json(d / "tf.json"),
 }
-FILE_LIKE = re.compile(r"\.(nii|nii\.gz|nrrd|nhdr|mha|mhd|h5|hdf5|zarr|tiff?|vti|npy|npz|dcm|json|csv)$")
+FILE_LIKE = re.compile(
+    r"\.(nii|nii\.gz|nrrd|nhdr|mha|mhd|h5|hdf5|zarr|tiff?|vti|npy|npz|dcm|json|csv)$")
 
 
 def _prepare(cmd, folder):

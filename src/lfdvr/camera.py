@@ -6,8 +6,7 @@ import math
 
 import numpy as np
 
-from ._validate import (as_volume, finite_float, finite_vector, positive_float,
-                        positive_int_pair)
+from ._validate import as_volume, finite_float, finite_vector, positive_float, positive_int_pair
 
 # The kernels compute in float32: coordinates whose squares overflow it, pixels smaller than
 # a few float32 steps of the coordinates, and rays longer than about 2^20 sample steps (where
@@ -110,9 +109,9 @@ class LightFieldCamera:
         pixel = min(2.0 * w / W, 2.0 * h / H)
         if pixel < MIN_PIXEL_ULPS * _EPS32 * reach:
             raise ValueError(
-                f"a pixel spans {pixel:.3g} world units on the focal plane (focus={self.focus:.3g}, "
-                f"fov_y={self.fov_y:.3g}), below what float32 rays resolve at coordinates of "
-                f"{reach:.3g}: raise focus or fov_y, or bring the cameras (center, baseline) "
+                f"a pixel spans {pixel:.3g} world units on the focal plane "
+                f"(focus={self.focus:.3g}, fov_y={self.fov_y:.3g}), below what float32 rays "
+                f"resolve at coordinates of {reach:.3g}: raise focus or fov_y, or bring the cameras (center, baseline) "
                 "closer to what they look at")
 
     def check_reach(self, volume, step=None):
@@ -183,7 +182,8 @@ class LightFieldCamera:
         up = up / np.linalg.norm(up)
         elevation = finite_float("elevation", elevation)
         if abs(elevation) >= 90.0:
-            raise ValueError(f"elevation must lie strictly between -90 and 90 degrees, got {elevation}")
+            raise ValueError("elevation must lie strictly between -90 and 90 degrees, "
+                             f"got {elevation}")
         nu, nv = positive_int_pair("views", views)
         if total is not None:
             tw, th = positive_int_pair("total", total)
@@ -205,7 +205,8 @@ class LightFieldCamera:
             default = QUILT_VIEW_CONE if nv == 1 else GRID_VIEW_CONE
             cone = default if view_cone is None else finite_float("view_cone", view_cone)
             if not 0.0 <= cone <= MAX_VIEW_CONE:
-                raise ValueError(f"view_cone must lie in [0, {MAX_VIEW_CONE:g}] degrees, got {cone}")
+                raise ValueError(f"view_cone must lie in [0, {MAX_VIEW_CONE:g}] degrees, "
+                                 f"got {cone}")
         focus = None if focus is None else positive_float("focus", focus)
         if distance is not None:
             distance = positive_float("distance", distance)
@@ -342,7 +343,8 @@ class _Framing:
                                      "with this baseline or focus")
             for _ in range(100):
                 mid = 0.5 * (lo + hi)
-                lo, hi = (lo, mid) if self._clearance(mid, offset, d, F) >= self.radius else (mid, hi)
+                fits = self._clearance(mid, offset, d, F) >= self.radius
+                lo, hi = (lo, mid) if fits else (mid, hi)
             return hi
 
         h = max(half_needed(Y) / self.inner[1], half_needed(X) / self.inner[0] / self.aspect)

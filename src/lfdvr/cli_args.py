@@ -72,7 +72,8 @@ def angle_below(limit: float, name: str):
 def elevation(text) -> float:
     value = number(text)
     if not -90 < value < 90:
-        raise argparse.ArgumentTypeError(f"expected degrees strictly between -90 and 90, got {text!r}")
+        raise argparse.ArgumentTypeError("expected degrees strictly between -90 and 90, "
+                                         f"got {text!r}")
     return value
 
 

@@ -8,7 +8,6 @@ options and the light field's memory), so that a mistake never costs a render.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import itertools
 import os
@@ -96,7 +95,8 @@ def add_parser(subparsers):
     opt.add_argument("--backend", choices=["auto", "cpu", "cuda"], default="auto")
     opt.add_argument("--brick-size", type=A.positive_int)
     opt.add_argument("--sampling", choices=["software", "hardware"],
-                     help="CUDA only: hardware = 3D texture filtering (faster, looser; docs/cuda.md)")
+                     help="CUDA only: hardware = 3D texture filtering (faster, looser; "
+                     "docs/cuda.md)")
     opt.add_argument("--ert", type=A.positive_number, default=1.0,
                      help="early ray termination threshold in (0, 1] (1 = off)")
 
@@ -158,7 +158,8 @@ def _rig(args, formats, error) -> Rig:
         size = (max(1, round(size[0] * scale)), max(1, round(size[1] * scale)))
     if formats & QUILT_FORMATS and layout is None:
         needs = sorted(formats & QUILT_FORMATS)
-        error(f"{' and '.join(needs)} need{'s' if len(needs) == 1 else ''} a horizontal-only rig, and "
+        verb = "needs" if len(needs) == 1 else "need"
+        error(f"{' and '.join(needs)} {verb} a horizontal-only rig, and "
               f"--views {views[0]}x{views[1]} is full parallax: use --quilt 8x6 (48 views as an "
               "8x6 quilt), --device portrait, or --views 48x1")
     return Rig(views, size, layout, aspect if aspect is not None else size[0] / size[1], cone)
@@ -310,6 +311,7 @@ def _camera(args, rig, volume):
 
 def run(args) -> int:
     import lfdvr
+
     from . import io
     from .io.writers import QuiltVideoWriter, quilt_filename
     from .progress import Progress, log

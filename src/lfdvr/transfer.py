@@ -138,7 +138,8 @@ def _value_range(value_range) -> tuple[float, float]:
         lo32, hi32 = np.float32(lo), np.float32(hi)
         narrow_or_wide = not np.isfinite(hi32 - lo32) or hi32 <= lo32
     if narrow_or_wide:
-        raise ValueError(f"value_range {(lo, hi)} is not a float32 interval (too wide or too narrow)")
+        raise ValueError(f"value_range {(lo, hi)} is not a float32 interval "
+                         "(too wide or too narrow)")
     return lo, hi
 
 
@@ -177,7 +178,8 @@ def preset_table(name: str) -> tuple[np.ndarray, tuple[float, float] | None]:
 def _builtin_table(name: str) -> np.ndarray:
     u = np.linspace(0.0, 1.0, 256)
     if name == "fire":
-        rgb = np.stack([np.clip(3 * u, 0, 1), np.clip(3 * u - 1, 0, 1), np.clip(3 * u - 2, 0, 1)], 1)
+        rgb = np.stack([np.clip(3 * u, 0, 1), np.clip(3 * u - 1, 0, 1),
+                        np.clip(3 * u - 2, 0, 1)], 1)
         alpha = np.clip((u - 0.15) / 0.85, 0, 1) ** 1.5 * 0.3
     elif name == "bone":
         rgb = np.stack([0.9 * u + 0.1, 0.85 * u + 0.1, 0.75 * u + 0.1], 1)
