@@ -97,7 +97,7 @@ def test_simd_rays_longer_than_a_packet_list():
     rng = np.random.default_rng(5)
     vol = lfdvr.Volume(rng.random((12, 12, 12)).astype(np.float32))
     tf = lfdvr.TransferFunction.preset("fire", (0.0, 1.0))
-    cam = lfdvr.LightFieldCamera.orbit(vol, step=4, views=(2, 1), view_size=(6, 5))
+    cam = lfdvr.LightFieldCamera.orbit(vol, step=4, views=(2, 1), view_size=(6, 5), zoom=2.5)
     scalar = assert_simd_is_scalar(vol, cam, tf, step=1 / 1000, brick_size=16)
     assert scalar.stats["samples"] > 16_384 * 10
     # Both paths march those rays with the same code; the naive renderer does not.
