@@ -104,6 +104,13 @@ def _example4d(path):
     shutil.copy(os.path.join(nib_testing.data_path, "example4d.nii.gz"), path)
 
 
+def _calibration(path):
+    # A Looking Glass Portrait-like calibration, each value wrapped as the display's own file.
+    values = dict(pitch=52.58, slope=-7.2, center=0.56, DPI=324.0, screenW=1536.0, screenH=2048.0,
+                  flipImageX=0.0, flipImageY=0.0, invView=1.0, viewCone=40.0, verticalAngle=0.0)
+    path.write_text(json.dumps({k: {"value": v} for k, v in values.items()}))
+
+
 def _tf_json(path):
     path.write_text(json.dumps({"table": [[0, 0, 0, 0], [1, 0.8, 0.6, 0.4]], "range": [0, 1000]}))
 
@@ -114,6 +121,7 @@ FIXTURES = {
     "frames/*.nrrd": lambda d: _nrrd_frames(d / "frames", "f_%02d.nrrd"),
     "step_%03d.nrrd": lambda d: _nrrd_frames(d, "step_%03d.nrrd"),
     "tf.json": lambda d: _tf_json(d / "tf.json"),
+    "visual.json": lambda d: _calibration(d / "visual.json"),
 }
 FILE_LIKE = re.compile(
     r"\.(nii|nii\.gz|nrrd|nhdr|mha|mhd|h5|hdf5|zarr|tiff?|vti|npy|npz|dcm|json|csv)$")
@@ -171,6 +179,8 @@ def test_documented_command_runs(doc, line, cmd, expected, tmp_path):
         shown = "\n".join(expected).strip()
         assert shown == (done.stdout + done.stderr).strip(), f"{doc}:{line}: {cmd}"
         return
+    if args[0] == "view":
+        return _serves(args, tmp_path, f"{doc}:{line}: {cmd}")
     args += SMALL.get(args[0], [])
     if args[0] == "bench" and "--studies" not in args:
         from lfdvr.bench.presets import preset
@@ -179,6 +189,31 @@ def test_documented_command_runs(doc, line, cmd, expected, tmp_path):
         args += ["--studies", preset(name)[0].name]  # one study of the preset is enough
     done = _run(args, tmp_path)
     assert done.returncode == 0, f"{doc}:{line}: {cmd}\n{done.stdout}\n{done.stderr}"
+
+
+def _serves(args, folder, what):
+    """`lfdvr view ...` runs until stopped: it must print its URL, answer it, and stop on Ctrl-C."""
+    import signal
+    import urllib.request
+
+    proc = subprocess.Popen([sys.executable, "-m", "lfdvr.cli", *args], cwd=folder, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    try:
+        lines = []
+        for out in proc.stdout:  # until the URL is printed (or the process ends)
+            lines.append(out)
+            if out.strip().startswith("http://"):
+                with urllib.request.urlopen(out.strip(), timeout=30) as page:
+                    assert page.status == 200 and b"<html" in page.read(2000).lower(), what
+                break
+        else:
+            pytest.fail(f"{what}: no URL\n{''.join(lines)}")
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=30) in (0, 130, -signal.SIGINT), what
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
 
 
 PYTHON = list(_python_blocks())

@@ -121,8 +121,10 @@ def test_render_arguments(kw, exc, match):
 
 def test_render_argument_types():
     vol, tf = lfdvr.Volume(GOOD), lfdvr.TransferFunction.ramp()
-    with pytest.raises(TypeError, match="volume"):
-        lfdvr.render(GOOD, cam(), tf)
+    # A numpy array is a volume of spacing 1; anything else says what to pass.
+    np.testing.assert_array_equal(lfdvr.render(GOOD, cam(), tf).images, lfdvr.render(vol, cam(), tf).images)
+    with pytest.raises(TypeError, match=r"volume must be an lfdvr.Volume \(lfdvr.Volume\(data"):
+        lfdvr.render([[1, 2]], cam(), tf)
     with pytest.raises(TypeError, match="camera"):
         lfdvr.render(vol, None, tf)
     with pytest.raises(TypeError, match="tf"):

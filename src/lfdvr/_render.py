@@ -11,6 +11,7 @@ import numpy as np
 
 from . import _core
 from ._params import BRICK_LEAF, OCTREE_LEAF, camera_params, default_brick_size, march_params
+from ._validate import as_volume
 from .backends import Backend, select
 from .camera import LightFieldCamera
 from .transfer import TransferFunction
@@ -71,10 +72,12 @@ def make_job(volume: Volume, camera: LightFieldCamera, tf: TransferFunction,
              ert: float = 1.0, shading=None, brick_size: int | None = None,
              leaf_skip: bool = True, sampling: str | None = None, jitter: bool = False) -> RenderJob:
     """Validates the arguments of `render` (see there) into a RenderJob."""
+    volume = as_volume(volume)  # a numpy array is a volume of spacing 1
     _check_types(volume, camera, tf)
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     march = march_params(volume, step, ref_step, ert, shading, jitter)
+    camera.check_reach(volume, march.step)  # float32 sample positions along the longest ray
     nu, nv = camera.views
     W, H = camera.view_size
     image_bytes = nu * nv * W * H * 16

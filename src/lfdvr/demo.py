@@ -35,7 +35,7 @@ def run_demo(out="out", size=128, steps=12, backend="auto", log=print):
     os.makedirs(out, exist_ok=True)
     tf = TransferFunction.preset("fire")
     first = scenes.supernova(size, t=0.0)
-    renderer = Renderer(_quilt_camera(first, 0, QUILT_VIEW_SIZE), tf, backend=backend, shading=True)
+    renderer = Renderer(_quilt_camera(first, 0, QUILT_VIEW_SIZE), tf, backend=backend, shading=True, jitter=True)
     t0 = time.perf_counter()
     times = [0.2 + 0.8 * k / max(steps - 1, 1) for k in range(steps)]
     bar = Progress(steps, "supernova quilt video")
@@ -58,14 +58,14 @@ def run_demo(out="out", size=128, steps=12, backend="auto", log=print):
         f"{stats.get('backend')} backend)")
 
     still_volume = scenes.supernova(size, t=0.7)
-    still = Renderer(_quilt_camera(still_volume, 0, (192, 256)), tf, backend=backend, shading=True)
+    still = Renderer(_quilt_camera(still_volume, 0, (192, 256)), tf, backend=backend, shading=True, jitter=True)
     path = io.write_quilt(still.render(still_volume).images, os.path.join(out, "supernova"),
                           columns=8, rows=6, background=BACKGROUND)
     log(f"wrote {path}")
 
     grid_cam = LightFieldCamera.orbit(still_volume, step=6, views=(5, 5), view_size=(160, 160),
                                       zoom=ZOOM)
-    grid = Renderer(grid_cam, tf, backend=backend, shading=True).render(still_volume)
+    grid = Renderer(grid_cam, tf, backend=backend, shading=True, jitter=True).render(still_volume)
     path = io.write_grid(grid.images, os.path.join(out, "supernova_grid_5x5.png"),
                          background=BACKGROUND)
     log(f"wrote {path}")

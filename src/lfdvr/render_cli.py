@@ -91,6 +91,9 @@ def add_parser(subparsers):
     opt = p.add_argument_group("rendering")
     opt.add_argument("--step", type=A.positive_number, help="sample distance in world units")
     opt.add_argument("--shading", action="store_true", help="headlight Blinn-Phong shading")
+    opt.add_argument("--jitter", action="store_true",
+                     help="start each ray's samples at its own fraction of a step: no wood-grain "
+                     "rings (docs/conventions.md)")
     opt.add_argument("--method", choices=["bricked", "octree", "naive"], default="bricked")
     opt.add_argument("--backend", choices=["auto", "cpu", "cuda"], default="auto")
     opt.add_argument("--brick-size", type=A.positive_int)
@@ -256,7 +259,7 @@ def _check(args):
 def _render_options(args) -> dict:
     return dict(method=args.method, backend=args.backend, step=args.step,
                 shading=True if args.shading else None, brick_size=args.brick_size,
-                ert=args.ert, sampling=args.sampling)
+                ert=args.ert, sampling=args.sampling, jitter=args.jitter)
 
 
 def _check_options(args, rig, tf_spec, error):
