@@ -2,6 +2,10 @@
 
     python bench/cachegrind.py --size 128 --views 8x8 --total 256x256 --brick-size 32 \
         --out results/cg
+    python bench/cachegrind.py --renderers octree bricked bricked-paper
+
+The renderers are those of `lfdvr bench` (the same names, volume source, rig
+and transfer function: lfdvr.bench.runner).
 
 Each renderer runs on one thread (OMP_NUM_THREADS=1) under
 ``valgrind --tool=cachegrind`` with a fixed simulated cache (48 KiB 12-way D1,
@@ -20,7 +24,7 @@ a stream pays) and "render" (the rest: for bricked, building the working-set
 pool of non-empty bricks, the CPU's stand-in for the transfer, the brick
 marches and the composite).
 
-The volume is generated once here and handed to the runs as a .npy file, so
+The volume is generated once here and handed to the runs as an .npz file, so
 the baseline that is subtracted stays small next to the render.
 """
 
@@ -35,11 +39,15 @@ import subprocess
 import sys
 import tempfile
 
+from lfdvr.bench.machine import git_commit
+from lfdvr.bench.presets import BRICKED, RENDERERS
+from lfdvr.bench.runner import VolumeSource, render_kwargs, rig, save_volume, transfer_function
+
 # The simulated cache: fixed so that runs on different machines compare.
 LL_BYTES = 2097152
 CACHE_ARGS = ["--cache-sim=yes", "--D1=49152,12,64", f"--LL={LL_BYTES},16,64"]
-METHODS = ("naive", "octree", "bricked")
-BASELINE = "none"
+DEFAULT_RENDERERS = ("naive", "octree", "bricked")
+BASELINE = "none"  # the child that does everything but the render
 
 
 def _pair(text: str) -> tuple[int, int]:
@@ -53,38 +61,27 @@ def _pair(text: str) -> tuple[int, int]:
     return a, b
 
 
-def _setup(args):
-    """Volume, camera, TF: identical in the parent (for the sample count) and in every child."""
-    import numpy as np
-
-    import lfdvr
-
-    vol = lfdvr.Volume(np.load(args.volume), spacing=args.spacing, origin=args.origin)
-    tf = lfdvr.TransferFunction.preset("fire", (0.0, 1.0))
-    cam = lfdvr.LightFieldCamera.orbit(vol, 0, views=args.views, total=args.total)
-    return vol, cam, tf
-
-
 def child(args) -> None:
-    """One run under valgrind: set up, then the stages that `args.child` names."""
+    """One run under valgrind: set up, then the stages of renderer `args.child` that
+    `args.stage` names (all, or only the empty-space pass)."""
+    from lfdvr import _core
     from lfdvr.render import make_job, prepare_job, run_job
 
-    vol, cam, tf = _setup(args)
-    method, _, stage = args.child.partition("-")
-    method = "bricked" if method == BASELINE else method
+    vol = VolumeSource(path=args.volume).get()
+    cam = rig(vol, 0, args.views, args.total)
+    tf = transfer_function(vol)
+    renderer = "bricked" if args.child == BASELINE else args.child
     # The job (validation, backend import, _core load) is built in the baseline too.
-    job = make_job(vol, cam, tf, method=method, brick_size=args.brick_size)
+    job = make_job(vol, cam, tf, **render_kwargs(renderer, args.brick_size))
     stats = {}
     if args.child == BASELINE:
         pass
-    elif method == "bricked":
+    elif renderer in BRICKED:
         prepared = prepare_job(job)  # ESS, render order, lists, sub-buffers
-        if stage != "ess":
+        if args.stage != "ess":
             stats = run_job(job, prepared).stats
-    elif method == "octree" and stage == "ess":
+    elif renderer == "octree" and args.stage == "ess":
         # What render_octree does before it marches: build and classify the octree.
-        from lfdvr import _core
-
         lo, hi = tf.value_range
         _core.octree(vol.data, list(vol.spacing), list(vol.origin), tf.table, lo, hi, job.region)
     else:
@@ -137,14 +134,15 @@ def stage_by_function(after: str, before: str, top: int = 6) -> dict[str, int]:
     return dict(d.most_common(top))
 
 
-def run_under_cachegrind(args, what: str, workdir: str) -> tuple[dict, dict]:
+def run_under_cachegrind(args, renderer: str, workdir: str, stage: str = "all") -> tuple[dict, dict]:
+    what = renderer if stage == "all" else f"{renderer}-{stage}"
     out = os.path.join(workdir, f"cachegrind.out.{what}")
     stats = os.path.join(workdir, f"stats.{what}.json")
     cmd = ["valgrind", "--tool=cachegrind", *CACHE_ARGS, f"--cachegrind-out-file={out}",
-           sys.executable, os.path.abspath(__file__), "--child", what, "--volume", args.volume,
-           "--spacing", *map(str, args.spacing), "--origin", *map(str, args.origin),
-           "--views", "x".join(map(str, args.views)), "--total", "x".join(map(str, args.total)),
-           "--brick-size", str(args.brick_size), "--stats", stats]
+           sys.executable, os.path.abspath(__file__), "--child", renderer, "--stage", stage,
+           "--volume", args.volume, "--views", "x".join(map(str, args.views)),
+           "--total", "x".join(map(str, args.total)), "--brick-size", str(args.brick_size),
+           "--stats", stats]
     # One thread: the simulated cache is one core's; fixed hash seed: same dict layouts.
     env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONHASHSEED="0")
     proc = subprocess.run(cmd, env=env, capture_output=True, text=True)
@@ -155,8 +153,10 @@ def run_under_cachegrind(args, what: str, workdir: str) -> tuple[dict, dict]:
         return read_summary(out), json.load(f)
 
 
-def main(argv=None) -> int:
+def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--renderers", nargs="+", default=list(DEFAULT_RENDERERS), choices=list(RENDERERS),
+                   help=f"renderers to count ({' '.join(DEFAULT_RENDERERS)})")
     p.add_argument("--size", type=int, default=128, help="supernova voxels per side (128)")
     p.add_argument("--time", type=float, default=0.5, help="supernova time step t (0.5)")
     p.add_argument("--views", type=_pair, default=(8, 8), help="columns x rows (8x8)")
@@ -167,39 +167,40 @@ def main(argv=None) -> int:
                         "picks for a 2 MiB L2)")
     p.add_argument("--out", help="folder for results.json and the cachegrind.out files")
     # Internal: the run under valgrind.
-    p.add_argument("--child", help=argparse.SUPPRESS)
+    p.add_argument("--child", choices=[BASELINE, *RENDERERS], help=argparse.SUPPRESS)
+    p.add_argument("--stage", default="all", choices=["all", "ess"], help=argparse.SUPPRESS)
     p.add_argument("--volume", help=argparse.SUPPRESS)
-    p.add_argument("--spacing", type=float, nargs=3, help=argparse.SUPPRESS)
-    p.add_argument("--origin", type=float, nargs=3, help=argparse.SUPPRESS)
     p.add_argument("--stats", help=argparse.SUPPRESS)
+    return p
+
+
+def main(argv=None) -> int:
+    p = parser()
     args = p.parse_args(argv)
     if args.child:
         child(args)
         return 0
-
+    if min(args.size, args.brick_size, *args.views, *args.total) < 1:
+        p.error("--size, --brick-size, --views and --total must be positive")
     if shutil.which("valgrind") is None:
         print("valgrind not found: install it (Debian: apt-get install valgrind)", file=sys.stderr)
         return 2
-    import numpy as np
-
-    from lfdvr import scenes
 
     workdir = args.out or tempfile.mkdtemp(prefix="lfdvr-cachegrind-")
     os.makedirs(workdir, exist_ok=True)
-    vol = scenes.supernova(args.size, t=args.time)
-    args.volume = os.path.join(workdir, "volume.npy")
-    np.save(args.volume, vol.data)
-    args.spacing, args.origin = vol.spacing.tolist(), vol.origin.tolist()
+    args.volume = save_volume(VolumeSource(t=args.time, size=args.size).get(),
+                              os.path.join(workdir, "volume.npz"))
 
     base, _ = run_under_cachegrind(args, BASELINE, workdir)
-    ess = {m: run_under_cachegrind(args, f"{m}-ess", workdir)[0] for m in ("octree", "bricked")}
+    ess = {m: run_under_cachegrind(args, m, workdir, "ess")[0] for m in args.renderers
+           if m == "octree" or m in BRICKED}
     pixels = args.total[0] * args.total[1]
 
     def ll(counts, minus):
         return (counts["DLmr"] + counts["DLmw"]) - (minus["DLmr"] + minus["DLmw"])
 
     rows = {}
-    for m in METHODS:
+    for m in args.renderers:
         counts, stats = run_under_cachegrind(args, m, workdir)
         d = {k: counts[k] - base.get(k, 0) for k in counts}
         total = ll(counts, base)
@@ -215,21 +216,21 @@ def main(argv=None) -> int:
                        LL_render_per_sample=march / max(stats["samples"], 1),
                        LL_per_pixel=total / pixels, render_by_function=by_fn, raw=counts,
                        render_stats=counts_only)
-    for m in METHODS:
-        r, b = rows[m], rows["bricked"]
-        r["LL_vs_bricked"] = r["LL_misses"] / max(b["LL_misses"], 1)
-        r["LL_render_vs_bricked"] = r["LL_misses_render"] / max(b["LL_misses_render"], 1)
+    ref = rows.get("bricked")
+    for r in rows.values():
+        r["LL_vs_bricked"] = r["LL_misses"] / max(ref["LL_misses"], 1) if ref else None
+        r["LL_render_vs_bricked"] = r["LL_misses_render"] / max(ref["LL_misses_render"], 1) if ref else None
 
     print(f"supernova {args.size}^3 t={args.time} float32, {args.views[0]}x{args.views[1]} views, "
           f"{args.total[0]}x{args.total[1]} total, brick {args.brick_size}, 1 thread, "
           f"simulated D1 48 KiB / LL 2 MiB (baseline subtracted)")
-    print(f"{'method':8} {'samples':>10} {'Ir (M)':>8} {'LL miss':>9} {'ESS':>8} {'render':>9} "
+    print(f"{'renderer':13} {'samples':>10} {'Ir (M)':>8} {'LL miss':>9} {'ESS':>8} {'render':>9} "
           f"{'render/smp':>10} {'LL/pixel':>8} {'total/brk':>9} {'render/brk':>10}")
     for m, r in rows.items():
-        print(f"{m:8} {r['samples']:>10} {r['Ir'] / 1e6:>8.1f} {r['LL_misses']:>9} "
+        print(f"{m:13} {r['samples']:>10} {r['Ir'] / 1e6:>8.1f} {r['LL_misses']:>9} "
               f"{r['LL_misses_ess']:>8} {r['LL_misses_render']:>9} "
               f"{r['LL_render_per_sample']:>10.4f} {r['LL_per_pixel']:>8.2f} "
-              f"{r['LL_vs_bricked']:>9.2f} {r['LL_render_vs_bricked']:>10.2f}")
+              f"{_ratio(r['LL_vs_bricked']):>9} {_ratio(r['LL_render_vs_bricked']):>10}")
     for m, r in rows.items():
         parts = ", ".join(f"{fn[:40]} {n}" for fn, n in r["render_by_function"].items() if n > 0)
         print(f"{m} render stage by function: {parts}")
@@ -238,8 +239,8 @@ def main(argv=None) -> int:
     result = dict(config=dict(scene="supernova", size=args.size, t=args.time, views=args.views,
                               total=args.total, brick_size=args.brick_size, threads=1,
                               cache=CACHE_ARGS, valgrind=_valgrind_version(),
-                              source=_source_version()),
-                  baseline=base, ess=ess, methods=rows)
+                              source=git_commit() or "unknown"),
+                  baseline=base, ess=ess, renderers=rows)
     path = os.path.join(workdir, "results.json")
     with open(path, "w") as f:
         json.dump(result, f, indent=1)
@@ -247,17 +248,8 @@ def main(argv=None) -> int:
     return 0
 
 
-def _source_version() -> str:
-    """The checkout the counts belong to (they change with the core's code)."""
-    here = os.path.dirname(os.path.abspath(__file__))
-    try:
-        rev = subprocess.run(["git", "-C", here, "rev-parse", "--short", "HEAD"],
-                             capture_output=True, text=True, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "-C", here, "status", "--porcelain", "--untracked-files=no"],
-                               capture_output=True, text=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-    return rev + ("-dirty" if dirty else "")
+def _ratio(v) -> str:
+    return "-" if v is None else f"{v:.2f}"
 
 
 def _valgrind_version() -> str:

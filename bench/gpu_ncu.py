@@ -2,15 +2,18 @@
 """Cache hit rates and DRAM traffic of each CUDA renderer, from Nsight Compute.
 
     python bench/gpu_ncu.py --size 512 --total 2048 --views 32 --brick-size 64 --out results/ncu.json
+    python bench/gpu_ncu.py --show results/ncu.json      # the table of an earlier run
 
-Runs every renderer once under `ncu` (one process each) and reads, for every
+Runs every renderer of `lfdvr bench` (the same names, volume, rig and transfer
+function; lfdvr.bench.runner) once under `ncu` (one process each; the volume
+is built once and handed to them as an .npz) and reads, for every
 lfdvr kernel launch of that render, lts__t_sector_hit_rate.pct (L2),
 l1tex__t_sector_hit_rate.pct (L1/TEX) and dram__bytes_read.sum, with
 lts__t_sectors.sum and l1tex__t_sectors.sum as weights. A renderer's hit
 rate is the sector-weighted mean over its launches (the bricked renderer has
 one launch per brick wave plus the compositor, reported apart too); DRAM
 bytes are summed. ncu flushes caches and locks clocks: hit rates only, never
-durations (bench/gpu_bench.py times with CUDA events, outside ncu).
+durations (`lfdvr bench --preset gpu --backend cuda` times with CUDA events, outside ncu).
 
 The render is preceded by an unprofiled warm-up (module compile, first
 allocations): the child process profiles only between
@@ -28,8 +31,12 @@ import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
+
+from lfdvr.bench.presets import RENDERERS
+from lfdvr.bench.runner import VolumeSource, render_kwargs, rig, save_volume, transfer_function
 
 HIT_L2 = "lts__t_sector_hit_rate.pct"
 HIT_L1 = "l1tex__t_sector_hit_rate.pct"
@@ -45,18 +52,14 @@ UNITS = {"byte": 1, "kbyte": 1e3, "mbyte": 1e6, "gbyte": 1e9, "tbyte": 1e12,
 # ------------------------------------------------------------------- child
 def child(args) -> int:
     """One render under ncu: warm-up unprofiled, then the profiled render."""
-    import cupy
-
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
-    import gpu_bench
+    import cupy  # optional: only the child under ncu needs it
 
     import lfdvr
 
-    vol = gpu_bench.load_volume(args.size, args.volume_cache)
-    cam = gpu_bench.camera(vol, args.total, args.views, angle=0)
-    tf = lfdvr.TransferFunction.preset("fire")
-    kw = dict(gpu_bench.METHODS[args.method], backend="cuda", brick_size=args.brick_size,
-              sampling=args.sampling)
+    vol = VolumeSource(path=args.volume).get()
+    cam = rig(vol, 0, (args.views, args.views), args.total)
+    tf = transfer_function(vol)
+    kw = dict(render_kwargs(args.renderer, args.brick_size), backend="cuda", sampling=args.sampling)
     lfdvr.render(vol, cam, tf, **kw)
     cupy.cuda.runtime.deviceSynchronize()
     cupy.cuda.profiler.start()
@@ -135,29 +138,28 @@ def aggregate(launches: list[dict]) -> dict:
             "weighted": all(W_L2 in r and W_L1 in r for r in launches)}
 
 
-def ncu_command(ncu: str, metrics, log: Path, args, method: str, with_units: bool) -> list[str]:
+def ncu_command(ncu: str, metrics, log: Path, args, renderer: str, with_units: bool) -> list[str]:
     cmd = [ncu, "--csv", "--page", "raw", "--metrics", ",".join(metrics), "--kernel-name", "regex:^lfdvr_",
            "--profile-from-start", "off", "--target-processes", "all", "--cache-control", args.cache_control,
            "--launch-count", str(args.max_launches), "--log-file", str(log)]
     if with_units:
         cmd += ["--print-units", "base"]
-    cmd += [sys.executable, str(Path(__file__).resolve()), "--child", "--method", method, "--size", str(args.size),
-            "--total", str(args.total), "--views", str(args.views), "--brick-size", str(args.brick_size)]
-    if args.volume_cache:
-        cmd += ["--volume-cache", args.volume_cache]
+    cmd += [sys.executable, str(Path(__file__).resolve()), "--child", "--renderer", renderer,
+            "--volume", args.volume, "--total", str(args.total), "--views", str(args.views),
+            "--brick-size", str(args.brick_size)]
     if args.sampling:
         cmd += ["--sampling", args.sampling]
     return cmd
 
 
-def profile(ncu: str, method: str, args, workdir: Path) -> dict:
+def profile(ncu: str, renderer: str, args, workdir: Path) -> dict:
     """One renderer under ncu; falls back to fewer options if this ncu rejects some."""
     attempts = [(METRICS, True), (METRICS, False), (REQUIRED, False)]
     notes = []
     for metrics, units in attempts:
-        log = workdir / f"ncu_{method}.csv"
+        log = workdir / f"ncu_{renderer}.csv"
         log.unlink(missing_ok=True)
-        cmd = ncu_command(ncu, metrics, log, args, method, units)
+        cmd = ncu_command(ncu, metrics, log, args, renderer, units)
         t0 = time.perf_counter()
         # A session of its own, so a timeout ends ncu and the profiled python together.
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
@@ -167,7 +169,7 @@ def profile(ncu: str, method: str, args, workdir: Path) -> dict:
         except subprocess.TimeoutExpired:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.communicate()
-            return {"method": method, "error": f"ncu timed out after {args.timeout} s", "notes": notes}
+            return {"renderer": renderer, "error": f"ncu timed out after {args.timeout} s", "notes": notes}
         res = subprocess.CompletedProcess(cmd, proc.returncode, stdout, stderr)
         text = log.read_text(errors="replace") if log.is_file() else ""
         launches = parse_ncu_csv(text)
@@ -175,7 +177,7 @@ def profile(ncu: str, method: str, args, workdir: Path) -> dict:
         if res.returncode == 0 and launches and all(m in launches[0] for m in REQUIRED):
             render = [r for r in launches if r["kernel"].startswith("lfdvr_") and "composite" not in r["kernel"]]
             comp = [r for r in launches if "composite" in r["kernel"]]
-            out = {"method": method, "seconds": time.perf_counter() - t0, "metrics": list(metrics),
+            out = {"renderer": renderer, "seconds": time.perf_counter() - t0, "metrics": list(metrics),
                    "all": aggregate(launches), "render": aggregate(render), "notes": notes,
                    "truncated": len(launches) >= args.max_launches, "csv": text[-200000:],
                    "render_stats": json.loads(stats_line[len("LFDVR_STATS "):]) if stats_line else None}
@@ -184,7 +186,7 @@ def profile(ncu: str, method: str, args, workdir: Path) -> dict:
             return out
         notes.append(f"ncu rc={res.returncode} with metrics={len(metrics)} units={units}: "
                      + (res.stderr or res.stdout)[-600:])
-    return {"method": method, "error": "ncu gave no usable metrics", "notes": notes}
+    return {"renderer": renderer, "error": "ncu gave no usable metrics", "notes": notes}
 
 
 def _pct(v) -> str:
@@ -192,49 +194,64 @@ def _pct(v) -> str:
 
 
 def table(rows: list[dict]) -> str:
-    head = f"{'method':12} {'launches':>8} {'L2 hit %':>9} {'L1 hit %':>9} {'DRAM read MB':>13}"
+    head = f"{'renderer':13} {'launches':>8} {'L2 hit %':>9} {'L1 hit %':>9} {'DRAM read MB':>13}"
     lines = [head, "-" * len(head)]
     for r in rows:
         if "error" in r:
-            lines.append(f"{r['method']:12} ERROR {r['error']}")
+            lines.append(f"{r['renderer']:13} ERROR {r['error']}")
             continue
         a = r["all"]
-        lines.append(f"{r['method']:12} {a['launches']:>8} {_pct(a['l2_hit_pct'])} {_pct(a['l1_hit_pct'])} "
+        lines.append(f"{r['renderer']:13} {a['launches']:>8} {_pct(a['l2_hit_pct'])} {_pct(a['l1_hit_pct'])} "
                      f"{a['dram_read_bytes'] / 1e6:13.1f}" + ("  (first launches only)" if r["truncated"] else ""))
     return "\n".join(lines)
 
 
-def main(argv=None) -> int:
+def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
-    p.add_argument("--method", default="naive")
-    p.add_argument("--methods", nargs="+", default=["naive", "octree", "bricked"])
-    p.add_argument("--size", type=int, default=512)
-    p.add_argument("--total", type=int, default=2048)
-    p.add_argument("--views", type=int, default=32)
+    p.add_argument("--renderers", nargs="+", default=list(RENDERERS), choices=list(RENDERERS))
+    p.add_argument("--size", type=int, default=512, help="supernova voxels per side (512)")
+    p.add_argument("--total", type=int, default=2048, help="total resolution, square (2048)")
+    p.add_argument("--views", type=int, default=32, help="views per axis (32)")
     p.add_argument("--brick-size", type=int, default=64)
-    p.add_argument("--sampling", default=None, choices=[None, "software", "hardware"])
-    p.add_argument("--volume-cache", default=None)
+    p.add_argument("--sampling", default=None, choices=["software", "hardware"])
     p.add_argument("--cache-control", default="all", choices=["all", "none"],
                    help="ncu's cache flush before each profiled launch (default all)")
     p.add_argument("--max-launches", type=int, default=1000, help="profile at most this many launches")
     p.add_argument("--timeout", type=float, default=150.0, help="seconds per renderer")
     p.add_argument("--ncu", default=shutil.which("ncu") or "ncu")
-    p.add_argument("--out", default=None)
-    args = p.parse_args(argv)
+    p.add_argument("--out", default=None, help="JSON results file")
+    p.add_argument("--show", metavar="JSON", help="print the table of an earlier run and stop")
+    # Internal: the run under ncu.
+    p.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
+    p.add_argument("--renderer", default="naive", choices=list(RENDERERS), help=argparse.SUPPRESS)
+    p.add_argument("--volume", help=argparse.SUPPRESS)
+    return p
+
+
+def main(argv=None) -> int:
+    args = parser().parse_args(argv)
     if args.child:
         return child(args)
+    if args.show:
+        print(table(json.loads(Path(args.show).read_text())["rows"]))
+        return 0
+    for name in ("size", "total", "views", "brick_size", "max_launches"):
+        if getattr(args, name) < 1:
+            print(f"gpu_ncu: --{name.replace('_', '-')} must be at least 1", file=sys.stderr)
+            return 2
     if not (os.path.isfile(args.ncu) or shutil.which(args.ncu)):
         print(f"gpu_ncu: ncu not found ({args.ncu})", file=sys.stderr)
         return 2
-    workdir = Path(args.out).parent if args.out else Path(".")
-    workdir.mkdir(parents=True, exist_ok=True)
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     rows = []
-    for method in args.methods:
-        print(f"  ncu {method} ...", flush=True)
-        rows.append(profile(args.ncu, method, args, Path(os.environ.get("TMPDIR", "/tmp"))))
-        if args.out:
-            Path(args.out).write_text(json.dumps({"args": vars(args), "rows": rows}, indent=1))
+    with tempfile.TemporaryDirectory(prefix="lfdvr-ncu-") as workdir:
+        args.volume = save_volume(VolumeSource(size=args.size).get(), os.path.join(workdir, "volume.npz"))
+        for renderer in args.renderers:
+            print(f"  ncu {renderer} ...", flush=True)
+            rows.append(profile(args.ncu, renderer, args, Path(workdir)))
+            if args.out:
+                Path(args.out).write_text(json.dumps({"args": vars(args), "rows": rows}, indent=1))
     print(table(rows))
     return 0 if all("error" not in r for r in rows) else 1
 

@@ -201,8 +201,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("bench", help="the paper's experiments side by side: JSON, CSV, tables and plots",
                        description="Times naive, octree and bricked renderers interleaved over the rig's "
                        "orbit; see docs/benchmarks.md.")
-    p.add_argument("--preset", choices=["quick", "cpu", "paper"], default="quick",
-                   help="quick: CI smoke run; cpu: ~15 min on 2 cores; paper: the full grid (GPU)")
+    p.add_argument("--preset", choices=["quick", "cpu", "gpu", "paper"], default="quick",
+                   help="quick: CI smoke run; cpu: ~6 min on 2 cores; gpu, paper: for a GPU")
     p.add_argument("--backend", choices=["cpu", "cuda", "auto"], default="cpu")
     p.add_argument("--out", help="results folder (default out/bench-PRESET)")
     p.add_argument("--scene", default="supernova", help="built-in scene (default supernova)")

@@ -90,6 +90,16 @@ def available() -> bool:
     return not unavailable_reason()
 
 
+def device_info() -> dict | None:
+    """The current device's name, compute capability ("cc"), 3D texture limit, memory and L2
+    bytes (for `lfdvr info` and the benchmarks' machine info); None where no device works."""
+    if not available():
+        return None
+    import cupy as cp
+
+    return _device_info(cp)
+
+
 def describe() -> str:
     """One line about the device (for `lfdvr info`)."""
     import cupy as cp

@@ -1,4 +1,4 @@
-"""Where a benchmark ran: CPU, caches, threads, GPU, versions, command, commit."""
+"""Where a benchmark ran: CPU, caches, threads, memory bandwidth, GPU, versions, command, commit."""
 
 from __future__ import annotations
 
@@ -7,6 +7,16 @@ import os
 import platform
 import subprocess
 import sys
+import time
+
+import numpy
+
+from .. import __version__, _core
+from ..backends import cuda
+from ..render import _cache_bytes, default_brick_size
+
+#: The array that measures the machine's copy bandwidth: far larger than any cache.
+COPY_BYTES = 256 * 1024**2
 
 
 def _cpu_model() -> str:
@@ -20,7 +30,8 @@ def _cpu_model() -> str:
     return platform.processor() or platform.machine()
 
 
-def _git_commit() -> str | None:
+def git_commit() -> str | None:
+    """The checkout's short commit, with "-dirty" when tracked files changed; None outside git."""
     here = os.path.dirname(os.path.abspath(__file__))
     try:
         out = subprocess.run(["git", "-C", here, "rev-parse", "--short", "HEAD"], capture_output=True,
@@ -35,32 +46,37 @@ def _git_commit() -> str | None:
 
 
 def _gpu() -> dict:
-    from ..backends import cuda
-
-    if not cuda.available():
-        return {"gpu": None, "gpu_reason": cuda.unavailable_reason()}
     try:
+        dev = cuda.device_info()
+        if dev is None:
+            return {"gpu": None, "gpu_reason": cuda.unavailable_reason()}
         import cupy
 
-        dev = cupy.cuda.Device()
-        props = cupy.cuda.runtime.getDeviceProperties(dev.id)
-        name = props["name"]
-        return {"gpu": name.decode() if isinstance(name, bytes) else str(name),
-                "gpu_l2_bytes": int(props.get("l2CacheSize", 0)),
-                "gpu_memory_bytes": int(props.get("totalGlobalMem", 0)),
+        return {"gpu": dev["name"], "gpu_compute_capability": dev["cc"], "gpu_l2_bytes": dev["l2"],
+                "gpu_memory_bytes": dev["memory"], "cuda": cuda.describe(),
                 "driver": cupy.cuda.runtime.driverGetVersion(),
                 "cuda_runtime": cupy.cuda.runtime.runtimeGetVersion()}
     except Exception as exc:  # noqa: BLE001 - describe what we can, never fail a benchmark on it
         return {"gpu": "unknown", "gpu_reason": f"{type(exc).__name__}: {exc}"}
 
 
-def machine_info(argv: list[str] | None = None) -> dict:
-    import numpy
+def copy_bandwidth(nbytes: int = COPY_BYTES, repeats: int = 3) -> float:
+    """GB/s (bytes read + written) of the best of `repeats` numpy copies of an `nbytes` array,
+    one thread: what the stages' GB/s compare with. Both arrays are touched first, so no
+    copy pays page faults."""
+    src = numpy.ones(nbytes, numpy.uint8)
+    dst = numpy.empty_like(src)
+    dst.fill(0)
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        numpy.copyto(dst, src)
+        best = min(best, time.perf_counter() - t0)
+    return 2 * nbytes / best / 1e9
 
-    import lfdvr
-    from .. import _core
-    from ..render import _cache_bytes, default_brick_size
 
+def machine_info(argv: list[str] | None = None, copy_bytes: int = COPY_BYTES) -> dict:
+    """The machine, versions, command and commit of a run; `copy_bytes` 0 skips the copy bandwidth."""
     info = {
         "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         "command": " ".join(["lfdvr"] + list(sys.argv[1:] if argv is None else argv)),
@@ -74,8 +90,11 @@ def machine_info(argv: list[str] | None = None) -> dict:
         "platform": platform.platform(),
         "python": platform.python_version(),
         "numpy": numpy.__version__,
-        "lfdvr": lfdvr.__version__,
-        "commit": _git_commit(),
+        "lfdvr": __version__,
+        "commit": git_commit(),
     }
+    if copy_bytes:
+        info["copy_gbs"] = copy_bandwidth(copy_bytes)
+        info["copy_method"] = f"numpy copy of {copy_bytes / 1024**2:.0f} MiB, 1 thread, best of 3"
     info.update(_gpu())
     return info

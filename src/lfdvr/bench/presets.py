@@ -98,6 +98,15 @@ PRESETS: dict[str, tuple[Study, ...]] = {
         Study("resolution", size=256, views=_v(32), totals=(2048,), bricks=(32, 64),
               renderers=("octree", "bricked")),
     ),
+    # The GPU protocol: the FP32 supernova at 256^3 and 512^3, 32^2 views at 1K^2 and 4K^2
+    # total, 64^3 bricks, medians of 3 after a warm-up; a few minutes on one GPU
+    # (scripts/gpu-check.sh). The smaller volume first, so a run cut short keeps it.
+    "gpu": (
+        Study("gpu-256", size=256, views=_v(32), totals=(1024, 4096), bricks=(64,),
+              renderers=("naive", "octree", "bricked", "bricked-paper"), repeats=3),
+        Study("gpu-512", size=512, views=_v(32), totals=(1024, 4096), bricks=(64,),
+              renderers=("naive", "octree", "bricked", "bricked-paper"), repeats=3),
+    ),
     # The paper's full grid (for a GPU; days on a 2-core CPU).
     "paper": (
         Study("paper", size=512, views=PAPER_VIEWS, totals=(1024, 2048, 4096), bricks=PAPER_BRICKS,
@@ -114,15 +123,18 @@ def preset(name: str) -> tuple[Study, ...]:
 
 #: The peer comparison of each preset (bench_quilt's arguments): a Looking
 #: Glass Portrait quilt, 48 views of 420 x 560, of a 256^3 float32 volume.
-PEERS: dict[str, dict] = {
+#: None: the preset has none (VTK's CPU caster is no peer of a GPU run).
+PEERS: dict[str, dict | None] = {
     "quick": dict(size=48, view_size=(42, 56)),
     "cpu": dict(size=256, view_size=(420, 560)),
+    "gpu": None,
     "paper": dict(size=256, view_size=(420, 560)),
 }
 
 #: The streaming overlap measurement of each preset (stream_overlap.measure's arguments).
-STREAMS: dict[str, dict] = {
+STREAMS: dict[str, dict | None] = {
     "quick": dict(size=48, steps=4, views=(4, 4), total=128),
     "cpu": dict(size=192, steps=8, views=(8, 8), total=512),  # a source about as costly as the render
+    "gpu": dict(size=192, steps=8, views=(32, 32), total=1024),
     "paper": dict(size=256, steps=16, views=(32, 32), total=1024),
 }

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import os
 import statistics
 
 from .presets import BRICKED
-from .runner import COUNTS, STAGES
+from .runner import COSTS, COUNTS, DEVICE_COUNTS, DEVICE_STAGES, STAGES
 
 #: The baselines every brick renderer's speed-up is taken against.
 BASELINES = ("octree", "naive")
@@ -36,6 +37,12 @@ def summarise(rows: list[dict]) -> list[dict]:
             s[k] = statistics.median(r[k] for r in rs)
         for k in COUNTS + ("samples_per_voxel", "pixels"):
             s[k] = statistics.median(r[k] for r in rs)
+        for k in DEVICE_STAGES + DEVICE_COUNTS + COSTS:
+            values = [r[k] for r in rs if r.get(k) is not None]
+            if values:
+                s[k] = statistics.median(values)
+            elif k in COSTS:
+                s[k] = None
         s["backend"], s["device"] = rs[0].get("backend"), rs[0].get("device")
         out.append(s)
     base = {}
@@ -76,11 +83,15 @@ def _fmt(v, digits=3):
     return str(v)
 
 
-def table(summary: list[dict], columns=None) -> str:
-    columns = columns or ("study", "dims", "views", "total", "shading", "renderer", "brick_request", "brick",
-                          "t_total",
-                          "t_render", "samples", "samples_per_s", "sub_buffers", "speedup_vs_octree",
-                          "speedup_vs_naive")
+#: The columns of the two tables a run prints: times and speed-ups; costs and bandwidths.
+TIMES = ("study", "dims", "views", "total", "shading", "renderer", "brick_request", "brick", "t_total",
+         "t_render", "samples", "samples_per_s", "sub_buffers", "speedup_vs_octree", "speedup_vs_naive")
+COST_COLUMNS = ("study", "dims", "views", "total", "shading", "renderer", "brick", "t_render",
+                "core_ns_per_sample", "t_ess", "ess_gbs", "t_transfer", "transfer_gbs", "t_composite",
+                "composite_gbs")
+
+
+def table(summary: list[dict], columns=TIMES) -> str:
     cells = [[c for c in columns]] + [[_fmt(s.get(c)) for c in columns] for s in summary]
     widths = [max(len(row[i]) for row in cells) for i in range(len(columns))]
     lines = ["  ".join(v.rjust(w) for v, w in zip(row, widths)) for row in cells]
@@ -88,19 +99,61 @@ def table(summary: list[dict], columns=None) -> str:
     return "\n".join(lines)
 
 
-def write(out_dir: str, machine: dict, preset: str, studies, rows, summary, peer=None,
-          stream=None) -> dict[str, str]:
-    """results.json (everything), runs.csv and summary.csv; returns the paths."""
-    import dataclasses
+def document(machine: dict, preset: str, studies, rows, summary, peer=None, stream=None) -> dict:
+    """Everything a run measured, as results.json holds it."""
+    return {"machine": machine, "preset": preset, "studies": [dataclasses.asdict(s) for s in studies],
+            "summary": summary, "headline": headline(summary), "peer": peer, "stream": stream, "runs": rows}
 
+
+def text(doc: dict) -> list[str]:
+    """The lines a run prints at its end (and `python -m lfdvr.bench.report results.json` again)."""
+    m, summary = doc["machine"], doc["summary"]
+    lines = ["", table(summary), ""]
+    lines.append(f"per-sample cost (core-ns = render time x {m.get('omp_threads')} threads / samples, "
+                 "CPU only) and stage bandwidths (GB/s, bytes read + written)")
+    lines += [table(summary, COST_COLUMNS), ""]
+    lines.append(f"memory copy: {_fmt(m.get('copy_gbs'))} GB/s read + written "
+                 f"({m.get('copy_method', 'not measured')})")
+    for r in errors(doc["runs"]):
+        lines.append(f"failed: {r['study']} {r['views']} {r['total']}² {r['renderer']} "
+                     f"brick {r['brick_request']}: {r['error']}")
+    peer, s = doc.get("peer"), doc.get("stream")
+    if peer and "error" not in peer:
+        lines.append(f"peer: VTK {peer['vtk_version']} fixed-point caster {peer['vtk_seconds_total']:.2f} s "
+                     f"({peer['vtk_threads']} threads) vs lfdvr {peer['lfdvr_method']} "
+                     f"{peer['lfdvr_seconds_total']:.2f} s for {peer['views']} views of "
+                     f"{peer['view_size'][0]}x{peer['view_size'][1]}: {peer['vtk_over_lfdvr']:.1f}x")
+    elif peer:
+        lines.append(f"peer: skipped ({peer['error']})")
+    if s:
+        lines.append(
+            f"stream: {s['steps']} steps of a {s['size']}^3 supernova, {s['views']} views at {s['total']}²: "
+            f"simulated source {s['cpu_sequential_seconds']:.2f} s step after step, "
+            f"{s['cpu_pipelined_seconds']:.2f} s pipelined: {s['cpu_speedup']:.2f}x (bound on "
+            f"{s['threads']} cores {s['cpu_ideal_speedup']:.2f}x); waiting source "
+            f"{s['wait_sequential_seconds']:.2f} s vs {s['wait_pipelined_seconds']:.2f} s: "
+            f"{s['wait_speedup']:.2f}x (ideal {s['wait_ideal_speedup']:.2f}x)")
+    for h in doc["headline"]:
+        parts = [f"{h['study']} {h['dims']} {h['views']} views {h['total']}² shading "
+                 f"{'on' if h['shading'] else 'off'}: {h['renderer']} (brick {h['brick']}) "
+                 f"{h['t_total']:.3g} s"]
+        if h.get("core_ns_per_sample"):
+            parts[0] += f", {h['core_ns_per_sample']:.3g} core-ns/sample"
+        for ref in BASELINES:
+            if h.get(f"speedup_vs_{ref}"):
+                parts.append(f"{h[f'speedup_vs_{ref}']:.2f}x {ref}")
+        lines.append("; ".join(parts))
+    return lines
+
+
+def write(out_dir: str, doc: dict) -> dict[str, str]:
+    """results.json (everything), runs.csv and summary.csv; returns the paths."""
     os.makedirs(out_dir, exist_ok=True)
     paths = {"json": os.path.join(out_dir, "results.json"), "runs": os.path.join(out_dir, "runs.csv"),
              "summary": os.path.join(out_dir, "summary.csv")}
-    doc = {"machine": machine, "preset": preset, "studies": [dataclasses.asdict(s) for s in studies],
-           "summary": summary, "headline": headline(summary), "peer": peer, "stream": stream, "runs": rows}
     with open(paths["json"], "w") as f:
         json.dump(doc, f, indent=1, default=str)
-    for name, data in (("runs", rows), ("summary", summary)):
+    for name, data in (("runs", doc["runs"]), ("summary", doc["summary"])):
         fields = []
         for r in data:
             fields += [k for k in r if k not in fields]
@@ -109,3 +162,19 @@ def write(out_dir: str, machine: dict, preset: str, studies, rows, summary, peer
             w.writeheader()
             w.writerows(data)
     return paths
+
+
+def main(argv=None) -> int:
+    """Prints the tables of a results.json again."""
+    import argparse
+
+    p = argparse.ArgumentParser(prog="python -m lfdvr.bench.report", description=main.__doc__)
+    p.add_argument("results", help="results.json of an `lfdvr bench` run")
+    args = p.parse_args(argv)
+    with open(args.results) as f:
+        print("\n".join(text(json.load(f))))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
