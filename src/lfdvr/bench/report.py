@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import csv
 import dataclasses
 import json
@@ -106,7 +107,7 @@ def document(machine: dict, preset: str, studies, rows, summary, peer=None, stre
 
 
 def text(doc: dict) -> list[str]:
-    """The lines a run prints at its end (and `python -m lfdvr.bench.report results.json` again)."""
+    """The lines a run prints at its end (`main` prints them again from a results.json)."""
     m, summary = doc["machine"], doc["summary"]
     lines = ["", table(summary), ""]
     lines.append(f"per-sample cost (core-ns = render time x {m.get('omp_threads')} threads / samples, "
@@ -166,15 +167,9 @@ def write(out_dir: str, doc: dict) -> dict[str, str]:
 
 def main(argv=None) -> int:
     """Prints the tables of a results.json again."""
-    import argparse
-
-    p = argparse.ArgumentParser(prog="python -m lfdvr.bench.report", description=main.__doc__)
+    p = argparse.ArgumentParser(prog="lfdvr.bench.report", description=main.__doc__)
     p.add_argument("results", help="results.json of an `lfdvr bench` run")
     args = p.parse_args(argv)
     with open(args.results) as f:
         print("\n".join(text(json.load(f))))
     return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
