@@ -142,8 +142,7 @@ if (out / "tests.xml").is_file():
               + ", ".join(f"{n.split('[')[-1].rstrip(']')} {p['hardware_error']} ({p['hardware_bound']})" for n, p in hw))
 PYEOF
   # The bench's and ncu's own tables, from their files.
-  [[ -f $OUT/bench/results.json ]] &&
-    "$PY" -c "import sys; from lfdvr.bench import report; sys.exit(report.main(sys.argv[1:]))" "$OUT/bench/results.json"
+  [[ -f $OUT/bench/results.json ]] && "$PY" -m lfdvr.bench "$OUT/bench/results.json"
   [[ -f $OUT/ncu.json ]] && { echo; echo "ncu (hit rates only, never durations)"; "$PY" bench/gpu_ncu.py --show "$OUT/ncu.json"; }
 } 2>&1 | tee "$OUT/summary.txt"
 rm -f "$OUT/.stages"

@@ -167,7 +167,7 @@ def write(out_dir: str, doc: dict) -> dict[str, str]:
 
 def main(argv=None) -> int:
     """Prints the tables of a results.json again."""
-    p = argparse.ArgumentParser(prog="lfdvr.bench.report", description=main.__doc__)
+    p = argparse.ArgumentParser(prog="python -m lfdvr.bench", description=main.__doc__)
     p.add_argument("results", help="results.json of an `lfdvr bench` run")
     args = p.parse_args(argv)
     with open(args.results) as f:
