@@ -87,9 +87,9 @@ def _fmt(v, digits=3):
 #: The columns of the two tables a run prints: times and speed-ups; costs and bandwidths.
 TIMES = ("study", "dims", "views", "total", "shading", "renderer", "brick_request", "brick", "t_total",
          "t_render", "samples", "samples_per_s", "sub_buffers", "speedup_vs_octree", "speedup_vs_naive")
-COST_COLUMNS = ("study", "dims", "views", "total", "shading", "renderer", "brick", "t_render",
-                "core_ns_per_sample", "t_ess", "ess_gbs", "t_transfer", "transfer_gbs", "t_composite",
-                "composite_gbs")
+COST_COLUMNS = ("study", "dims", "views", "total", "shading", "renderer", "brick_request", "brick",
+                "t_render", "core_ns_per_sample", "t_ess", "ess_gbs", "t_transfer", "transfer_gbs",
+                "t_composite", "composite_gbs")
 
 
 def table(summary: list[dict], columns=TIMES) -> str:
