@@ -23,7 +23,8 @@ import contextlib
 import time
 
 from .. import _core, scenes
-from ..camera import LightFieldCamera
+from ..camera import LightFieldCamera  # noqa: F401
+from .runner import rig
 from ..stream import Renderer
 from ..transfer import TransferFunction
 
@@ -76,7 +77,7 @@ def measure(size=192, steps=8, views=(8, 8), total=256, repeats=2, backend="cpu"
 
 def _measure(size, steps, views, total, repeats, backend) -> dict:
     first = scenes.supernova(size, t=0.2)
-    camera = LightFieldCamera.orbit(first, step=3, views=views, total=(total, total))
+    camera = rig(first, 3, views, total)
     renderer = Renderer(camera, TransferFunction.preset("fire"), backend=backend)
     renderer.render(first)  # warm-up: first-call costs are in no stage
     # Each stage alone: the source's cost per step and the renders'.
