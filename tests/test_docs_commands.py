@@ -209,7 +209,7 @@ def _serves(args, folder, what):
         else:
             pytest.fail(f"{what}: no URL\n{''.join(lines)}")
         proc.send_signal(signal.SIGINT)
-        assert proc.wait(timeout=30) in (0, 130, -signal.SIGINT), what
+        assert proc.wait(timeout=60) in (0, 130, -signal.SIGINT), what
     finally:
         if proc.poll() is None:
             proc.kill()

@@ -63,8 +63,8 @@ def test_volume_dtypes():
     v = Volume(be)
     assert v.data.dtype.isnative and v.data.dtype == np.float32
     np.testing.assert_array_equal(v.data, be)
-    assert Volume(np.zeros((2, 2, 2), np.int16)).data.dtype == np.float32
-    assert Volume(np.zeros((2, 2, 2), np.int8)).data.dtype == np.float32
+    assert Volume(np.zeros((2, 2, 2), np.int16)).data.dtype == np.int16  # CT: kept, the kernels read it
+    assert Volume(np.zeros((2, 2, 2), np.int8)).data.dtype == np.int8
     with pytest.raises(TypeError, match="dtype"):
         Volume(np.zeros((2, 2, 2), np.int32))
 

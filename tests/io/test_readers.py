@@ -79,13 +79,13 @@ def test_npy_and_npz(tmp_path):
     check(read_volume(tmp_path / "c.npz", dataset="b"), d, (1, 1, 1))
 
 
-def test_npy_4d_time_first_and_int16_to_float(tmp_path):
+def test_npy_4d_time_first_keeps_int16(tmp_path):
     d = np.stack([vol_data() + 1000 * t for t in range(3)]).astype(np.int16)
     np.save(tmp_path / "s.npy", d)
     frames = list(read_sequence(tmp_path / "s.npy"))
     assert len(frames) == 3
     for t, v in enumerate(frames):
-        assert v.data.dtype == np.float32
+        assert v.data.dtype == np.int16  # CT's native type: the kernels read it as is
         np.testing.assert_array_equal(v.data, d[t])
     np.testing.assert_array_equal(read_volume(tmp_path / "s.npy", time=2).data, d[2])
     np.testing.assert_array_equal(read_volume(tmp_path / "s.npy", time=-1).data, d[2])
@@ -560,7 +560,7 @@ def test_dicom_series(tmp_path):
     write_dicom_series(folder, d, (0.7, 0.6, 2.5), (-5.0, 3.0, 10.0), slope=2.0, intercept=-1024.0)
     (tmp_path / "series" / "README.txt").write_text("not dicom")
     v = read_volume(folder)
-    # an integer rescale keeps integers (int16, widened to float32 by Volume for now)
+    # an integer rescale keeps integers (int16: the kernels read it natively)
     check(v, d.astype(np.float32) * 2 - 1024, (0.7, 0.6, 2.5), (5, -3, 10))  # LPS -> RAS
     # a single slice file reads its whole series
     one = min(glob.glob(os.path.join(folder, "IM*")))
