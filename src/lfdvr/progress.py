@@ -54,8 +54,8 @@ class Progress:
         self._logged = self.n
         done = f"{self.n}/{self.total}" if self.total else f"{self.n}"
         share = f" ({100 * self.n / self.total:.0f}%)" if self.total else ""
-        log(f"{self.desc} {done} {self.unit}s{share}, {time.perf_counter() - self.t0:.1f} s",
-            self.stream)
+        units = self.unit if self.unit == "%" else self.unit + "s"
+        log(f"{self.desc} {done} {units}{share}, {time.perf_counter() - self.t0:.1f} s", self.stream)
 
     def close(self):
         if self._bar is not None:

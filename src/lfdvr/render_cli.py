@@ -312,6 +312,13 @@ def _camera(args, rig, volume):
         focus=args.focus, up=args.up)
 
 
+def _single_frame(light_field):
+    """The one rendered light field as the stream's frames would give it."""
+    import lfdvr
+
+    yield lfdvr.Frame(index=0, timestamp=time.time(), light_field=light_field, timings={})
+
+
 def run(args) -> int:
     import lfdvr
 
@@ -346,8 +353,17 @@ def run(args) -> int:
     stats = {}
     desc = "render+encode" if video is not None else "render"
     try:
+        if count == 1 and video is None:
+            # One long render: the core counts its rows or bricks, so the bar moves within it.
+            with Progress(100, "render", unit="%") as bar:
+                def advance(fraction):
+                    bar.update(max(int(100 * fraction) - bar.n, 0))
+
+                single = renderer.render(first, progress=advance)
+            volumes = [single]
         with Progress(count, desc) as bar:
-            for frame in renderer.stream(volumes):
+            for frame in (_single_frame(volumes[0]) if count == 1 and video is None
+                          else renderer.stream(volumes)):
                 stem = os.path.join(args.out, f"{args.name}_{frame.index:04d}")
                 images = frame.images
                 if "grid" in formats:

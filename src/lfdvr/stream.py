@@ -136,9 +136,10 @@ class Renderer:
         s = self._settings  # one snapshot per step
         return make_job(volume, s.camera, s.tf, **s.options)
 
-    def render(self, volume: Volume) -> LightField:
+    def render(self, volume: Volume, progress=None) -> LightField:
+        """One volume's light field; `progress` as in lfdvr.render (the fraction done, 0..1)."""
         job = self._job(volume)
-        return run_job(job, prepare_job(job))
+        return run_job(job, prepare_job(job), progress=progress)
 
     def stream(self, source, *, mode: Mode = "lossless", queue_size: int = 2, copy: bool = True,
                **source_options) -> Stream:
