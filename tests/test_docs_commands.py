@@ -192,24 +192,27 @@ def test_documented_command_runs(doc, line, cmd, expected, tmp_path):
 
 
 def _serves(args, folder, what):
-    """`lfdvr view ...` runs until stopped: it must print its URL, answer it, and stop on Ctrl-C."""
+    """`lfdvr view ...` runs until stopped: it must print its URL, answer it, and stop on Ctrl-C.
+    Its output goes to a file, so that a chatty server never blocks on a full pipe."""
     import signal
+    import time
     import urllib.request
 
-    proc = subprocess.Popen([sys.executable, "-m", "lfdvr.cli", *args], cwd=folder, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True)
+    log = folder / "view.log"
+    with open(log, "w") as out:
+        proc = subprocess.Popen([sys.executable, "-m", "lfdvr.cli", *args], cwd=folder, stdout=out,
+                                stderr=subprocess.STDOUT, text=True)
     try:
-        lines = []
-        for out in proc.stdout:  # until the URL is printed (or the process ends)
-            lines.append(out)
-            if out.strip().startswith("http://"):
-                with urllib.request.urlopen(out.strip(), timeout=30) as page:
-                    assert page.status == 200 and b"<html" in page.read(2000).lower(), what
-                break
-        else:
-            pytest.fail(f"{what}: no URL\n{''.join(lines)}")
+        deadline = time.monotonic() + 120
+        url = None
+        while url is None and time.monotonic() < deadline and proc.poll() is None:
+            url = next((w for w in log.read_text().split() if w.startswith("http://")), None)
+            time.sleep(0.1)
+        assert url, f"{what}: no URL\n{log.read_text()}"
+        with urllib.request.urlopen(url, timeout=30) as page:
+            assert page.status == 200 and b"<html" in page.read(2000).lower(), what
         proc.send_signal(signal.SIGINT)
-        assert proc.wait(timeout=60) in (0, 130, -signal.SIGINT), what
+        assert proc.wait(timeout=60) in (0, 130, -signal.SIGINT), f"{what}\n{log.read_text()}"
     finally:
         if proc.poll() is None:
             proc.kill()
