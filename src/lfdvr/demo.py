@@ -12,6 +12,7 @@ import time
 
 from . import io, scenes
 from .camera import LightFieldCamera
+from .progress import Progress
 from .stream import Renderer
 from .transfer import TransferFunction
 
@@ -30,8 +31,6 @@ def _quilt_camera(volume, step, view_size):
 
 
 def run_demo(out="out", size=128, steps=12, backend="auto", log=print):
-    from .progress import Progress
-
     os.makedirs(out, exist_ok=True)
     tf = TransferFunction.preset("fire")
     first = scenes.supernova(size, t=0.0)

@@ -7,6 +7,7 @@ from collections.abc import Iterable, Iterator
 
 import numpy as np
 
+from .io.readers import read_sequence
 from .volume import Volume
 
 
@@ -33,8 +34,6 @@ def iter_volumes(source, *, spacing=(1.0, 1.0, 1.0), origin=(0.0, 0.0, 0.0),
             return _owned(frames, copy)
         raise ValueError(f"source array must be 3D or 4D (time first), got shape {source.shape}")
     if isinstance(source, (str, os.PathLike)):
-        from .io import read_sequence
-
         return read_sequence(source, dataset=dataset)
     if isinstance(source, Iterable):
         return _coerce(iter(source), spacing, origin, copy)

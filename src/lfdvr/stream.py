@@ -31,6 +31,8 @@ import time
 from collections.abc import Iterator
 from typing import Literal
 
+import numpy as np
+
 from .camera import LightFieldCamera
 from ._render import LightField, make_job, prepare_job, run_job
 from .sources import iter_volumes
@@ -169,8 +171,6 @@ class Renderer:
 
 
 def _probe_volume() -> Volume:
-    import numpy as np
-
     return Volume(np.zeros((2, 2, 2), np.float32))
 
 

@@ -6,7 +6,7 @@ import math
 
 from .. import _core, _memory, _simd  # noqa: F401  (_simd applies LFDVR_SIMD)
 from .._params import volume_args
-from . import Backend
+from ._base import Backend
 
 ADVICE = "use fewer views or pixels, or a larger brick size"
 

@@ -26,7 +26,7 @@ import numpy as np
 
 from .. import _core
 from .._params import volume_args
-from . import Backend
+from ._base import Backend
 from . import cpu as cpu_backend
 from . import cuda_compile as cc
 from . import cuda_memory as cm
