@@ -17,6 +17,7 @@ nanobind_add_module(_core NB_STATIC
   src/core/plan.cpp
   src/core/prepare.cpp
   src/core/cpu_render.cpp
+  src/core/rank_render.cpp
   src/core/launch_arrays.cpp
   src/core/simd_run.cpp)
 target_include_directories(_core PRIVATE src/lfdvr/kernels src/core)

@@ -16,6 +16,7 @@
 #include "brick_pool.h"
 #include "core.h"
 #include "launch_arrays.h"
+#include "rank_render.h"
 #include "voxel_types.h"
 #include "simd_run.h"
 
@@ -432,4 +433,77 @@ NB_MODULE(_core, m) {
     m.def("set_simd", &set_simd, nb::arg("isa"),
           "Choose the SIMD instruction set: one of simd_isas() or 'auto' (the best); the images are bitwise "
           "the same with every choice. A render in progress keeps the set it started with.");
+
+    // Distributed rendering (rank_render.cpp, lfdvr/distributed): one rank's bricks of the global grid.
+    m.def("render_rank",
+          [](AnyArray block, std::array<int, 3> block_lo, std::array<int, 3> shape_xyz, std::vector<double> spacing,
+             std::vector<double> origin, FloatArray table, double lo, double hi, const CameraParams& camera,
+             const MarchParams& march, int brick_size, int leaf_size, std::array<int, 3> box_lo,
+             std::array<int, 3> box_hi) {
+              VolumeRef v = volume_from(block, spacing, origin);
+              LocalBlock b{{block_lo[0], block_lo[1], block_lo[2]}, {v.grid.nx, v.grid.ny, v.grid.nz}};
+              v.grid = grid_from(shape_xyz[0], shape_xyz[1], shape_xyz[2], spacing, origin);
+              RenderInputs in{v, tf_from(table, lo, hi), march, camera};
+              in.block = &b;
+              const CameraParams& c = in.camera;
+              const int views = c.nu * c.nv;
+              BigBuffer<float> image((size_t)views * c.height * c.width * 4);
+              RenderStats st;
+              std::vector<PixelRect> bounds;
+              {
+                  nb::gil_scoped_release release;
+                  PreparedBricks p = prepare_rank(v, b, in.tf, camera, brick_size, leaf_size, box_lo.data(),
+                                                  box_hi.data());
+                  st = p.stats;
+                  execute_rank(in, p, image.get(), st);
+                  bounds = view_bounds(p.plan, views);
+              }
+              auto rects = std::make_unique<int32_t[]>((size_t)views * 4);
+              for (int k = 0; k < views; ++k) {
+                  const PixelRect& r = bounds[k];
+                  int32_t row[4] = {r.x0, r.y0, r.x1, r.y1};
+                  std::copy(row, row + 4, &rects[(size_t)k * 4]);
+              }
+              auto arr = owned_array(std::move(image), {(size_t)c.nv, (size_t)c.nu, (size_t)c.height, (size_t)c.width, 4});
+              return nb::make_tuple(arr, stats_dict(st), owned_array(std::move(rects), {(size_t)views, 4}));
+          },
+          nb::arg("block"), nb::arg("block_lo"), nb::arg("shape_xyz"), nb::arg("spacing"), nb::arg("origin"),
+          nb::arg("table"), nb::arg("lo"), nb::arg("hi"), nb::arg("camera"), nb::arg("march"), nb::arg("brick_size"),
+          nb::arg("leaf_size"), nb::arg("box_lo"), nb::arg("box_hi"),
+          "One rank's bricks (box [box_lo, box_hi) of the global brick grid, x first) rendered from its block of "
+          "voxels (at voxel block_lo of a volume of shape_xyz): per view the composite of its sub-buffers, the "
+          "stats, and per view the pixel bounds (x0, y0, x1, y1) of its sub-buffers.");
+
+    m.def("view_eyes",
+          [](std::vector<int> shape_xyz, std::vector<double> spacing, std::vector<double> origin,
+             const CameraParams& camera) {
+              GridParams g = grid_from(shape_xyz[0], shape_xyz[1], shape_xyz[2], spacing, origin);
+              std::vector<float> e = view_eyes(g, camera);
+              auto a = std::make_unique<float[]>(std::max<size_t>(e.size(), 1));
+              std::copy(e.begin(), e.end(), a.get());
+              return owned_array(std::move(a), {e.size() / 3, 3});
+          },
+          nb::arg("shape_xyz"), nb::arg("spacing"), nb::arg("origin"), nb::arg("camera"),
+          "Every view's camera position in index space (views x 3, float32, as the kernels compute it).");
+
+    m.def("rank_brick_empty",
+          [](AnyArray block, std::array<int, 3> block_lo, std::array<int, 3> shape_xyz, std::vector<double> spacing,
+             std::vector<double> origin, FloatArray table, double lo, double hi, int brick_size,
+             std::array<int, 3> box_lo, std::array<int, 3> box_hi) {
+              VolumeRef v = volume_from(block, spacing, origin);
+              LocalBlock b{{block_lo[0], block_lo[1], block_lo[2]}, {v.grid.nx, v.grid.ny, v.grid.nz}};
+              v.grid = grid_from(shape_xyz[0], shape_xyz[1], shape_xyz[2], spacing, origin);
+              TFParams tf = tf_from(table, lo, hi);
+              std::vector<u8> e;
+              {
+                  nb::gil_scoped_release release;
+                  e = rank_brick_empty(v, b, tf, brick_size, box_lo.data(), box_hi.data());
+              }
+              return copy_array(e);
+          },
+          nb::arg("block"), nb::arg("block_lo"), nb::arg("shape_xyz"), nb::arg("spacing"), nb::arg("origin"),
+          nb::arg("table"), nb::arg("lo"), nb::arg("hi"), nb::arg("brick_size"), nb::arg("box_lo"),
+          nb::arg("box_hi"),
+          "The empty flag of every brick of the global grid (brick id order), those of box [box_lo, box_hi) "
+          "classified from the block, every other one 1.");
 }

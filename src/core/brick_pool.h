@@ -61,6 +61,30 @@ BrickPool<T> make_pool(const T* data, const GridParams& g, const Plan& plan, int
     return pool;
 }
 
+// The same pool copied from a block of the grid (a rank's part of the volume),
+// which must hold every brick's voxel range, apron included (rank_render.cpp checks).
+template <typename T>
+BrickPool<T> make_pool(const T* block, const LocalBlock& b, const GridParams& g, const Plan& plan, int apron) {
+    BrickPool<T> pool;
+    pool.layout = pool_layout(g, plan, apron);
+    pool.voxels = BufferCache<T>::shared().take(pool.layout.size(), false);
+    T* dst = pool.voxels.get();
+    const i64 n = (i64)pool.layout.ranges.size();
+#pragma omp parallel for schedule(dynamic, 1)
+    for (i64 k = 0; k < n; ++k) {
+        const VoxelRange& r = pool.layout.ranges[k];
+        const int sx = r.hi[0] - r.lo[0] + 1, sy = r.hi[1] - r.lo[1] + 1;
+        T* out = dst + pool.layout.offset[k];
+        for (int z = r.lo[2]; z <= r.hi[2]; ++z)
+            for (int y = r.lo[1]; y <= r.hi[1]; ++y) {
+                const T* src = block + ((i64)(z - b.lo[2]) * b.dims[1] + (y - b.lo[1])) * b.dims[0] + (r.lo[0] - b.lo[0]);
+                std::memcpy(out + ((i64)(z - r.lo[2]) * sy + (y - r.lo[1])) * sx, src, sizeof(T) * sx);
+            }
+    }
+    for (size_t k = 0; k < pool.layout.ranges.size(); ++k) pool.blocks.push_back(pool_block(pool.layout, k, dst));
+    return pool;
+}
+
 template <typename T>
 void recycle(BrickPool<T>& pool) {
     BufferCache<T>::shared().give(std::move(pool.voxels), pool.layout.size());

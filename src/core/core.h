@@ -135,12 +135,21 @@ struct Progress {
     std::atomic<i64> total{0};
 };
 
+// A box of the grid's voxels, [lo, lo + dims) per axis (x first): the part of
+// the volume one rank of a distributed render holds (rank_render.cpp).
+struct LocalBlock {
+    int lo[3], dims[3];
+};
+
 struct RenderInputs {
     VolumeRef volume;
     TFParams tf;
     MarchParams march;
     CameraParams camera;
     Progress* progress = nullptr;  // optional
+    // Non-null: volume.data holds only this block of volume.grid (the brick
+    // renderer copies its pool from it); null: the whole grid.
+    const LocalBlock* block = nullptr;
 };
 
 // The renderers; `image` holds nv * nu * H * W * 4 floats.
@@ -165,6 +174,9 @@ struct PreparedBricks {
 PreparedBricks prepare_bricked(const VolumeRef& v, const TFParams& tf, const CameraParams& cam, int brick_size,
                                int leaf_size);
 void execute_bricked(const RenderInputs& in, const PreparedBricks& prepared, float* image, RenderStats& st);
+// Steps 3-5 for bricks (and leaves) already classified in p.brick_empty
+// (p.leaves, p.leaf_empty): the tail of prepare_bricked, and a rank's planning.
+void plan_prepared(PreparedBricks& p, const GridParams& g, const BrickGrid& bg, const CameraParams& cam);
 
 double now_seconds();
 

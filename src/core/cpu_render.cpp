@@ -317,7 +317,7 @@ void execute_bricked(const RenderInputs& in, const PreparedBricks& prepared, flo
     const int apron = in.march.shading.enabled ? 1 : 0;
     with_voxels(in.volume, [&](auto data) {
         double t1 = now_seconds();
-        auto pool = make_pool(data, g, plan, apron);
+        auto pool = in.block ? make_pool(data, *in.block, g, plan, apron) : make_pool(data, g, plan, apron);
         st.pool_bytes = pool.bytes();
         double t2 = now_seconds();
         st.t_transfer = t2 - t1;

@@ -36,21 +36,26 @@ PreparedBricks prepare_bricked(const VolumeRef& v, const TFParams& tf, const Cam
         for (size_t i = 0; i < leaf_mm.size(); ++i) p.leaf_empty[i] = tf_range_empty(tf, leaf_mm[i].lo, leaf_mm[i].hi);
         // Leaves that tile the bricks give the bricks' ranges without a second pass.
         if (brick_size % leaf_size == 0) mm = merge_minmax(p.leaves, leaf_mm, bg);
-        group_leaves(p);
     }
     if (mm.empty()) mm = brick_minmax(v, bg);
     p.brick_empty.resize(bg.count());
     for (int id = 0; id < bg.count(); ++id) p.brick_empty[id] = tf_range_empty(tf, mm[id].lo, mm[id].hi);
     st.t_ess = now_seconds() - t0;
-    p.plan = make_plan(v.grid, bg, p.brick_empty, cam);
+    plan_prepared(p, v.grid, bg, cam);
+    return p;
+}
+
+void plan_prepared(PreparedBricks& p, const GridParams& g, const BrickGrid& bg, const CameraParams& cam) {
+    RenderStats& st = p.stats;
+    if (!p.leaf_empty.empty()) group_leaves(p);
+    p.plan = make_plan(g, bg, p.brick_empty, cam);
     st.t_order = p.plan.t_order, st.t_lists = p.plan.t_lists, st.t_minimise = p.plan.t_minimise;
     st.bricks = bg.count();
     st.nonempty_bricks = (i64)p.plan.render_order.size();
     st.sub_buffers = (i64)p.plan.buffers.size();
     st.sub_buffer_bytes = p.plan.pool_floats * (i64)sizeof(float);
-    p.grid = v.grid;
+    p.grid = g;
     p.camera = cam;
-    return p;
 }
 
 }  // namespace lfdvr

@@ -222,3 +222,18 @@ def set_simd(isa: str) -> None:
     """
     Choose the SIMD instruction set: one of simd_isas() or 'auto' (the best); the images are bitwise the same with every choice. A render in progress keeps the set it started with.
     """
+
+def render_rank(block: Annotated[NDArray, dict(order='C', device='cpu', writable=False)], block_lo: Sequence[int], shape_xyz: Sequence[int], spacing: Sequence[float], origin: Sequence[float], table: Annotated[NDArray[numpy.float32], dict(order='C', device='cpu', writable=False)], lo: float, hi: float, camera: CameraParams, march: MarchParams, brick_size: int, leaf_size: int, box_lo: Sequence[int], box_hi: Sequence[int]) -> tuple:
+    """
+    One rank's bricks (box [box_lo, box_hi) of the global brick grid, x first) rendered from its block of voxels (at voxel block_lo of a volume of shape_xyz): per view the composite of its sub-buffers, the stats, and per view the pixel bounds (x0, y0, x1, y1) of its sub-buffers.
+    """
+
+def view_eyes(shape_xyz: Sequence[int], spacing: Sequence[float], origin: Sequence[float], camera: CameraParams) -> NDArray[numpy.float32]:
+    """
+    Every view's camera position in index space (views x 3, float32, as the kernels compute it).
+    """
+
+def rank_brick_empty(block: Annotated[NDArray, dict(order='C', device='cpu', writable=False)], block_lo: Sequence[int], shape_xyz: Sequence[int], spacing: Sequence[float], origin: Sequence[float], table: Annotated[NDArray[numpy.float32], dict(order='C', device='cpu', writable=False)], lo: float, hi: float, brick_size: int, box_lo: Sequence[int], box_hi: Sequence[int]) -> NDArray[numpy.uint8]:
+    """
+    The empty flag of every brick of the global grid (brick id order), those of box [box_lo, box_hi) classified from the block, every other one 1.
+    """
