@@ -8,7 +8,12 @@ visibility order, exchanging screen tiles. The MPI parts need mpi4py
 
 from .boxes import BrickBox, KdTree, brick_grid, kd_from_boxes, kd_split
 from .composite import composite_views, over, render_sort_last
+from .guard import DistributedError
+from .insitu import InSitu
 from .local import GlobalGrid, Partial, Settings, make_settings, render_local
+from .mpi_render import render
+from .stream import render_stream
 
 __all__ = ["BrickBox", "KdTree", "brick_grid", "kd_from_boxes", "kd_split", "composite_views", "over",
-           "render_sort_last", "GlobalGrid", "Partial", "Settings", "make_settings", "render_local"]
+           "render_sort_last", "render", "render_stream", "InSitu", "DistributedError", "GlobalGrid",
+           "Partial", "Settings", "make_settings", "render_local"]

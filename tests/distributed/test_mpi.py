@@ -1,0 +1,41 @@
+"""The distributed render under `mpirun -n 2` and `-n 3 --oversubscribe`: each case runs
+mpi_checks.py on every rank, with a timeout, and must print OK."""
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+HERE = Path(__file__).parent
+MPIRUN = shutil.which("mpirun", path=str(Path(sys.executable).parent) + os.pathsep + os.environ.get("PATH", ""))
+
+pytestmark = [
+    pytest.mark.skipif(MPIRUN is None, reason="mpirun is not installed (pip install 'lfdvr[mpi]')"),
+]
+try:
+    import mpi4py  # noqa: F401
+except ImportError:
+    pytestmark.append(pytest.mark.skip(reason="mpi4py is not installed (pip install 'lfdvr[mpi]')"))
+
+
+def mpirun(n, case, timeout=120):
+    env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
+               OMP_NUM_THREADS="1", OMPI_MCA_rmaps_base_oversubscribe="1")
+    cmd = [MPIRUN, "-n", str(n), "--oversubscribe", sys.executable, str(HERE / "mpi_checks.py"), case]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env, cwd=HERE)
+
+
+@pytest.mark.parametrize("n", [2, 3])
+@pytest.mark.parametrize("case", ["sort_last", "insitu", "stream", "error"])
+def test_case(n, case):
+    run = mpirun(n, case)
+    assert run.returncode == 0 and f"OK {case}" in run.stdout, run.stdout[-3000:] + run.stderr[-3000:]
+
+
+def test_a_stalled_rank_aborts_the_job_in_bounded_time():
+    run = mpirun(2, "stall", timeout=60)  # the stalled rank sleeps 120 s: only the abort ends it sooner
+    assert run.returncode != 0
+    assert "did not finish stage" in run.stderr, run.stderr[-3000:]
