@@ -7,6 +7,7 @@ import os
 from typing import Callable
 
 from .._render import LightField
+from .guard import Guard, _mpi
 from .local import GlobalGrid
 from .mpi_render import render
 
@@ -17,17 +18,17 @@ class InSitu:
     `grid` is the whole volume's GlobalGrid; `output` is None (execute returns the light
     field on the root), a callable `output(step, light_field)` called on the root, or a
     folder, where the root writes each step's Looking Glass quilt PNG. `every` renders every
-    n-th step only. The other keywords are `lfdvr.distributed.render`'s (shading, step, ...).
+    n-th step only. A failure on any rank, the output's included, is raised on every rank. The other keywords are `lfdvr.distributed.render`'s (shading, step, ...).
     """
 
     def __init__(self, camera, tf, grid: GlobalGrid, *, comm=None, output: str | Callable | None = None,
-                 every: int = 1, root: int = 0, **kw):
+                 every: int = 1, root: int = 0, timeout: float = 300.0, **kw):
         if not isinstance(grid, GlobalGrid):
             raise TypeError(f"grid must be a lfdvr.distributed.GlobalGrid, got {type(grid).__name__}")
         if isinstance(every, bool) or not isinstance(every, int) or every < 1:
             raise ValueError(f"every must be a positive integer, got {every!r}")
         self.camera, self.tf, self.grid, self.comm = camera, tf, grid, comm
-        self.output, self.every, self.root, self.kw = output, every, root, kw
+        self.output, self.every, self.root, self.timeout, self.kw = output, every, root, timeout, kw
         self.written: list[str] = []
 
     def execute(self, step: int, block, block_lo, cells) -> LightField | None:
@@ -36,15 +37,15 @@ class InSitu:
         (((x0, x1), (y0, y1), (z0, z1)))."""
         if step % self.every:
             return None
+        comm = _mpi().COMM_WORLD if self.comm is None else self.comm
         lf = render(self.camera, self.tf, block=block, block_lo=block_lo, cells=cells, grid=self.grid,
-                    comm=self.comm, root=self.root, **self.kw)
-        if lf is None or self.output is None:
-            return lf
-        if callable(self.output):
-            self.output(step, lf)
-        else:
-            from ..io.writers import write_quilt
+                    comm=comm, root=self.root, timeout=self.timeout, **self.kw)
+        with Guard(comm, self.timeout).stage(f"output of step {step}"):  # a failed write stops all
+            if lf is not None and callable(self.output):
+                self.output(step, lf)
+            elif lf is not None and self.output is not None:
+                from ..io.writers import write_quilt
 
-            os.makedirs(self.output, exist_ok=True)
-            self.written.append(write_quilt(lf.images, os.path.join(self.output, f"step{step:05d}")))
+                os.makedirs(self.output, exist_ok=True)
+                self.written.append(write_quilt(lf.images, os.path.join(self.output, f"step{step:05d}")))
         return lf
