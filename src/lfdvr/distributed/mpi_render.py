@@ -132,7 +132,7 @@ def render(camera: LightFieldCamera, tf: TransferFunction, *, volume: Volume | N
             boxes = [_box_of_cells(c, settings.brick_size, grid.dims) for c in all_cells]
             tree = kd_from_boxes(boxes, brick_grid(grid.dims, settings.brick_size), settings.brick_size)
             box = boxes[rank]
-    t_split = time.perf_counter()
+    t_split, cpu0 = time.perf_counter(), time.process_time()
     with guard.stage("render"):
         if box.empty:
             nu, nv = settings.views
@@ -144,11 +144,11 @@ def render(camera: LightFieldCamera, tf: TransferFunction, *, volume: Volume | N
             p = render_local(settings, block, block_lo, box)
             partial_images, bounds, core = p.images, p.bounds, p.stats
         orders = tree.orders(view_eyes(settings))
-    t_render = time.perf_counter()
+    t_render, cpu_render = time.perf_counter(), time.process_time() - cpu0
     with guard.stage("exchange"):
         images, xstats = exchange(comm, partial_images, bounds, orders, tile, root)
     mine = {"rank": rank, "box": (box.lo, box.hi), "t_split": t_split - t_start,
-            "t_render": t_render - t_split, "samples": int(core["samples"]),
+            "t_render": t_render - t_split, "cpu_render": cpu_render, "samples": int(core["samples"]),
             "nonempty_bricks": int(core["nonempty_bricks"]), "t_core_ess": core["t_ess"],
             "t_core_render": core["t_render"], **xstats}
     ranks = comm.gather(mine, root=root)
