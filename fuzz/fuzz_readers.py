@@ -73,7 +73,7 @@ def one_input(data: bytes) -> None:
 
 def main(argv) -> None:
     corpus = next((a for a in argv[1:] if not a.startswith("-")), None)
-    if corpus:
+    if corpus and (os.path.isdir(corpus) or not os.path.exists(corpus)):  # not a single input
         seed_corpus(corpus)
     atheris.Setup(argv, one_input)
     atheris.Fuzz()

@@ -118,3 +118,13 @@ def test_an_address_space_limit_is_a_memory_error_not_a_crash():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert "refused: the CPU naive render needs" in out.stdout and "light field" in out.stdout
+
+
+def test_framing_never_loops_on_degenerate_geometry():
+    # Found by fuzzing (fuzz/fuzz_types.py): a spacing whose extent overflowed to
+    # infinity made orbit's framing search run forever.
+    with pytest.raises(ValueError, match="beyond float range"):
+        lfdvr.Volume(np.zeros((4, 4, 4), np.float32), spacing=(1e308, 1.0, 1.0))
+    vol = lfdvr.Volume(np.zeros((4, 4, 4), np.float32), spacing=(1e300, 1e300, 1e300))
+    with pytest.raises(ValueError, match="cannot frame a volume whose bounding sphere has radius inf"):
+        lfdvr.LightFieldCamera.orbit(vol, views=(2, 1), view_size=(4, 4))  # its diagonal overflows

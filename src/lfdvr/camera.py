@@ -287,6 +287,8 @@ class _Framing:
     """
 
     def __init__(self, radius, views, view_size, cone, baseline, focus):
+        if not (math.isfinite(radius) and radius > 0):
+            raise ValueError(f"cannot frame a volume whose bounding sphere has radius {radius}")
         W, H = view_size
         self.radius, self.views, self.aspect = radius, views, W / H
         self.cone, self.baseline, self.focus = cone, baseline, focus
@@ -319,7 +321,7 @@ class _Framing:
         lo, hi = self.radius, 2.0 * self.radius
         while not self._fits(hi, tan_y):
             lo, hi = hi, 2.0 * hi
-            if hi > 1e12 * self.radius:
+            if not hi <= 1e12 * self.radius:  # (also ends the search on a NaN)
                 raise ValueError(f"no distance frames the volume with fov_y={fov_y} and this "
                                  "baseline or focus: widen fov_y or lower the baseline")
         for _ in range(100):
@@ -336,9 +338,9 @@ class _Framing:
 
         def half_needed(offset):
             lo, hi = 0.0, F
-            while self._clearance(hi, offset, d, F) < self.radius:
+            while not self._clearance(hi, offset, d, F) >= self.radius:
                 lo, hi = hi, 2.0 * hi
-                if hi > 1e12 * F:
+                if not hi <= 1e12 * F:  # (also ends the search on a NaN)
                     raise ValueError(f"no field of view frames the volume at distance {d:.4g} "
                                      "with this baseline or focus")
             for _ in range(100):

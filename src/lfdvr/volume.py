@@ -101,6 +101,11 @@ class Volume:
         spacing = positive_vector("spacing", spacing, 3)
         origin = finite_vector("origin", origin, 3)
         dmat = np.eye(3) if direction is None else _orthonormal(direction)
+        with np.errstate(over="ignore"):
+            far = origin + (np.array(data.shape[::-1], np.float64) - 1.0) * spacing
+        if not np.all(np.isfinite(far)):
+            raise ValueError(f"spacing {spacing.tolist()} and origin {origin.tolist()} put the volume's "
+                             f"far corner beyond float range for its {data.shape[::-1]} voxels")
         for a in (spacing, origin, dmat):
             a.flags.writeable = False
         set_ = object.__setattr__

@@ -303,3 +303,13 @@ def test_npy_header_lies(tmp_path):
     p.write_bytes(p.read_bytes() + b"\0" * 100)
     with pytest.raises(ReadError, match="larger than its header declares"):
         read_volume(p)
+
+
+def test_a_tiff_whose_pages_loop_is_refused_not_followed_for_ever():
+    # Found by coverage-guided fuzzing (fuzz/fuzz_readers.py): the second page's
+    # "next IFD" points to itself, and tifffile walked the chain without end.
+    import pathlib
+
+    path = pathlib.Path(__file__).resolve().parents[1] / "data" / "looping_ifd.tif"
+    with pytest.raises(ReadError, match="chain of image file directories loops"):
+        read_volume(path)

@@ -61,10 +61,28 @@ def _check_pages(p, tif):
                 )
 
 
+#: More pages than any volume stack holds: a chain this long is corrupt.
+MAX_PAGES = 1 << 20
+
+
+def _check_page_chain(p, tif):
+    """Walks the pages once, refusing a chain of IFDs that loops back on itself (found by
+    fuzzing: tifffile follows such a chain for ever) or that no volume would have."""
+    seen = set()
+    for i, page in enumerate(tif.pages):
+        if page.offset in seen:
+            raise ReadError(p, WHAT, f"page {i} repeats the page at byte {page.offset}: the chain "
+                            "of image file directories loops (corrupt file)")
+        seen.add(page.offset)
+        if i >= MAX_PAGES:
+            raise ReadError(p, WHAT, f"more than {MAX_PAGES} pages (corrupt file)")
+
+
 def open_tiff(path, dataset=None, **_):
     tifffile = require("tifffile", "TIFF")
     p = os.fspath(path)
     with wrap_errors(p, WHAT), tifffile.TiffFile(p) as tif:
+        _check_page_chain(p, tif)
         if not tif.series:
             raise ReadError(p, WHAT, "no image series in the file")
         series = tif.series[0]
