@@ -61,16 +61,20 @@ def float_scenes(draw):
     ert = draw(st.sampled_from([1.0, 0.9, 0.3]))
     renderer = draw(st.sampled_from(sorted(RENDERERS)))
     jitter = draw(st.booleans())
-    return vol, tf, cam, brick, same_ref, ert, renderer, jitter
+    # Shading off, the defaults, or coefficients of their own (shininess 0 and 1 included).
+    shading = draw(st.sampled_from([None, True, lfdvr.Shading(0.1, 0.8, 0.6, 1.0), lfdvr.Shading(0.3, 0.5, 1.0, 0.0),
+                                    lfdvr.Shading(0.0, 1.0, 0.2, 7.5)]))
+    return vol, tf, cam, brick, same_ref, ert, renderer, jitter, shading
 
 
 @given(float_scenes())
 def test_simd_is_bitwise_scalar(scene):
-    vol, tf, cam, brick, same_ref, ert, renderer, jitter = scene
-    note(f"{vol!r} {tf!r} {cam!r} brick={brick} same_ref={same_ref} ert={ert} {renderer} jitter={jitter}")
+    vol, tf, cam, brick, same_ref, ert, renderer, jitter, shading = scene
+    note(f"{vol!r} {tf!r} {cam!r} brick={brick} same_ref={same_ref} ert={ert} {renderer} jitter={jitter} "
+         f"shading={shading}")
     step = float(min(vol.spacing)) * 0.5
     kw = dict(step=step, ref_step=step if same_ref else None, ert=ert, brick_size=brick, jitter=jitter,
-              **RENDERERS[renderer])
+              shading=shading, **RENDERERS[renderer])
     assert_simd_is_scalar(vol, cam, tf, **kw)
 
 
@@ -86,8 +90,26 @@ def test_simd_on_a_shell_with_nan_voxels(renderer):
     tf = lfdvr.TransferFunction.preset("fire", (0.0, 1.0))
     cam = lfdvr.LightFieldCamera.orbit(vol, step=3, views=(3, 2), view_size=(37, 29))
     for ert in (1.0, 0.95):
-        scalar = assert_simd_is_scalar(vol, cam, tf, ert=ert, brick_size=16, **RENDERERS[renderer])
-        assert scalar.stats["samples"] > 10_000
+        for shading in (None, True):  # shaded: NaN/Inf voxels in the gradient stencils too
+            scalar = assert_simd_is_scalar(vol, cam, tf, ert=ert, brick_size=16, shading=shading,
+                                           **RENDERERS[renderer])
+            assert scalar.stats["samples"] > 10_000
+
+
+@pytest.mark.parametrize("renderer", sorted(RENDERERS))
+def test_simd_shading_on_an_anisotropic_grid(renderer):
+    # Unequal spacings (the gradient's divisors differ per axis), a voxel-wide
+    # slab at the domain's edge (the clamped stencil), a flat region (|g| = 0: n.l = 1).
+    vol = scenes.supernova((30, 26, 34), t=0.3)
+    data = np.array(vol.data)
+    data[:, :, :3] = 0.55
+    data[:, 0, :] = 0.8
+    vol = lfdvr.Volume(data, spacing=(0.7, 1.3, 1.0), origin=(-3.0, 2.0, 1.0))
+    tf = lfdvr.TransferFunction.preset("fire", (0.0, 1.0))
+    cam = lfdvr.LightFieldCamera.orbit(vol, step=7, views=(3, 3), view_size=(31, 27))
+    scalar = assert_simd_is_scalar(vol, cam, tf, shading=True, brick_size=8, **RENDERERS[renderer])
+    flat = render_with("none", vol, cam, tf, brick_size=8, **RENDERERS[renderer])
+    assert not np.array_equal(scalar.images, flat.images)  # the shading did something
 
 
 def test_simd_rays_longer_than_a_packet_list():

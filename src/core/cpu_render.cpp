@@ -203,9 +203,9 @@ private:
         RayBatch& rays = batch.rays;
         for (int y = pe.rect.y0; y < pe.rect.y1; ++y) {
             for (int x0 = pe.rect.x0; x0 < pe.rect.x1; x0 += lanes) {
-                float kmin[16], kmax[16], dq[3][16], inv_dq[3][16];
+                float kmin[16], kmax[16], dq[3][16], inv_dq[3][16], dir[3][16];
                 int hits = pixel_rays_simd(*simd_, c_, g_, in_.march, pe.view, y, x0, std::min(lanes, pe.rect.x1 - x0),
-                                           q0, b.tight.lo, b.tight.hi, kmin, kmax, dq, inv_dq);
+                                           q0, b.tight.lo, b.tight.hi, kmin, kmax, dq, inv_dq, dir);
                 for (; hits; hits &= hits - 1) {
                     const int l = __builtin_ctz((unsigned)hits), x = x0 + l;
                     float* px = pixel(pe, x, y);
@@ -214,7 +214,7 @@ private:
                     IndexRay r;
                     r.q0 = q0, r.dq = v3(dq[0][l], dq[1][l], dq[2][l]);
                     r.inv_dq = v3(inv_dq[0][l], inv_dq[1][l], inv_dq[2][l]);
-                    r.dir = v3(0.0f, 0.0f, 0.0f);  // unused: shaded renders are scalar
+                    r.dir = v3(dir[0][l], dir[1][l], dir[2][l]);
                     if (in_.march.jitter) jitter_ray(r, ray_jitter(pe.view, x, y));
                     // The listing tests every sample: a range two samples wider
                     // than the box's estimate either way (less than a step of
@@ -231,6 +231,7 @@ private:
                     if (rays.len[i] == 0) continue;  // every sample in empty leaves
                     rays.q0x[i] = r.q0.x, rays.q0y[i] = r.q0.y, rays.q0z[i] = r.q0.z;
                     rays.dqx[i] = r.dq.x, rays.dqy[i] = r.dq.y, rays.dqz[i] = r.dq.z;
+                    rays.dirx[i] = r.dir.x, rays.diry[i] = r.dir.y, rays.dirz[i] = r.dir.z;
                     rays.r[i] = px[0], rays.g[i] = px[1], rays.b[i] = px[2], rays.a[i] = px[3];
                     batch.out[i] = RayOut{px, first, (unsigned)pe.buffer};
                     if (++rays.rays == RayBatch::kRays) samples += flush(b, batch);

@@ -25,6 +25,8 @@ LFDVR_INLINE I region(F c, float size, float inv, I last) {
 struct Sampler {
     I hix, hiy, hiz, bx0, by0, bz0, vsy, vsz, o1, oy, oy1, oz, oz1, ozy, ozy1, tf_hi;
     F lo, inv_range, last;
+    F hx, hy, hz, two_sx, two_sy, two_sz, ka, kd, ks;  // shading
+    float shininess;
     const float* p;
     const float* t;
     bool sqrt_opacity;
@@ -40,6 +42,10 @@ struct Sampler {
         tf_hi = V::i(s.tf.n - 2);
         p = b.data, t = s.tf.table;
         sqrt_opacity = s.opacity_exponent == 0.5f;
+        hx = V::f((float)(s.nx - 1)), hy = V::f((float)(s.ny - 1)), hz = V::f((float)(s.nz - 1));
+        two_sx = V::f(s.two_sx), two_sy = V::f(s.two_sy), two_sz = V::f(s.two_sz);
+        ka = V::f(s.shading.ka), kd = V::f(s.shading.kd), ks = V::f(s.shading.ks);
+        shininess = s.shading.shininess;
     }
 
     // The value at q: the cell clamped into [0, n - 2], its eight corners.
@@ -79,6 +85,35 @@ struct Sampler {
         return lerp(V::gather(m, t + c, e4), V::gather(m, t + 4 + c, e4), f);
     }
 
+    // clampf(v, 0, hi): NaN gives 0.
+    __attribute__((always_inline)) static F clamp(F v, F hi) { return V::min(V::max(v, V::f(0.0f)), hi); }
+
+    // shade(s, gradient(b, g, q), dir, c) of sample.h in the lanes of m: the
+    // central differences of six trilinear values, n.l and Blinn-Phong. powf
+    // is the scalar one per lane (a vector pow would round differently).
+    __attribute__((always_inline)) void shade(F qx, F qy, F qz, F dx, F dy, F dz, M m, F& r, F& g, F& b) const {
+        const F one = V::f(1.0f), zero = V::f(0.0f);
+        const F gx = V::div(V::sub(value(clamp(V::add(qx, one), hx), qy, qz, m),
+                                   value(clamp(V::sub(qx, one), hx), qy, qz, m)), two_sx);
+        const F gy = V::div(V::sub(value(qx, clamp(V::add(qy, one), hy), qz, m),
+                                   value(qx, clamp(V::sub(qy, one), hy), qz, m)), two_sy);
+        const F gz = V::div(V::sub(value(qx, qy, clamp(V::add(qz, one), hz), m),
+                                   value(qx, qy, clamp(V::sub(qz, one), hz), m)), two_sz);
+        const F len = V::sqrt(V::add(V::add(V::mul(gx, gx), V::mul(gy, gy)), V::mul(gz, gz)));
+        const F gd = V::add(V::add(V::mul(gx, dx), V::mul(gy, dy)), V::mul(gz, dz));
+        const M lit = V::both(V::gt(len, zero), finite(len));
+        const F ndl = V::select(lit, one, V::min(V::div(V::abs(gd), len), one));
+        alignas(64) float n[W], pw[W];
+        V::store(n, ndl);
+        const unsigned lanes = V::bits(m);
+        for (int l = 0; l < W; ++l) pw[l] = (lanes >> l) & 1 ? powf(n[l], shininess) : 0.0f;
+        const F spec = V::mul(ks, V::load(pw));
+        const F diff = V::add(ka, V::mul(kd, ndl));
+        r = clamp(V::add(V::mul(r, diff), spec), one);
+        g = clamp(V::add(V::mul(g, diff), spec), one);
+        b = clamp(V::add(V::mul(b, diff), spec), one);
+    }
+
     __attribute__((always_inline)) F opacity(F a) const { return sqrt_opacity ? V::sub(V::f(1.0f), V::sqrt(V::sub(V::f(1.0f), a))) : a; }
 };
 
@@ -93,7 +128,8 @@ bool integrate_run(const SimdRun& s, const VoxelBlock<float>& b, const IndexRay&
         const int lanes = k1 - k < W ? k1 - k : W;
         const M active = V::first(lanes);
         const F kf = V::to_f(V::add(V::i(k), V::iota()));
-        const F v = smp.value(at(q0x, kf, dqx), at(q0y, kf, dqy), at(q0z, kf, dqz), active);
+        const F qx = at(q0x, kf, dqx), qy = at(q0y, kf, dqy), qz = at(q0z, kf, dqz);
+        const F v = smp.value(qx, qy, qz, active);
         I e4;
         F f;
         smp.position(v, e4, f);
@@ -106,9 +142,11 @@ bool integrate_run(const SimdRun& s, const VoxelBlock<float>& b, const IndexRay&
             continue;
         }
         V::store(A, smp.opacity(ca));
-        V::store(R, smp.channel(0, e4, f, seen));
-        V::store(G, smp.channel(1, e4, f, seen));
-        V::store(B, smp.channel(2, e4, f, seen));
+        F cr = smp.channel(0, e4, f, seen), cg = smp.channel(1, e4, f, seen), cb = smp.channel(2, e4, f, seen);
+        if (s.shading.enabled) smp.shade(qx, qy, qz, V::f(r.dir.x), V::f(r.dir.y), V::f(r.dir.z), seen, cr, cg, cb);
+        V::store(R, cr);
+        V::store(G, cg);
+        V::store(B, cb);
         for (int n = 0; n < lanes; ++n) {  // front to back, as integrate_sample
             ++taken;
             if (!((visible >> n) & 1)) continue;
@@ -129,7 +167,8 @@ bool integrate_run(const SimdRun& s, const VoxelBlock<float>& b, const IndexRay&
 // [kmin, kmax]: computed here rather than stored, a brick pass touches no
 // per-pixel memory but its sub-buffers.
 int pixel_rays(const CameraParams& c, const GridParams& g, const MarchParams& m, int view, int y, int x0, int lanes,
-               V3 q0, V3 lo, V3 hi, float* kmin_out, float* kmax_out, float* dq_out, float* idq_out) {
+               V3 q0, V3 lo, V3 hi, float* kmin_out, float* kmax_out, float* dq_out, float* idq_out,
+               float* dir_out) {
     // view_ray(): the scalar parts, then the pixel's window point a.
     const float ox = ((float)(view % c.nu) - 0.5f * (float)(c.nu - 1)) * c.bx;
     const float oy = -((float)(view / c.nu) - 0.5f * (float)(c.nv - 1)) * c.by;
@@ -155,6 +194,7 @@ int pixel_rays(const CameraParams& c, const GridParams& g, const MarchParams& m,
         const F inv = V::select(still, V::div(V::f(1.0f), dq), zero);
         V::store(dq_out + 16 * axis, dq);  // rows of 16 lanes, whatever W
         V::store(idq_out + 16 * axis, inv);
+        V::store(dir_out + 16 * axis, dirs[axis]);
         // box_range(): a ray not moving along the axis misses unless it lies in the slab.
         const F q = V::f(comp(q0, axis)), l = V::f(comp(lo, axis)), h = V::f(comp(hi, axis));
         miss = V::either(miss, V::both(still, V::either(V::lt(q, l), V::gt(q, h))));
@@ -215,6 +255,9 @@ i64 sample_packet(const SimdRun& s, const VoxelBlock<float>& b, RayBatch& batch,
     const F dqx = V::gather(batch.dqx, id), dqy = V::gather(batch.dqy, id), dqz = V::gather(batch.dqz, id);
     F R = V::gather(batch.r, id), G = V::gather(batch.g, id), B = V::gather(batch.b, id), A = V::gather(batch.a, id);
     const I len = V::select(in_packet, V::i(0), V::gather(batch.len, id));
+    const bool shaded = s.shading.enabled;
+    const F dx = shaded ? V::gather(batch.dirx, id) : V::f(0.0f), dy = shaded ? V::gather(batch.diry, id) : dx,
+            dz = shaded ? V::gather(batch.dirz, id) : dx;
     int longest = 0;
     for (int l = 0; l < lanes; ++l) longest = batch.len[ray[l]] > longest ? batch.len[ray[l]] : longest;
     M alive = in_packet;
@@ -241,9 +284,11 @@ i64 sample_packet(const SimdRun& s, const VoxelBlock<float>& b, RayBatch& batch,
         if (!V::any(visible)) continue;
         // integrate_sample's compositing, in the visible lanes.
         const F w = V::mul(V::sub(one, A), smp.opacity(ca));
-        R = V::select(visible, R, V::add(R, V::mul(w, smp.channel(0, e4, f, visible))));
-        G = V::select(visible, G, V::add(G, V::mul(w, smp.channel(1, e4, f, visible))));
-        B = V::select(visible, B, V::add(B, V::mul(w, smp.channel(2, e4, f, visible))));
+        F cr = smp.channel(0, e4, f, visible), cg = smp.channel(1, e4, f, visible), cb = smp.channel(2, e4, f, visible);
+        if (shaded) smp.shade(qx, qy, qz, dx, dy, dz, visible, cr, cg, cb);
+        R = V::select(visible, R, V::add(R, V::mul(w, cr)));
+        G = V::select(visible, G, V::add(G, V::mul(w, cg)));
+        B = V::select(visible, B, V::add(B, V::mul(w, cb)));
         A = V::select(visible, A, V::add(A, w));
         // A lane stops at the sample that takes it to the ERT threshold.
         alive = V::but_not(alive, V::both(visible, V::not_lt(A, ert)));

@@ -5,6 +5,7 @@
 #include "simd_run.h"
 
 #include <atomic>
+#include <cmath>
 #include <stdexcept>
 
 #if defined(__x86_64__) && defined(__GNUC__)
@@ -81,13 +82,14 @@ void set_simd(const std::string& isa) {
 const SimdRun* simd_params(SimdRun& s, const GridParams& g, const TFParams& tf, const MarchParams& m,
                            bool float_voxels, i64 block_voxels) {
     const float e = m.opacity_exponent;
-    if (cpu_isa() == Isa::none || !float_voxels || m.shading.enabled || (e != 1.0f && e != 0.5f) ||
+    if (cpu_isa() == Isa::none || !float_voxels || (e != 1.0f && e != 0.5f) ||
         block_voxels >= (i64)1 << 31 || tf.n < 2)
         return nullptr;
     // The instruction set is read once per render: a change (set_simd) from
     // another thread takes effect from the next render, never inside one.
     const bool wide = cpu_isa() == Isa::avx512;
-    s = SimdRun{g.nx, g.ny, g.nz, tf, e, m.ert, wide, wide ? 16 : 8};
+    s = SimdRun{g.nx,   g.ny, g.nz, tf, e, m.ert, m.shading, 2.0f * g.spacing.x, 2.0f * g.spacing.y,
+                2.0f * g.spacing.z, wide, wide ? 16 : 8};
     return &s;
 }
 
@@ -134,8 +136,8 @@ int list_samples_simd(const SimdRun& s, const ListParams& p, const IndexRay& r, 
 
 int pixel_rays_simd(const SimdRun& s, const CameraParams& c, const GridParams& g, const MarchParams& m, int view,
                     int y, int x0, int lanes, V3 q0, V3 lo, V3 hi, float* kmin, float* kmax, float (*dq)[16],
-                    float (*inv_dq)[16]) {
-    return LFDVR_ISA_CALL(s, pixel_rays(c, g, m, view, y, x0, lanes, q0, lo, hi, kmin, kmax, dq[0], inv_dq[0]));
+                    float (*inv_dq)[16], float (*dir)[16]) {
+    return LFDVR_ISA_CALL(s, pixel_rays(c, g, m, view, y, x0, lanes, q0, lo, hi, kmin, kmax, dq[0], inv_dq[0], dir[0]));
 }
 
 i64 sample_packet_simd(const SimdRun& s, const VoxelBlock<float>& block, RayBatch& batch, const int* rays,

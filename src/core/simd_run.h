@@ -21,6 +21,8 @@ struct SimdRun {
     int nx, ny, nz;
     TFParams tf;
     float opacity_exponent, ert;
+    ShadingParams shading;  // shading.enabled: the gradient and Blinn-Phong on the lanes
+    float two_sx, two_sy, two_sz;  // 2 * spacing: the gradient's divisors
     bool avx512;  // the instruction set, chosen once per render
     int lanes;    // rays per packet: 16 with AVX-512, 8 with AVX2
 };
@@ -38,8 +40,8 @@ std::vector<std::string> simd_isas();
 void set_simd(const std::string& isa);
 
 // The SIMD parameters of a render, or nullptr where it must stay scalar: no
-// AVX2 here or set_simd("none"), voxels other than float32, shading (its
-// gradient stencil is scalar), an opacity exponent other than 1 or 1/2, or
+// AVX2 here or set_simd("none"), voxels other than float32, an opacity
+// exponent other than 1 or 1/2, or
 // blocks too big for 32-bit gather offsets (`block_voxels` is the largest).
 const SimdRun* simd_params(SimdRun& storage, const GridParams& g, const TFParams& tf, const MarchParams& m,
                            bool float_voxels, i64 block_voxels);
@@ -61,6 +63,7 @@ struct RayBatch {
     alignas(32) float q0x[kRays], q0y[kRays], q0z[kRays], dqx[kRays], dqy[kRays], dqz[kRays];
     alignas(32) int len[kRays];  // samples listed per ray
     alignas(32) float r[kRays], g[kRays], b[kRays], a[kRays];
+    alignas(32) float dirx[kRays], diry[kRays], dirz[kRays];  // world direction (shading)
     int rays = 0;
     int room = 0;         // samples a ray's list holds
     std::vector<int> ks;  // ks[room * i + n]: ray i's n-th sample (its k)
@@ -100,13 +103,13 @@ struct ListParams {
 int list_samples_simd(const SimdRun& s, const ListParams& p, const IndexRay& r, int k0, int k1, int* out);
 
 // The index-space rays (index_ray of view_ray) of pixels x0 .. x0 + W - 1 of
-// row y of `view`, whose origin is q0, into dq[axis][lane] and
-// inv_dq[axis][lane], and which of the first `lanes` box_range(r, lo, hi)
+// row y of `view`, whose origin is q0, into dq[axis][lane],
+// inv_dq[axis][lane] and dir[axis][lane] (the world direction), and which of the first `lanes` box_range(r, lo, hi)
 // keeps, as bits, with each one's estimated [kmin, kmax]: the scalar
 // operations, W pixels at a time.
 int pixel_rays_simd(const SimdRun& s, const CameraParams& c, const GridParams& g, const MarchParams& m, int view,
                     int y, int x0, int lanes, V3 q0, V3 lo, V3 hi, float* kmin, float* kmax, float (*dq)[16],
-                    float (*inv_dq)[16]);
+                    float (*inv_dq)[16], float (*dir)[16]);
 
 // Integrates the listed samples of the batch's rays rays[0 .. lanes - 1]
 // (lanes <= W) into their accumulators, front to back, as IntegrateBody
