@@ -13,7 +13,7 @@ import lfdvr
 from lfdvr import scenes
 from lfdvr._render import make_job
 from lfdvr.backends import cuda
-from tolerances import PARITY
+from tolerances import PARITY, ert_bound
 
 needs_gpu = pytest.mark.skipif(not cuda.available(), reason=f"no CUDA device: {cuda.unavailable_reason() or '?'}")
 
@@ -76,6 +76,26 @@ def test_wave_groupings_give_the_same_image(device, waves, monkeypatch):
     tf = lfdvr.TransferFunction.preset("fire")
     out, ref = against_cpu(device, vol, cam, tf, "bricked", brick_size=3)
     assert out.stats["launches"] > 1
+
+
+def test_ert_across_sub_buffers_takes_the_cpus_samples(device, monkeypatch):
+    # Rays that saturate across many sub-buffers: the kernel skips what the
+    # CPU skips (its pixel's saturation, and the per-pixel map of the
+    # frontmost saturated sub-buffer). One brick per launch renders in the
+    # CPU's order, so the samples are the CPU's exactly; waves (threads of
+    # several bricks at once, read before another lowers the map) stay within
+    # the ERT bound.
+    vol = scenes.supernova(32, t=0.8)
+    cam = lfdvr.LightFieldCamera.orbit(vol, step=9, views=(4, 3), view_size=(14, 12), zoom=3.0)
+    tf = lfdvr.TransferFunction(np.array([[1.0, 0.5, 0.2, 0.15], [0.2, 0.6, 1.0, 0.2]]), (0.0, 1.0))
+    plain = lfdvr.render(vol, cam, tf, method="bricked", brick_size=4, ert=1.0)
+    monkeypatch.setenv(cuda.WAVES_ENV, "brick")
+    out, ref = against_cpu(device, vol, cam, tf, "bricked", brick_size=4, ert=0.9)
+    assert out.stats["samples"] == ref.stats["samples"] < 0.7 * plain.stats["samples"]
+    monkeypatch.setenv(cuda.WAVES_ENV, "overlap")
+    out = device.render(vol, cam, tf, method="bricked", brick_size=4, ert=0.9)
+    np.testing.assert_allclose(out.images, ref.images, atol=ert_bound(0.9), rtol=0)
+    assert out.stats["samples"] < 0.7 * plain.stats["samples"]
 
 
 def test_leaf_skipping_takes_the_cpus_samples(device):

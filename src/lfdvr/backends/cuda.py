@@ -351,11 +351,15 @@ def execute(dev, work: HostWork, job) -> tuple[np.ndarray, dict]:
         leaves = dev.upload(work.leaf_empty) if work.leaf else dummy
         lnx, lny, lnz = (np.int32(v) for v in work.leaf_dims)
         sub = dev.zeros(max(L.sub_buffer_floats, 4), np.float32)  # transparent: bricks composite under
+        # ERT across sub-buffers: per view pixel, the frontmost saturated sub-buffer (all ones: none).
+        ended = np.uint64(0)
+        if float(job.march.ert) < 1.0:
+            ended = dev.upload(np.full(views * H * W, 0xFFFFFFFF, np.uint32))
         dev.mark("t_upload")
         for e0, e1, npix in work.waves:
             dev.launch("lfdvr_bricked", (_ceil(npix, 256),), (256,),
                        (P, table, voxels, tex, bricks, entries, pixel_start, np.int64(e0), np.int64(e1),
-                        buffers, sub, leaves, np.int32(work.leaf), lnx, lny, lnz, samples))
+                        buffers, sub, ended, leaves, np.int32(work.leaf), lnx, lny, lnz, samples))
         dev.mark("t_render")
         dev.launch("lfdvr_composite", (_ceil(W, 16), _ceil(H, 16), views), (16, 16, 1),
                    (buffers, vbo, sub, np.int32(W), np.int32(H), images))

@@ -139,21 +139,40 @@ LFDVR_DEV void add_samples(unsigned long long* counter, int taken) {
 #endif
 }
 
+// Early ray termination across sub-buffers: ended[pixel of a view] is the
+// frontmost sub-buffer whose piece of that ray saturated (all ones: none).
+// Only ever lowered (atomicMin); a thread that reads it before another brick
+// of its wave lowers it marches in vain, never wrongly: skipping behind
+// A >= ert is the ERT bound of one march, as on the CPU (cpu_render.cpp).
+LFDVR_DEV bool ended_before(const unsigned* ended, i64 pixel, int buffer) {
+    return ended && ended[pixel] < (unsigned)buffer;
+}
+LFDVR_DEV void mark_ended(unsigned* ended, i64 pixel, int buffer) {
+#if defined(LFDVR_GPU)
+    atomicMin(ended + pixel, (unsigned)buffer);
+#else
+    if ((unsigned)buffer < ended[pixel]) ended[pixel] = (unsigned)buffer;
+#endif
+}
+
 // One brick's samples of pixel (x, y) of an entry, composited under what its
 // sub-buffer pixel holds (the bricks before it in render order). With a leaf
 // mask, the TF-empty leaves inside the brick are skipped (march_leaves takes
-// the same non-empty samples as march_owned, as on the CPU).
+// the same non-empty samples as march_owned, as on the CPU). With an ERT map
+// (`ended`, or null), pieces behind a saturated sub-buffer are skipped.
 LFDVR_DEV int brick_pixel(const Context& c, const BrickLaunch& b, const EntryLaunch& e, const SubBuffer& sb,
                           const Voxel* pool, unsigned long long tex, const LeafMask& leaves, float* subbuffers,
-                          int x, int y) {
+                          unsigned* ended, int x, int y) {
     float* px = subbuffers + sb.offset + 4 * ((i64)(y - sb.rect.y0) * (sb.rect.x1 - sb.rect.x0) + (x - sb.rect.x0));
-    if (px[3] >= c.m.ert) return 0;
+    const i64 pixel = ((i64)e.view * c.cam.height + y) * c.cam.width + x;
+    if (px[3] >= c.m.ert || ended_before(ended, pixel, e.buffer)) return 0;
     const BrickBounds bb = brick_bounds(c.g, b.size, b.nbx, b.nby, b.nbz, b.bx, b.by, b.bz);
     const IndexRay r = pixel_ray(c.cam, c.g, c.m, e.view, x, y);
     VoxelBlock<Sampler> block = block_of(pool, tex, b.pool_offset, b.x0, b.y0, b.z0, b.sx, b.sy, b.ax, b.ay, b.az);
     IntegrateBody<Sampler> body{&block, &c.g, &c.tf, &c.m, r.dir, {px[0], px[1], px[2], px[3]}};
     int taken = march_brick(r, bb, c.g, leaves, body);
     px[0] = body.acc.r, px[1] = body.acc.g, px[2] = body.acc.b, px[3] = body.acc.a;
+    if (ended && body.acc.a >= c.m.ert) mark_ended(ended, pixel, e.buffer);
     return taken;
 }
 
@@ -197,14 +216,16 @@ extern "C" __global__ void lfdvr_octree(const LaunchParams* __restrict__ P, cons
 // their rectangles; pixel_start is the prefix sum of the rectangles' areas.
 // With leaf > 0, leaf_empty flags the TF-empty leaves of `leaf` cells
 // (lnx x lny x lnz of them, x fastest) that are skipped inside bricks.
+// `ended` (views x height x width, or null where ERT is off) is the ERT map
+// of brick_pixel, kept across the waves of a render.
 extern "C" __global__ void lfdvr_bricked(const LaunchParams* __restrict__ P, const float* __restrict__ table,
                                          const Voxel* __restrict__ pool, unsigned long long tex,
                                          const BrickLaunch* __restrict__ bricks,
                                          const EntryLaunch* __restrict__ entries,
                                          const i64* __restrict__ pixel_start, i64 e0, i64 e1,
                                          const SubBuffer* __restrict__ buffers, float* subbuffers,
-                                         const u8* __restrict__ leaf_empty, int leaf, int lnx, int lny, int lnz,
-                                         unsigned long long* samples) {
+                                         unsigned* ended, const u8* __restrict__ leaf_empty, int leaf, int lnx,
+                                         int lny, int lnz, unsigned long long* samples) {
     Context c = context(P, table);
     i64 p = pixel_start[e0] + (i64)blockIdx.x * blockDim.x + threadIdx.x;
     int taken = 0;
@@ -220,7 +241,8 @@ extern "C" __global__ void lfdvr_bricked(const LaunchParams* __restrict__ P, con
         const i64 local = p - pixel_start[lo];
         const int x = e.x0 + (int)(local % w), y = e.y0 + (int)(local / w);
         const LeafMask leaves = {leaf > 0 ? leaf_empty : nullptr, leaf, lnx, lny, lnz};
-        taken = brick_pixel(c, bricks[e.render_pos], e, buffers[e.buffer], pool, tex, leaves, subbuffers, x, y);
+        taken = brick_pixel(c, bricks[e.render_pos], e, buffers[e.buffer], pool, tex, leaves, subbuffers, ended,
+                            x, y);
     }
     add_samples(samples, taken);
 }
