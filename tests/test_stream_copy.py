@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import lfdvr
-from lfdvr.sources import copy_volume, iter_volumes
+from lfdvr._sources import copy_volume, iter_volumes
 
 STEPS = 30
 SHAPE = (4, 5, 6)

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import lfdvr
-from lfdvr import stream as stream_module
+from lfdvr import _stream as stream_module
 
 #: A hang detector, not a timing: a healthy stream ends in milliseconds.
 WATCHDOG = 20.0

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import lfdvr
-from lfdvr.transfer import TransferSpec, load_transfer_function, percentile_range, preset_names
+from lfdvr._transfer import TransferSpec, load_transfer_function, percentile_range, preset_names
 
 
 def _old_formulas():

@@ -17,8 +17,8 @@ import numpy as np
 
 from . import _core
 from ._validate import positive_float
-from .camera import LightFieldCamera
-from .volume import Volume
+from ._camera import LightFieldCamera
+from ._volume import Volume
 
 #: Leaf size (cells) of the octree baseline.
 OCTREE_LEAF = 8

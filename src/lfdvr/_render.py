@@ -13,9 +13,9 @@ from . import _core
 from ._params import BRICK_LEAF, OCTREE_LEAF, camera_params, default_brick_size, march_params
 from ._validate import as_volume
 from .backends import Backend, select
-from .camera import LightFieldCamera
-from .transfer import TransferFunction
-from .volume import Volume
+from ._camera import LightFieldCamera
+from ._transfer import TransferFunction
+from ._volume import Volume
 
 Method = Literal["naive", "octree", "bricked"]
 BackendName = Literal["cpu", "cuda", "auto"]

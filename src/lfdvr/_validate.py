@@ -54,7 +54,7 @@ def positive_float(name: str, value, *, allow_none: bool = False):
 def as_volume(value, name: str = "volume"):
     """`value` as an lfdvr.Volume: a Volume as it is, a 3D numpy array with spacing 1 and
     origin 0; anything else is a TypeError that says what to pass."""
-    from .volume import Volume
+    from ._volume import Volume
 
     if isinstance(value, Volume):
         return value

@@ -11,10 +11,10 @@ import os
 import time
 
 from . import io, scenes
-from .camera import LightFieldCamera
+from ._camera import LightFieldCamera
 from .progress import Progress
-from .stream import Renderer
-from .transfer import TransferFunction
+from ._stream import Renderer
+from ._transfer import TransferFunction
 
 QUILT_VIEWS = (48, 1)  # Looking Glass Portrait: 8 x 6 tiles, horizontal parallax only
 QUILT_VIEW_SIZE = (96, 128)  # aspect 0.75, as the Portrait's views

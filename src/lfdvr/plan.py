@@ -14,9 +14,9 @@ import numpy as np
 
 from . import _core
 from ._params import camera_params, march_params, volume_args
-from .camera import LightFieldCamera
-from .transfer import TransferFunction
-from .volume import Volume
+from ._camera import LightFieldCamera
+from ._transfer import TransferFunction
+from ._volume import Volume
 
 
 @dataclasses.dataclass

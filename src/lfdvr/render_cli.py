@@ -194,7 +194,7 @@ def _available_bytes() -> int | None:
 def _check(args):
     """Every check that needs no data; returns what the run needs. Errors exit with code 2."""
     from . import scenes
-    from .transfer import TransferSpec
+    from ._transfer import TransferSpec
 
     error = args.parser.error
     if (args.input is None) == (args.scene is None):
@@ -325,7 +325,7 @@ def run(args) -> int:
     from . import io
     from .io.writers import QuiltVideoWriter, quilt_filename
     from .progress import Progress, log
-    from .transfer import percentile_range
+    from ._transfer import percentile_range
 
     formats, rig, tf_spec, files = _check(args)
     t0 = time.perf_counter()

@@ -21,7 +21,7 @@ import numbers
 
 import numpy as np
 
-from .volume import Volume
+from ._volume import Volume
 
 __all__ = [
     "SCENES",

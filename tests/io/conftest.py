@@ -19,7 +19,7 @@ def _drop():
 
 def _ensure_importable():
     try:
-        import lfdvr.volume
+        import lfdvr._volume
 
         return
     except ImportError:
@@ -27,7 +27,7 @@ def _ensure_importable():
     if str(SRC) not in sys.path:
         sys.path.insert(0, str(SRC))
     try:
-        import lfdvr.volume  # noqa: F401
+        import lfdvr._volume  # noqa: F401
 
         return
     except ImportError:

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from lfdvr.io import ReadError, probe, read_volume
-from lfdvr.volume import Volume
+from lfdvr._volume import Volume
 
 LPS = np.diag([-1.0, -1.0, 1.0])
 SPACING = (0.5, 0.8, 2.0)

@@ -10,7 +10,7 @@ import pytest
 
 import lfdvr
 from lfdvr.io import ReadError, probe, read_sequence, read_volume
-from lfdvr.volume import Volume
+from lfdvr._volume import Volume
 
 from test_readers import vol_data, write_mhd
 

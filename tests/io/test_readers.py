@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from lfdvr.io import probe, read_sequence, read_volume
-from lfdvr.volume import Volume
+from lfdvr._volume import Volume
 
 
 def vol_data(shape=(5, 6, 7), dtype=np.float32, seed=0):

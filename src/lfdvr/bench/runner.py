@@ -16,11 +16,11 @@ import numpy as np
 from tqdm import tqdm
 
 from .. import _core, scenes
-from ..camera import LightFieldCamera
+from .._camera import LightFieldCamera
 from ..io import read_volume
 from .._render import render
-from ..transfer import TransferFunction
-from ..volume import Volume
+from .._transfer import TransferFunction
+from .._volume import Volume
 from .presets import BRICKED, RENDERERS, Study
 
 #: Stage timings every row carries (the paper's Figure 3 stages).

@@ -23,10 +23,10 @@ import contextlib
 import time
 
 from .. import _core, scenes
-from ..camera import LightFieldCamera  # noqa: F401
+from .._camera import LightFieldCamera  # noqa: F401
 from .runner import rig
-from ..stream import Renderer
-from ..transfer import TransferFunction
+from .._stream import Renderer
+from .._transfer import TransferFunction
 
 
 def _times(steps: int) -> list[float]:

@@ -35,9 +35,9 @@ import time
 
 import numpy as np
 
-from ..camera import LightFieldCamera
-from ..transfer import TransferFunction
-from ..volume import Volume
+from .._camera import LightFieldCamera
+from .._transfer import TransferFunction
+from .._volume import Volume
 
 #: The fixed-point caster stops a ray once its remaining opacity (15-bit fixed
 #: point, 0x7fff = 1) falls below 0xff (VTKKWRCHelper_CompositeColorAndCheck-

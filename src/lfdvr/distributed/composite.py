@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..camera import LightFieldCamera
-from ..transfer import TransferFunction
-from ..volume import Volume
+from .._camera import LightFieldCamera
+from .._transfer import TransferFunction
+from .._volume import Volume
 from .boxes import BrickBox, KdTree, brick_grid, kd_from_boxes, kd_split
 from .local import GlobalGrid, block_of, make_settings, nonempty_bricks, render_local, view_eyes
 

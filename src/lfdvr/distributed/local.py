@@ -17,9 +17,9 @@ import numpy as np
 
 from .. import _core
 from .._params import BRICK_LEAF, camera_params, default_brick_size, march_params
-from ..camera import LightFieldCamera
-from ..transfer import TransferFunction
-from ..volume import Volume, _orthonormal, _sample_array
+from .._camera import LightFieldCamera
+from .._transfer import TransferFunction
+from .._volume import Volume, _orthonormal, _sample_array
 from .boxes import BrickBox, brick_grid
 
 

@@ -15,9 +15,9 @@ import time
 import numpy as np
 
 from .._render import LightField
-from ..camera import LightFieldCamera
-from ..transfer import TransferFunction
-from ..volume import Volume
+from .._camera import LightFieldCamera
+from .._transfer import TransferFunction
+from .._volume import Volume
 from .boxes import BrickBox, brick_grid, kd_from_boxes, kd_split
 from .guard import Guard, _mpi
 from .local import GlobalGrid, block_of, make_settings, render_local, view_eyes

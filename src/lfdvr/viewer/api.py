@@ -73,7 +73,7 @@ def view(source, camera=None, tf=None, *, quilt=None, mode="latest", host="127.0
     Looking Glass quilt. `calibration` is a visual.json path or dict.
     `render_options` go to lfdvr.Renderer (backend, method, shading, ...).
     """
-    from ..transfer import TransferFunction
+    from .._transfer import TransferFunction
 
     steps = source if isinstance(source, Steps) else Steps.from_source(source)
     first = steps.get(0)

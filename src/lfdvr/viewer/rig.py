@@ -7,9 +7,9 @@ import math
 
 import numpy as np
 
-from ..camera import LightFieldCamera
-from ..transfer import TransferFunction
-from ..volume import Volume
+from .._camera import LightFieldCamera
+from .._transfer import TransferFunction
+from .._volume import Volume
 
 PRESETS = ("fire", "bone", "cool", "grey")
 

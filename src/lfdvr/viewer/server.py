@@ -17,7 +17,7 @@ from importlib import resources
 
 from aiohttp import WSMsgType, web
 
-from ..stream import Renderer, StepError
+from .._stream import Renderer, StepError
 from . import encode
 from .hub import Hub
 from .protocol import MessageError, pack_frame, parse_message

@@ -10,8 +10,8 @@ from collections.abc import Callable, Iterator
 
 import numpy as np
 
-from ..sources import iter_volumes
-from ..volume import Volume
+from .._sources import iter_volumes
+from .._volume import Volume
 
 CACHE_BYTES = 1 << 30  # steps held for scrubbing; older ones are evicted first
 

@@ -23,7 +23,7 @@ sequence, in natural order). ``dataset=`` picks an array in HDF5/Zarr/.npz/VTI f
 and a series (SeriesInstanceUID) in a DICOM folder; it is refused for formats that hold
 one array.
 
-Arrays are returned as :class:`lfdvr.volume.Volume` in our (z, y, x) order with spacing
+Arrays are returned as :class:`lfdvr._volume.Volume` in our (z, y, x) order with spacing
 and origin in (x, y, z) world units and ``direction`` (3x3, columns: the world
 directions of the index axes) in RAS world space; voxel ``[k, j, i]`` sits at
 ``origin + direction @ ((i, j, k) * spacing)``. Orientation is read from NIfTI affines,
@@ -46,7 +46,7 @@ import os
 import re
 from collections.abc import Iterator
 
-from ...volume import Volume
+from ..._volume import Volume
 import numpy as np
 
 from ._common import ReadError, Source

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ...volume import Volume
+from ..._volume import Volume
 
 EXTRAS = {
     "nibabel": "nifti",

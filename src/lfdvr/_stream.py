@@ -33,11 +33,11 @@ from typing import Literal
 
 import numpy as np
 
-from .camera import LightFieldCamera
+from ._camera import LightFieldCamera
 from ._render import LightField, make_job, prepare_job, run_job
-from .sources import iter_volumes
-from .transfer import TransferFunction
-from .volume import Volume
+from ._sources import iter_volumes
+from ._transfer import TransferFunction
+from ._volume import Volume
 
 Mode = Literal["lossless", "latest"]
 

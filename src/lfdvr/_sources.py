@@ -8,7 +8,7 @@ from collections.abc import Iterable, Iterator
 import numpy as np
 
 from .io.readers import read_sequence
-from .volume import Volume
+from ._volume import Volume
 
 
 def iter_volumes(source, *, spacing=(1.0, 1.0, 1.0), origin=(0.0, 0.0, 0.0),
