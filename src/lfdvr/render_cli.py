@@ -15,6 +15,7 @@ import time
 
 import numpy as np
 
+from . import _memory
 from . import cli_args as A
 
 FORMATS = ("grid", "views", "quilt", "exr", "npy", "mp4")
@@ -177,20 +178,6 @@ def _formats(text, error) -> set[str]:
     return formats
 
 
-def _available_bytes() -> int | None:
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except (OSError, ValueError, IndexError):
-        pass
-    try:
-        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    except (ValueError, OSError, AttributeError):
-        return None
-
-
 def _check(args):
     """Every check that needs no data; returns what the run needs. Errors exit with code 2."""
     from . import scenes
@@ -208,7 +195,7 @@ def _check(args):
         args.frames = args.frames or 1
         if args.preview:
             args.size, args.frames = min(args.size, PREVIEW_SIZE), min(args.frames, PREVIEW_STEPS)
-        need, free = args.size**3 * SCENE_BYTES_PER_VOXEL, _available_bytes()
+        need, free = args.size**3 * SCENE_BYTES_PER_VOXEL, _memory.available()
         if free is not None and need > free:
             error(f"--size {args.size} needs about {need / 2**30:.3g} GiB to build one time step; "
                   f"{free / 2**30:.3g} GiB are available")
