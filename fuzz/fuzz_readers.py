@@ -21,6 +21,10 @@ import atheris
 with atheris.instrument_imports():
     import numpy as np
 
+    # Every reader module inside the instrumented block: they are imported lazily
+    # by format otherwise, and their branches would not guide the fuzzer.
+    from lfdvr.io.readers import (  # noqa: F401
+        _common, dicom, hdf5, metaimage, nifti, npy, nrrd, tiff, vti)
     from lfdvr.io import ReadError, read_volume
 
 HERE = os.path.dirname(os.path.abspath(__file__))

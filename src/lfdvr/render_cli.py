@@ -8,10 +8,12 @@ options and the light field's memory), so that a mistake never costs a render.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import itertools
 import os
 import time
+import types
 
 import numpy as np
 
@@ -92,6 +94,9 @@ def add_parser(subparsers):
     opt = p.add_argument_group("rendering")
     opt.add_argument("--step", type=A.positive_number, help="sample distance in world units")
     opt.add_argument("--shading", action="store_true", help="headlight Blinn-Phong shading")
+    opt.add_argument("--distributed", action="store_true",
+                     help="under mpirun: the ranks split the volume's bricks and composite each "
+                     "view in visibility order; rank 0 writes the files (docs/distributed.md)")
     opt.add_argument("--jitter", action="store_true",
                      help="start each ray's samples at its own fraction of a step: no wood-grain "
                      "rings (docs/conventions.md)")
@@ -306,6 +311,34 @@ def _single_frame(light_field):
     yield lfdvr.Frame(index=0, timestamp=time.time(), light_field=light_field, timings={})
 
 
+def _distributed_frames(args, volumes, cam, tf, comm):
+    """Each step rendered by all the ranks of `comm` (a collective per step); the frames
+    come out on rank 0 only, the other ranks yield nothing."""
+    import lfdvr
+
+    from .distributed import render as render_distributed
+
+    opts = dict(step=args.step, ert=args.ert, shading=True if args.shading else None, jitter=args.jitter)
+    for index, volume in enumerate(volumes):
+        lf = render_distributed(cam, tf, volume=volume, comm=comm, brick_size=args.brick_size, **opts)
+        if lf is not None:
+            yield lfdvr.Frame(index=index, timestamp=time.time(), light_field=lf, timings={})
+
+
+def _world(args):
+    """MPI.COMM_WORLD for --distributed (None without it); a missing mpi4py is a usage error."""
+    if not args.distributed:
+        return None
+    if args.method != "bricked" or args.backend == "cuda" or args.sampling == "hardware":
+        args.parser.error("--distributed renders with the bricked renderer on the CPU")
+    try:
+        from mpi4py import MPI
+    except ImportError:
+        args.parser.error("--distributed needs mpi4py and an MPI: pip install 'lfdvr[mpi]', then "
+                          "mpirun -n N lfdvr render ... --distributed")
+    return MPI.COMM_WORLD
+
+
 def run(args) -> int:
     import lfdvr
 
@@ -315,6 +348,8 @@ def run(args) -> int:
     from ._transfer import percentile_range
 
     formats, rig, tf_spec, files = _check(args)
+    comm = _world(args)
+    writer = comm is None or comm.Get_rank() == 0  # the one process that writes and reports
     t0 = time.perf_counter()
     first, volumes, count, data_fps = _first_step(args, files)
     value_range = tuple(args.range) if args.range else None
@@ -329,7 +364,7 @@ def run(args) -> int:
     quilt_bg = (0.0, 0.0, 0.0) if bg is None else png_bg
     cols, rows = rig.layout if rig.layout else (None, None)
     video = None
-    if "mp4" in formats:
+    if "mp4" in formats and writer:
         fps = args.fps or data_fps or DEFAULT_FPS
         W, H = rig.view_size
         # Started before the render threads: a fork beside a busy BLAS thread can deadlock.
@@ -340,17 +375,21 @@ def run(args) -> int:
     stats = {}
     desc = "render+encode" if video is not None else "render"
     try:
-        if count == 1 and video is None:
+        if comm is not None:
+            frame_source = _distributed_frames(args, volumes, cam, tf, comm)
+        elif count == 1 and video is None:
             # One long render: the core counts its rows or bricks, so the bar moves within it.
             with Progress(100, "render", unit="%") as bar:
                 def advance(fraction):
                     bar.update(max(int(100 * fraction) - bar.n, 0))
 
                 single = renderer.render(first, progress=advance)
-            volumes = [single]
-        with Progress(count, desc) as bar:
-            for frame in (_single_frame(volumes[0]) if count == 1 and video is None
-                          else renderer.stream(volumes)):
+            frame_source = _single_frame(single)
+        else:
+            frame_source = renderer.stream(volumes)
+        quiet = contextlib.nullcontext(types.SimpleNamespace(update=lambda n: None))
+        with Progress(count, desc) if writer else quiet as bar:
+            for frame in frame_source:
                 stem = os.path.join(args.out, f"{args.name}_{frame.index:04d}")
                 images = frame.images
                 if "grid" in formats:
@@ -376,6 +415,8 @@ def run(args) -> int:
     finally:
         if video is not None:
             video.__exit__(RuntimeError, None, None)  # stop the encoder, keep the error
+    if not writer:
+        return 0
     print(f"rendered {frames} step(s) of {cam.views[0]}x{cam.views[1]} views of "
           f"{cam.view_size[0]}x{cam.view_size[1]} px in {time.perf_counter() - t0:.1f} s "
           f"({stats.get('method')} on {stats.get('backend')}) to {args.out}/")
