@@ -313,3 +313,13 @@ def test_a_tiff_whose_pages_loop_is_refused_not_followed_for_ever():
     path = pathlib.Path(__file__).resolve().parents[1] / "data" / "looping_ifd.tif"
     with pytest.raises(ReadError, match="chain of image file directories loops"):
         read_volume(path)
+
+
+def test_a_tiff_declaring_far_more_pixels_than_it_stores_is_refused_before_allocating():
+    # Found by coverage-guided fuzzing: 307 bytes declaring 5 x 852 million pixels were
+    # allocated (8.5 GB) and the process was killed.
+    import pathlib
+
+    path = pathlib.Path(__file__).resolve().parents[1] / "data" / "tiff_852m_rows.tif"
+    with pytest.raises(ReadError, match="declare .* bytes of pixels"):
+        read_volume(path)

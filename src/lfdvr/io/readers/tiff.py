@@ -78,6 +78,30 @@ def _check_page_chain(p, tif):
             raise ReadError(p, WHAT, f"more than {MAX_PAGES} pages (corrupt file)")
 
 
+#: No codec a TIFF may use expands its data more than this (deflate's limit is ~1032:1).
+MAX_EXPANSION = 4096
+
+
+def _check_declared_size(p, series):
+    """The pixels the series declares against the bytes its pages store: uncompressed pages
+    must hold them all; compressed ones cannot expand beyond any codec's ratio (found by
+    fuzzing: a 307-byte file declaring 852 million rows was allocated, and killed)."""
+    need = int(np.prod(series.shape, dtype=np.int64)) * np.dtype(series.dtype).itemsize
+    stored = compressed = 0
+    for page in series.pages:
+        if page is None:
+            continue
+        n = int(sum(getattr(page, "databytecounts", ()) or ()))
+        stored += n
+        compressed += n if getattr(page, "compression", 1) != 1 else 0
+    if compressed == 0 and stored < need:
+        raise ReadError(p, WHAT, f"the pages declare {need} bytes of pixels {tuple(series.shape)} "
+                        f"but store {stored} (truncated or corrupt)")
+    if need > MAX_EXPANSION * max(stored, 1) + (1 << 20):
+        raise ReadError(p, WHAT, f"the pages declare {need} bytes of pixels {tuple(series.shape)} "
+                        f"from {stored} stored bytes: no codec expands that much (corrupt file)")
+
+
 def open_tiff(path, dataset=None, **_):
     tifffile = require("tifffile", "TIFF")
     p = os.fspath(path)
@@ -88,6 +112,7 @@ def open_tiff(path, dataset=None, **_):
         series = tif.series[0]
         axes = series.axes.upper()
         _check_pages(p, tif)
+        _check_declared_size(p, series)
         data = series.asarray()
         page = tif.pages[0]
         sx, sy = _res(p, page, "XResolution"), _res(p, page, "YResolution")
