@@ -134,7 +134,7 @@ def test_render_argument_types():
 def test_absurd_light_field_is_refused_before_allocating():
     vol, tf = lfdvr.Volume(GOOD), lfdvr.TransferFunction.ramp()
     huge = cam(views=(64, 64), view_size=(2048, 2048))
-    with pytest.raises(ValueError, match="GiB"):
+    with pytest.raises(MemoryError, match="GiB light field"):  # a MemoryError, as every size refusal
         lfdvr.render(vol, huge, tf)
 
 

@@ -128,3 +128,10 @@ def test_framing_never_loops_on_degenerate_geometry():
     vol = lfdvr.Volume(np.zeros((4, 4, 4), np.float32), spacing=(1e300, 1e300, 1e300))
     with pytest.raises(ValueError, match="cannot frame a volume whose bounding sphere has radius inf"):
         lfdvr.LightFieldCamera.orbit(vol, views=(2, 1), view_size=(4, 4))  # its diagonal overflows
+
+
+def test_a_scene_larger_than_memory_is_refused_before_it_is_generated(monkeypatch):
+    monkeypatch.setattr(_memory, "available", lambda: 512 * 1024**2)
+    with pytest.raises(MemoryError, match="1200x1200x1200 scene needs .*use a smaller size"):
+        scenes.supernova(1200)
+    assert scenes.supernova(16).shape == (16, 16, 16)

@@ -82,8 +82,8 @@ def make_job(volume: Volume, camera: LightFieldCamera, tf: TransferFunction,
     W, H = camera.view_size
     image_bytes = nu * nv * W * H * 16
     if image_bytes > 16 * 1024**3:
-        raise ValueError(f"camera asks for a {image_bytes / 1024**3:.1f} GiB light field; "
-                         "reduce views or view_size")
+        raise MemoryError(f"camera asks for a {image_bytes / 1024**3:.1f} GiB light field (more than the "
+                          "16 GiB one render may return); reduce views or view_size")
     if not isinstance(leaf_skip, (bool, np.bool_)):
         raise TypeError(f"leaf_skip must be True or False, got {leaf_skip!r}")
     bricks = 0

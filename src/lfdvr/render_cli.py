@@ -17,7 +17,7 @@ import types
 
 import numpy as np
 
-from . import _memory
+from . import _memory, scenes
 from . import cli_args as A
 
 FORMATS = ("grid", "views", "quilt", "exr", "npy", "mp4")
@@ -27,7 +27,7 @@ DEFAULT_FPS = 10.0
 PREVIEW_PIXELS = 32  # --preview: longest side of a view
 PREVIEW_SIZE = 32  # --preview: voxels per side of a scene
 PREVIEW_STEPS = 2
-SCENE_BYTES_PER_VOXEL = 32  # a float32 scene and its generator's temporaries
+SCENE_BYTES_PER_VOXEL = scenes.BYTES_PER_VOXEL  # a float32 scene and its generator's temporaries
 
 
 def add_parser(subparsers):

@@ -17,11 +17,16 @@ works; they extrapolate smoothly); ``heart`` is periodic with period 1.
 
 from __future__ import annotations
 
+import math
 import numbers
 
 import numpy as np
 
+from . import _memory
 from ._volume import Volume
+
+#: Peak bytes per voxel while a scene is generated (its voxels and temporaries).
+BYTES_PER_VOXEL = 32
 
 __all__ = [
     "SCENES",
@@ -53,6 +58,10 @@ def _dims(size) -> tuple[int, int, int]:
             raise TypeError(f"size must be an int or (nx, ny, nz), got {size!r}")
     if min(dims) < 2:
         raise ValueError(f"size must be at least 2 on every axis, got {size!r}")
+    # A scene's float32 voxels and its generator's float32/float64 temporaries, asked of
+    # the memory guard before any of them is allocated.
+    _memory.check({"voxels and temporaries": math.prod(dims) * BYTES_PER_VOXEL},
+                  f"a {dims[0]}x{dims[1]}x{dims[2]} scene", "use a smaller size")
     return dims
 
 
