@@ -4,10 +4,17 @@ through `add_parser(subparsers)`). A user's mistake is one line on stderr and ex
 from __future__ import annotations
 
 import argparse
+import importlib
 import os
 import sys
 
+from . import __version__, _core
 from . import cli_args as A
+from ._params import cache_bytes, default_brick_size
+from ._simd import simd_isa
+from .backends import cuda
+from .bench import run_bench
+from .demo import run_demo
 
 USER_ERRORS = (ValueError, TypeError, FileNotFoundError, ImportError, MemoryError, RuntimeError,
                OSError, KeyError)
@@ -18,25 +25,16 @@ SUBCOMMAND_MODULES = ("lfdvr.render_cli", "lfdvr.viewer.cli")
 
 
 def cmd_demo(args) -> int:
-    from .demo import run_demo
-
     run_demo(args.out, size=args.size, steps=args.steps, backend=args.backend)
     return 0
 
 
 def cmd_info(args) -> int:
-    import lfdvr
-    from lfdvr import _core
-    from lfdvr.backends import cuda
-    from lfdvr._params import cache_bytes as _cache_bytes, default_brick_size
-
-    print(f"lfdvr {lfdvr.__version__}")
-    from lfdvr.backends import cpu
-
-    print(f"cpu backend: {_core.max_threads()} OpenMP threads, SIMD {lfdvr.simd_isa()} of {', '.join(_core.simd_isas())} "
-          "(float32 volumes, unshaded; LFDVR_SIMD chooses)")
+    print(f"lfdvr {__version__}")
+    print(f"cpu backend: {_core.max_threads()} OpenMP threads, SIMD {simd_isa()} of "
+          f"{', '.join(_core.simd_isas())} (float32 volumes; LFDVR_SIMD chooses)")
     for level in (2, 3):
-        size = _cache_bytes(level)
+        size = cache_bytes(level)
         print(f"  L{level} cache: {size // 1024 if size else '?'} KiB")
     print(f"  default brick size (float32, 512^3 volume): {default_brick_size()}^3")
     if cuda.available():
@@ -47,8 +45,6 @@ def cmd_info(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    from .bench import run_bench
-
     studies = [s for s in args.studies.split(",") if s] if args.studies else None
     result = run_bench(args.preset, out=args.out, backend=args.backend, scene=args.scene, path=args.input,
                        dataset=args.dataset, size=args.size, steps=args.steps, repeats=args.repeats,
@@ -99,8 +95,6 @@ def _add_info(sub):
 
 
 def _subcommand_adders():
-    import importlib
-
     for name in SUBCOMMAND_MODULES:
         try:
             module = importlib.import_module(name)
@@ -113,8 +107,6 @@ def _subcommand_adders():
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import __version__
-
     parser = A.OneLineParser(prog="lfdvr", description=(
         "Light-field direct volume rendering of streaming, time-varying volumes."))
     parser.add_argument("--version", action="version", version=f"lfdvr {__version__}")

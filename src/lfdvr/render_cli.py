@@ -17,8 +17,14 @@ import types
 
 import numpy as np
 
-from . import _memory, scenes
+from . import Frame, LightFieldCamera, Renderer, _memory, io, scenes
 from . import cli_args as A
+from ._transfer import TransferSpec, percentile_range
+from .distributed import render as render_distributed
+from .io.devices import display
+from .io.readers import detect_format, expand_pattern
+from .io.writers import QuiltVideoWriter, quilt_filename, quilt_layout
+from .progress import Progress, log
 
 FORMATS = ("grid", "views", "quilt", "exr", "npy", "mp4")
 QUILT_FORMATS = {"quilt", "mp4"}  # these need a horizontal-only rig
@@ -132,8 +138,6 @@ class Rig:
 
 
 def _rig(args, formats, error) -> Rig:
-    from .io.devices import display
-    from .io.writers import quilt_layout
 
     aspect = None
     cone = args.view_cone
@@ -185,8 +189,6 @@ def _formats(text, error) -> set[str]:
 
 def _check(args):
     """Every check that needs no data; returns what the run needs. Errors exit with code 2."""
-    from . import scenes
-    from ._transfer import TransferSpec
 
     error = args.parser.error
     if (args.input is None) == (args.scene is None):
@@ -230,7 +232,6 @@ def _check(args):
         error(f"--tf: {exc}")
     files = None
     if args.input is not None:
-        from .io.readers import detect_format, expand_pattern
 
         try:
             files = expand_pattern(args.input)
@@ -256,19 +257,16 @@ def _render_options(args) -> dict:
 
 def _check_options(args, rig, tf_spec, error):
     """Render options and the light field's size, on a stand-in camera and volume."""
-    import lfdvr
-
-    probe = lfdvr.LightFieldCamera((0.0, 0.0, 4.0), (0.0, 0.0, 0.0), views=rig.views,
+    probe = LightFieldCamera((0.0, 0.0, 4.0), (0.0, 0.0, 0.0), views=rig.views,
                                    view_size=rig.view_size)
     try:
-        lfdvr.Renderer(probe, tf_spec.build(), **_render_options(args))
+        Renderer(probe, tf_spec.build(), **_render_options(args))
     except (ValueError, TypeError, RuntimeError, ImportError, MemoryError) as exc:
         error(str(exc))
 
 
 def _first_step(args, files):
     """(first volume, iterator of all steps, step count or None, the data's fps or None)."""
-    from . import io, scenes
 
     if args.scene is not None:
         def build(t):
@@ -292,12 +290,10 @@ def _first_step(args, files):
 
 
 def _camera(args, rig, volume):
-    import lfdvr
-
     baseline = None
     if args.baseline is not None:
         baseline = (args.baseline, args.baseline if rig.views[1] > 1 else 0.0)
-    return lfdvr.LightFieldCamera.orbit(
+    return LightFieldCamera.orbit(
         volume, step=args.orbit_step, views=rig.views, view_size=rig.view_size,
         distance=args.distance, zoom=args.zoom, elevation=args.elevation, fov_y=args.fov,
         view_cone=None if baseline is not None else rig.view_cone, baseline=baseline,
@@ -306,23 +302,18 @@ def _camera(args, rig, volume):
 
 def _single_frame(light_field):
     """The one rendered light field as the stream's frames would give it."""
-    import lfdvr
-
-    yield lfdvr.Frame(index=0, timestamp=time.time(), light_field=light_field, timings={})
+    yield Frame(index=0, timestamp=time.time(), light_field=light_field, timings={})
 
 
 def _distributed_frames(args, volumes, cam, tf, comm):
     """Each step rendered by all the ranks of `comm` (a collective per step); the frames
     come out on rank 0 only, the other ranks yield nothing."""
-    import lfdvr
-
-    from .distributed import render as render_distributed
 
     opts = dict(step=args.step, ert=args.ert, shading=True if args.shading else None, jitter=args.jitter)
     for index, volume in enumerate(volumes):
         lf = render_distributed(cam, tf, volume=volume, comm=comm, brick_size=args.brick_size, **opts)
         if lf is not None:
-            yield lfdvr.Frame(index=index, timestamp=time.time(), light_field=lf, timings={})
+            yield Frame(index=index, timestamp=time.time(), light_field=lf, timings={})
 
 
 def _world(args):
@@ -340,12 +331,6 @@ def _world(args):
 
 
 def run(args) -> int:
-    import lfdvr
-
-    from . import io
-    from .io.writers import QuiltVideoWriter, quilt_filename
-    from .progress import Progress, log
-    from ._transfer import percentile_range
 
     formats, rig, tf_spec, files = _check(args)
     comm = _world(args)
@@ -355,7 +340,7 @@ def run(args) -> int:
     value_range = tuple(args.range) if args.range else None
     tf = tf_spec.build(value_range, lambda: percentile_range(first.data))
     cam = _camera(args, rig, first)
-    renderer = lfdvr.Renderer(cam, tf, **_render_options(args))
+    renderer = Renderer(cam, tf, **_render_options(args))
 
     # Not given: grids and views keep their alpha; quilts and videos go on black, as the
     # displays show them. "none": transparent wherever the format allows.
