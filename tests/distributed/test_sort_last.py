@@ -85,3 +85,29 @@ def test_a_block_without_ghost_layers_cannot_be_shaded(vol):
         render_local(settings, vol.data[8:24, 8:24, 8:24], (8, 8, 8), box)
     full, lo = block_of(vol.data, box, settings)
     assert full.shape == (19, 19, 19) and lo == (7, 7, 7)
+
+
+def test_the_split_balances_work_not_bricks():
+    # One heavy brick and three light ones: by count the cut would fall in the middle;
+    # by work the heavy brick gets a rank of its own.
+    from lfdvr.distributed import kd_split
+
+    work = np.array([[[9.0, 1.0, 1.0, 1.0]]])
+    tree = kd_split(work, 2, 8)
+    assert [b.hi[0] - b.lo[0] for b in tree.boxes] == [1, 3]
+    assert [b.hi[0] - b.lo[0] for b in kd_split(work > 0, 2, 8).boxes] == [2, 2]
+
+
+def test_brick_work_counts_the_voxels_the_tf_does_not_hide():
+    from lfdvr.distributed.local import GlobalGrid, brick_work, make_settings, nonempty_bricks
+
+    vol = lfdvr.Volume(np.zeros((17, 17, 17), np.float32))
+    data = np.array(vol.data)
+    data[:4, :4, :4] = 1.0  # 64 visible voxels, all in brick (0, 0, 0)
+    vol = lfdvr.Volume(data)
+    tf = lfdvr.TransferFunction(np.array([[0, 0, 0, 0.0], [1, 1, 1, 0.5]]), (0.5, 1.0))
+    cam = lfdvr.LightFieldCamera.orbit(vol, views=(2, 1), view_size=(8, 8))
+    settings = make_settings(GlobalGrid.of(vol), cam, tf, brick_size=8)
+    work = brick_work(vol.data, settings)
+    assert work.shape == nonempty_bricks(vol.data, settings).shape == (2, 2, 2)
+    assert work[0, 0, 0] == 64 + 1 and work.sum() == 65

@@ -125,12 +125,13 @@ def kd_from_boxes(boxes: list[BrickBox], nb, brick_size: int) -> KdTree:
 def kd_split(nonempty: np.ndarray, parts: int, brick_size: int) -> KdTree:
     """A balanced k-d split of the brick grid into `parts` boxes of whole bricks.
 
-    `nonempty` is (nbz, nby, nbx) bool: the bricks with work. Each split cuts the
-    longest axis (in bricks) of a box at the plane that best divides its non-empty bricks
-    in proportion to the ranks on either side; a box of one brick left to several ranks
-    gives the extra ranks empty boxes (they render nothing).
+    `nonempty` is (nbz, nby, nbx): the work of each brick, as a weight (e.g. local.brick_work)
+    or as bool (1 for the bricks with work). Each split cuts the longest axis (in bricks)
+    of a box at the plane that best divides its work in proportion to the ranks on either
+    side; a box of one brick left to several ranks gives the extra ranks empty boxes (they
+    render nothing).
     """
-    nonempty = np.asarray(nonempty, bool)
+    nonempty = np.asarray(nonempty, np.float64)
     if nonempty.ndim != 3:
         raise ValueError("nonempty must be (nbz, nby, nbx)")
     if parts < 1:

@@ -9,7 +9,7 @@ from .._camera import LightFieldCamera
 from .._transfer import TransferFunction
 from .._volume import Volume
 from .boxes import BrickBox, KdTree, brick_grid, kd_from_boxes, kd_split
-from .local import GlobalGrid, block_of, make_settings, nonempty_bricks, render_local, view_eyes
+from .local import GlobalGrid, block_of, brick_work, make_settings, nonempty_bricks, render_local, view_eyes
 
 
 def over(front: np.ndarray, back: np.ndarray) -> np.ndarray:
@@ -41,7 +41,8 @@ def render_sort_last(volume: Volume, camera: LightFieldCamera, tf: TransferFunct
     """
     settings = make_settings(GlobalGrid.of(volume), camera, tf, **kw)
     if boxes is None:
-        tree = kd_split(nonempty_bricks(volume.data, settings), parts, settings.brick_size)
+        work = brick_work(volume.data, settings) * nonempty_bricks(volume.data, settings)
+        tree = kd_split(work, parts, settings.brick_size)
     else:
         tree = kd_from_boxes(boxes, brick_grid(settings.grid.dims, settings.brick_size),
                              settings.brick_size)

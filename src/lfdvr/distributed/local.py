@@ -155,6 +155,44 @@ def nonempty_bricks(volume: np.ndarray, settings: Settings) -> np.ndarray:
     return ~flags.astype(bool).reshape(nb[2], nb[1], nb[0])
 
 
+def brick_work(volume: np.ndarray, settings: Settings, z_layers=None) -> np.ndarray:
+    """(nbz, nby, nbx) float: an estimate of each brick's share of the render, the number of
+    its voxels the transfer function does not make transparent (plus 1 where there is any),
+    for the brick layers `z_layers` = (z0, z1) (default all; 0 elsewhere). Only the balance
+    of the split depends on it, never the picture."""
+    nb = brick_grid(settings.grid.dims, settings.brick_size)
+    B = settings.brick_size
+    z0, z1 = (0, nb[2]) if z_layers is None else z_layers
+    out = np.zeros((nb[2], nb[1], nb[0]), np.float64)
+    if z1 <= z0:
+        return out
+    table = settings.tf.table
+    lo, hi = settings.tf.value_range
+    nz, ny, nx = volume.shape
+    for bz in range(z0, z1):  # one layer of bricks at a time: bounded temporaries
+        zs = slice(bz * B, (bz + 1) * B if bz < nb[2] - 1 else nz)
+        v = np.asarray(volume[zs], np.float32)
+        u = np.clip((v - lo) / (hi - lo), 0.0, 1.0) * (len(table) - 1)
+        opaque = np.interp(np.nan_to_num(u, nan=0.0).ravel(), np.arange(len(table)), table[:, 3]) > 0
+        opaque = opaque.reshape(v.shape)
+        py, px = -ny % B, -nx % B
+        padded = np.pad(opaque, ((0, 0), (0, py), (0, px)))
+        per = padded.reshape(padded.shape[0], (ny + py) // B, B, (nx + px) // B, B).sum(axis=(0, 2, 4))
+        out[bz] = _fold_last(_fold_last(per, nb[1], 0), nb[0], 1)
+    return out + (out > 0)
+
+
+def _fold_last(a: np.ndarray, n: int, axis: int) -> np.ndarray:
+    """`a` with the entries past index n - 1 along `axis` added into the last (the last
+    brick owns the domain's closing voxel layer)."""
+    if a.shape[axis] <= n:
+        return a
+    a = np.moveaxis(a, axis, 0)
+    head = a[:n].copy()
+    head[n - 1] += a[n:].sum(axis=0)
+    return np.moveaxis(head, 0, axis)
+
+
 def pixels(settings: Settings) -> int:
     nu, nv = settings.views
     return math.prod((nu, nv, *settings.view_size))

@@ -20,7 +20,7 @@ from .._transfer import TransferFunction
 from .._volume import Volume
 from .boxes import BrickBox, brick_grid, kd_from_boxes, kd_split
 from .guard import Guard, _mpi
-from .local import GlobalGrid, block_of, make_settings, render_local, view_eyes
+from .local import GlobalGrid, block_of, brick_work, make_settings, render_local, view_eyes
 from .tiles import exchange
 
 #: Screen tile edge (pixels) of the exchange.
@@ -29,6 +29,20 @@ TILE = 32
 
 def _world():
     return _mpi().COMM_WORLD
+
+
+def _work_shared(volume: Volume, settings, comm) -> np.ndarray:
+    """Each brick's work (local.brick_work) for a volume every rank holds, zero for the
+    TF-empty bricks: each rank weighs a slab of brick layers, and the slabs are summed.
+    The split balances it, so that ranks get about as many samples, not as many bricks."""
+    MPI = _mpi()
+    nb = brick_grid(settings.grid.dims, settings.brick_size)
+    size, rank = comm.Get_size(), comm.Get_rank()
+    z0, z1 = nb[2] * rank // size, nb[2] * (rank + 1) // size
+    mine = brick_work(volume.data, settings, (z0, z1))
+    total = np.empty_like(mine)
+    comm.Allreduce(mine, total, op=MPI.SUM)
+    return total * _nonempty_shared(volume, settings, comm)
 
 
 def _nonempty_shared(volume: Volume, settings, comm) -> np.ndarray:
@@ -120,7 +134,7 @@ def render(camera: LightFieldCamera, tf: TransferFunction, *, volume: Volume | N
                 raise ValueError(f"cells must be ((x0, x1), (y0, y1), (z0, z1)), got {cells!r}")
     if volume is not None:
         with guard.stage("split"):
-            tree = kd_split(_nonempty_shared(volume, settings, comm), size, settings.brick_size)
+            tree = kd_split(_work_shared(volume, settings, comm), size, settings.brick_size)
             box = tree.boxes[rank]
             block, block_lo = block_of(volume.data, box, settings)
     else:
