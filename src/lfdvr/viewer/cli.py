@@ -4,25 +4,10 @@ from __future__ import annotations
 
 import argparse
 
-# Looking Glass displays: quilt (columns, rows), view aspect W/H, screen (W, H).
-DEVICES = {
-    "portrait": ((8, 6), 0.75, (1536, 2048)),
-    "go": ((11, 6), 1440 / 2560, (1440, 2560)),
-    "16-landscape": ((5, 9), 16 / 9, (3840, 2160)),
-    "16-portrait": ((11, 6), 0.5625, (2160, 3840)),
-}
+from ..cli_args import pair
+from ..io.devices import DISPLAYS
+
 VIEW_HEIGHT = 128  # default pixels per view: interactive on a CPU
-
-
-def _pair(text: str) -> tuple[int, int]:
-    try:
-        a, b = text.lower().split("x")
-        a, b = int(a), int(b)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a pair like 8x6, got {text!r}") from None
-    if a < 1 or b < 1:
-        raise argparse.ArgumentTypeError(f"both numbers must be positive, got {text!r}")
-    return a, b
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -36,10 +21,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--frames", type=int, default=24, help="time steps of a built-in scene")
     p.add_argument("--dataset", help="dataset path inside an HDF5/Zarr file, or DICOM series")
     rig = p.add_mutually_exclusive_group()
-    rig.add_argument("--quilt", type=_pair, help="horizontal rig shown as a COLSxROWS quilt (8x6)")
-    rig.add_argument("--views", type=_pair, help="a 2D grid of COLSxROWS views (5x5)")
-    rig.add_argument("--device", choices=sorted(DEVICES), help="a Looking Glass's quilt and aspect")
-    p.add_argument("--view-size", type=_pair, help="pixels per view, WxH")
+    rig.add_argument("--quilt", type=pair("--quilt"), help="horizontal rig shown as a COLSxROWS quilt (8x6)")
+    rig.add_argument("--views", type=pair("--views"), help="a 2D grid of COLSxROWS views (5x5)")
+    rig.add_argument("--device", choices=sorted(DISPLAYS), help="a Looking Glass's quilt and aspect")
+    p.add_argument("--view-size", type=pair("--view-size"), help="pixels per view, WxH")
     p.add_argument("--tf", default="fire", help="starting preset: fire, bone, cool, grey")
     p.add_argument("--backend", choices=["auto", "cpu", "cuda"], default="auto")
     p.add_argument("--shading", action="store_true", help="headlight Blinn-Phong shading")
@@ -60,7 +45,8 @@ def rig_of(args) -> tuple[tuple[int, int], tuple[int, int], tuple[int, int] | No
     if args.views:
         views, quilt, aspect = args.views, None, 1.0
     elif args.device:
-        quilt, aspect, _ = DEVICES[args.device]
+        d = DISPLAYS[args.device]
+        quilt, aspect = (d.columns, d.rows), d.aspect
         views = (quilt[0] * quilt[1], 1)
     else:
         quilt, aspect = args.quilt or (8, 6), 0.75
