@@ -40,6 +40,20 @@ class TestBackend:
         return lfdvr.render(vol, cam, tf, backend=self.name, **kw)
 
 
+def under_test(name: str, emulator_builds) -> TestBackend:
+    """Backend `name` for a test, or pytest.skip saying why it cannot run here."""
+    import pytest
+
+    reason = skip_reason(name)
+    if reason:
+        pytest.skip(reason)
+    if name == "cuda-emulated":
+        import cuda_emu
+
+        return TestBackend(name, cuda_emu.EmuBackend(emulator_builds))
+    return TestBackend(name)
+
+
 def skip_reason(name: str) -> str:
     """Why backend `name` cannot run here ('' when it can)."""
     if name == "cuda":

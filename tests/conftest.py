@@ -35,15 +35,7 @@ def emulator_builds(tmp_path_factory):
 @pytest.fixture(scope="session", params=backends.BACKENDS)
 def backend(request, emulator_builds):
     """Each backend in turn (tests/backends.py); one that cannot run here is skipped."""
-    reason = backends.skip_reason(request.param)
-    if reason:
-        pytest.skip(reason)
-    emulator = None
-    if request.param == "cuda-emulated":
-        import cuda_emu
-
-        emulator = cuda_emu.EmuBackend(emulator_builds)
-    return backends.TestBackend(request.param, emulator)
+    return backends.under_test(request.param, emulator_builds)
 
 
 @pytest.fixture(scope="module", params=_core.simd_isas())

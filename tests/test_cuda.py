@@ -23,14 +23,7 @@ METHODS = ("naive", "octree", "bricked")
 @pytest.fixture(scope="module", params=["cuda-emulated", "cuda"])
 def device(request, emulator_builds):
     """The CUDA backend on the emulated device, then on a GPU."""
-    reason = backends.skip_reason(request.param)
-    if reason:
-        pytest.skip(reason)
-    if request.param == "cuda":
-        return backends.TestBackend("cuda")
-    import cuda_emu
-
-    return backends.TestBackend("cuda-emulated", cuda_emu.EmuBackend(emulator_builds))
+    return backends.under_test(request.param, emulator_builds)
 
 
 def against_cpu(device, vol, cam, tf, method, **kw):

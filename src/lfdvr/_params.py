@@ -110,6 +110,12 @@ def march_params(volume: Volume, step=None, ref_step=None, ert=1.0, shading=None
     return p
 
 
+def brick_grid(dims, brick_size: int) -> tuple[int, int, int]:
+    """Bricks (or leaves) per axis (x, y, z) over a volume of `dims` voxels, as the core
+    counts them: brick i owns cells [i * size, (i + 1) * size), the last one closed."""
+    return tuple(max(1, -(-(n - 1) // brick_size)) for n in dims)
+
+
 def volume_args(volume: Volume) -> tuple:
     """(data, spacing, origin) as the core's functions take a volume."""
     return volume.data, [float(v) for v in volume.spacing], [float(v) for v in volume.origin]

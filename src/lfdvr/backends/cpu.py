@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 from .. import _core, _memory, _simd  # noqa: F401  (_simd applies LFDVR_SIMD)
-from .._params import volume_args
+from .._params import brick_grid, volume_args
 from ._base import Backend
 
 ADVICE = "use fewer views or pixels, or a larger brick size"
@@ -13,7 +13,7 @@ ADVICE = "use fewer views or pixels, or a larger brick size"
 
 def _regions(dims, size: int) -> int:
     """Bricks (or leaves) of `size` cells over a volume of `dims` voxels."""
-    return math.prod(max(1, -(-(n - 1) // size)) for n in dims)
+    return math.prod(brick_grid(dims, size))
 
 
 def planning_needs(job) -> dict[str, int]:

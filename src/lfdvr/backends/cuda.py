@@ -25,7 +25,7 @@ import time
 import numpy as np
 
 from .. import _core
-from .._params import volume_args
+from .._params import brick_grid, volume_args
 from ._base import Backend
 from . import cpu as cpu_backend
 from . import cuda_compile as cc
@@ -147,7 +147,7 @@ def _prepared_for(job, prepared):
     if prepared is None:
         return cpu_backend.CPU.prepare(job)
     nb = tuple(int(v) for v in prepared.brick_grid)
-    expect = tuple(max(1, -(-(n - 1) // job.brick_size)) for n in job.volume.dims)
+    expect = brick_grid(job.volume.dims, job.brick_size)
     if nb != expect:
         raise ValueError(f"the prepared plan has {nb} bricks, but this volume with brick size {job.brick_size} "
                          f"has {expect}: it was made for another volume or brick size")

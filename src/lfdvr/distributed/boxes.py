@@ -16,6 +16,8 @@ import math
 
 import numpy as np
 
+from .._params import brick_grid  # noqa: F401  (re-exported: lfdvr.distributed.brick_grid)
+
 
 @dataclasses.dataclass(frozen=True)
 class BrickBox:
@@ -44,11 +46,6 @@ class BrickBox:
         reads gradients), clamped to the volume."""
         return tuple((max(c0 - ghost, 0), min(c1 + 1 + ghost, dims[a]))
                      for a, (c0, c1) in enumerate(self.cells(brick_size, dims)))
-
-
-def brick_grid(dims, brick_size: int) -> tuple[int, int, int]:
-    """Bricks per axis (x, y, z) over a volume of `dims` voxels, as the core counts them."""
-    return tuple(max(1, -(-(n - 1) // brick_size)) for n in dims)
 
 
 @dataclasses.dataclass(frozen=True)
