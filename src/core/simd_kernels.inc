@@ -15,6 +15,36 @@ LFDVR_INLINE F lerp(F a, F b, F t) { return V::add(a, V::mul(t, V::sub(b, a))); 
 // q(k) = q0 + (float)k * dq, as IndexRay::at.
 LFDVR_INLINE F at(F q0, F k, F dq) { return V::add(q0, V::mul(k, dq)); }
 
+// unit_pow(x, s) of sample.h in W lanes: its operations in their order.
+LFDVR_INLINE F unit_pow(F x, float s) {
+    const F zero = V::f(0.0f), one = V::f(1.0f);
+    const M tiny = V::lt(x, V::f(1.17549435e-38f));
+    const F xn = V::select(tiny, x, V::mul(x, V::f(16777216.0f)));
+    const I b = V::as_int(xn);
+    F e = V::sub(V::to_f(V::sub(V::shr23(b), V::i(127))), V::select(tiny, zero, V::f(24.0f)));
+    F m = V::as_float(V::bit_or(V::bit_and(b, V::i(0x007fffff)), V::i(0x3f800000)));
+    const M high = V::gt(m, V::f(1.41421354f));
+    m = V::select(high, m, V::mul(m, V::f(0.5f)));
+    e = V::select(high, e, V::add(e, one));
+    const F t = V::div(V::sub(m, one), V::add(m, one)), t2 = V::mul(t, t);
+    F l = V::add(V::f(0.412198573f), V::mul(t2, V::f(0.320598877f)));
+    l = V::add(V::f(0.577078009f), V::mul(t2, l));
+    l = V::add(V::f(0.961796694f), V::mul(t2, l));
+    l = V::mul(t, V::add(V::f(2.88539008f), V::mul(t2, l)));
+    const F y = V::mul(V::f(s), V::add(e, l));
+    const I n = V::floor_i(V::add(y, V::f(0.5f)));
+    const F f = V::sub(y, V::to_f(n));
+    F p = V::add(V::f(0.000154035304f), V::mul(f, V::f(1.52527336e-05f)));
+    p = V::add(V::f(0.00133335581f), V::mul(f, p));
+    p = V::add(V::f(0.00961812911f), V::mul(f, p));
+    p = V::add(V::f(0.0555041087f), V::mul(f, p));
+    p = V::add(V::f(0.240226507f), V::mul(f, p));
+    p = V::add(V::f(0.693147182f), V::mul(f, p));
+    p = V::add(one, V::mul(f, p));
+    const F r = V::select(V::ge(y, V::f(-126.0f)), zero, V::mul(p, V::as_float(V::shl23(V::add(n, V::i(127))))));
+    return V::select(V::gt(x, zero), V::f(s == 0.0f ? 1.0f : 0.0f), r);
+}
+
 // region_index(c, size, inv, count) of W coordinates.
 LFDVR_INLINE I region(F c, float size, float inv, I last) {
     const F t = inv != 0.0f ? V::mul(c, V::f(inv)) : V::div(c, V::f(size));
@@ -28,7 +58,7 @@ struct Sampler {
     F hx, hy, hz, two_sx, two_sy, two_sz, ka, kd, ks;  // shading
     float shininess;
     const float* p;
-    const float* t;
+    const float* t;  // the TF as pairs of entries (SimdRun::tf_pairs)
     bool sqrt_opacity;
 
     __attribute__((always_inline)) Sampler(const SimdRun& s, const VoxelBlock<float>& b) {
@@ -40,7 +70,7 @@ struct Sampler {
         ozy = V::i(sz + sy), ozy1 = V::i(sz + sy + 1);
         lo = V::f(s.tf.lo), inv_range = V::f(s.tf.inv_range), last = V::f((float)(s.tf.n - 1));
         tf_hi = V::i(s.tf.n - 2);
-        p = b.data, t = s.tf.table;
+        p = b.data, t = s.tf_pairs.data();
         sqrt_opacity = s.opacity_exponent == 0.5f;
         hx = V::f((float)(s.nx - 1)), hy = V::f((float)(s.ny - 1)), hz = V::f((float)(s.nz - 1));
         two_sx = V::f(s.two_sx), two_sy = V::f(s.two_sy), two_sz = V::f(s.two_sz);
@@ -71,26 +101,27 @@ struct Sampler {
     __attribute__((always_inline)) static M finite(F v) { return V::le(V::abs(v), V::f(3.402823466e38f)); }
 
     // tf_lookup's table position of v: u clamped to [0, 1], the entry below
-    // (times 4: its first float) and the blend towards the next.
-    __attribute__((always_inline)) void position(F v, I& e4, F& f) const {
+    // (times 8: its first float in the pairs) and the blend towards the next.
+    __attribute__((always_inline)) void position(F v, I& e8, F& f) const {
         const F u = V::min(V::max(V::mul(V::sub(v, lo), inv_range), V::f(0.0f)), V::f(1.0f));
         const F x = V::mul(u, last);
         const I e = V::min(V::floor_i(x), tf_hi);
         f = V::sub(x, V::to_f(e));
-        e4 = V::shl2(e);
+        e8 = V::shl3(e);
     }
 
     // Channel c (0..3) of the table at the position, in the lanes of m (0 elsewhere).
-    __attribute__((always_inline)) F channel(int c, I e4, F f, M m) const {
-        return lerp(V::gather(m, t + c, e4), V::gather(m, t + 4 + c, e4), f);
+    __attribute__((always_inline)) F channel(int c, I e8, F f, M m) const {
+        F lo, hi;
+        V::gather_pair(m, t + 2 * c, e8, lo, hi);
+        return lerp(lo, hi, f);
     }
 
     // clampf(v, 0, hi): NaN gives 0.
     __attribute__((always_inline)) static F clamp(F v, F hi) { return V::min(V::max(v, V::f(0.0f)), hi); }
 
     // shade(s, gradient(b, g, q), dir, c) of sample.h in the lanes of m: the
-    // central differences of six trilinear values, n.l and Blinn-Phong. powf
-    // is the scalar one per lane (a vector pow would round differently).
+    // central differences of six trilinear values, n.l and Blinn-Phong.
     __attribute__((always_inline)) void shade(F qx, F qy, F qz, F dx, F dy, F dz, M m, F& r, F& g, F& b) const {
         const F one = V::f(1.0f), zero = V::f(0.0f);
         const F gx = V::div(V::sub(value(clamp(V::add(qx, one), hx), qy, qz, m),
@@ -103,11 +134,7 @@ struct Sampler {
         const F gd = V::add(V::add(V::mul(gx, dx), V::mul(gy, dy)), V::mul(gz, dz));
         const M lit = V::both(V::gt(len, zero), finite(len));
         const F ndl = V::select(lit, one, V::min(V::div(V::abs(gd), len), one));
-        alignas(64) float n[W], pw[W];
-        V::store(n, ndl);
-        const unsigned lanes = V::bits(m);
-        for (int l = 0; l < W; ++l) pw[l] = (lanes >> l) & 1 ? powf(n[l], shininess) : 0.0f;
-        const F spec = V::mul(ks, V::load(pw));
+        const F spec = V::mul(ks, unit_pow(ndl, shininess));
         const F diff = V::add(ka, V::mul(kd, ndl));
         r = clamp(V::add(V::mul(r, diff), spec), one);
         g = clamp(V::add(V::mul(g, diff), spec), one);
@@ -130,10 +157,10 @@ bool integrate_run(const SimdRun& s, const VoxelBlock<float>& b, const IndexRay&
         const F kf = V::to_f(V::add(V::i(k), V::iota()));
         const F qx = at(q0x, kf, dqx), qy = at(q0y, kf, dqy), qz = at(q0z, kf, dqz);
         const F v = smp.value(qx, qy, qz, active);
-        I e4;
+        I e8;
         F f;
-        smp.position(v, e4, f);
-        const F ca = smp.channel(3, e4, f, active);
+        smp.position(v, e8, f);
+        const F ca = smp.channel(3, e8, f, active);
         // Non-finite values and zero opacity are transparent.
         const M seen = V::both(V::both(active, Sampler::finite(v)), V::gt(ca, V::f(0.0f)));
         const unsigned visible = V::bits(seen);
@@ -142,7 +169,7 @@ bool integrate_run(const SimdRun& s, const VoxelBlock<float>& b, const IndexRay&
             continue;
         }
         V::store(A, smp.opacity(ca));
-        F cr = smp.channel(0, e4, f, seen), cg = smp.channel(1, e4, f, seen), cb = smp.channel(2, e4, f, seen);
+        F cr = smp.channel(0, e8, f, seen), cg = smp.channel(1, e8, f, seen), cb = smp.channel(2, e8, f, seen);
         if (s.shading.enabled) smp.shade(qx, qy, qz, V::f(r.dir.x), V::f(r.dir.y), V::f(r.dir.z), seen, cr, cg, cb);
         V::store(R, cr);
         V::store(G, cg);
@@ -217,6 +244,15 @@ int list_samples(const ListParams& p, const IndexRay& r, int k0, int k1, int* ou
     const F dhx = V::f((float)(o.g.nx - 1)), dhy = V::f((float)(o.g.ny - 1)), dhz = V::f((float)(o.g.nz - 1));
     const I bhx = V::i(o.nbx - 1), bhy = V::i(o.nby - 1), bhz = V::i(o.nbz - 1);
     const I bx = V::i(o.bx), by = V::i(o.by), bz = V::i(o.bz);
+    // With a power-of-two brick size, region_index(c) == b is b * size <= c
+    // < (b + 1) * size (the scaling is exact), the last brick closed by the
+    // domain: two comparisons per axis instead of the index.
+    const bool exact = o.inv != 0.0f;
+    const float big = 3.0e38f;
+    const F lox = V::f(o.bx * o.size), loy = V::f(o.by * o.size), loz = V::f(o.bz * o.size);
+    const F hix = V::f(o.bx == o.nbx - 1 ? big : (o.bx + 1) * o.size);
+    const F hiy = V::f(o.by == o.nby - 1 ? big : (o.by + 1) * o.size);
+    const F hiz = V::f(o.bz == o.nbz - 1 ? big : (o.bz + 1) * o.size);
     const float leaf = (float)m.leaf, leaf_inv = exact_inverse(leaf);
     const I lhx = V::i(m.nx - 1), lhy = V::i(m.ny - 1), lhz = V::i(m.nz - 1), lnx = V::i(m.nx), lny = V::i(m.ny);
     int n = 0;
@@ -225,12 +261,17 @@ int list_samples(const ListParams& p, const IndexRay& r, int k0, int k1, int* ou
         const F kf = V::to_f(kv);
         const F qx = at(q0x, kf, dqx), qy = at(q0y, kf, dqy), qz = at(q0z, kf, dqz);
         // BrickOwner: in the domain and in this brick.
-        M keep = V::both(V::both(V::ge(qx, zero), V::ge(qy, zero)), V::ge(qz, zero));
+        M keep = V::first(k1 - k);
         keep = V::both(keep, V::both(V::both(V::le(qx, dhx), V::le(qy, dhy)), V::le(qz, dhz)));
-        keep = V::both(keep, V::lt(kv, V::i(k1)));
-        keep = V::both(keep, V::both(V::both(V::eq(region(qx, o.size, o.inv, bhx), bx),
-                                             V::eq(region(qy, o.size, o.inv, bhy), by)),
-                                     V::eq(region(qz, o.size, o.inv, bhz), bz)));
+        if (exact) {
+            keep = V::both(keep, V::both(V::both(V::ge(qx, lox), V::ge(qy, loy)), V::ge(qz, loz)));
+            keep = V::both(keep, V::both(V::both(V::lt(qx, hix), V::lt(qy, hiy)), V::lt(qz, hiz)));
+        } else {
+            keep = V::both(keep, V::both(V::both(V::ge(qx, zero), V::ge(qy, zero)), V::ge(qz, zero)));
+            keep = V::both(keep, V::both(V::both(V::eq(region(qx, o.size, o.inv, bhx), bx),
+                                                 V::eq(region(qy, o.size, o.inv, bhy), by)),
+                                         V::eq(region(qz, o.size, o.inv, bhz), bz)));
+        }
         if (m.empty && V::any(keep)) {  // and its leaf is not empty
             const I lx = region(qx, leaf, leaf_inv, lhx), ly = region(qy, leaf, leaf_inv, lhy),
                     lz = region(qz, leaf, leaf_inv, lhz);
@@ -275,16 +316,16 @@ i64 sample_packet(const SimdRun& s, const VoxelBlock<float>& b, RayBatch& batch,
         const F qx = at(q0x, kf, dqx), qy = at(q0y, kf, dqy), qz = at(q0z, kf, dqz);
         taken = V::count(taken, live);
         const F v = smp.value(qx, qy, qz, has);
-        I e4;
+        I e8;
         F f;
-        smp.position(v, e4, f);
-        const F ca = smp.channel(3, e4, f, has);
+        smp.position(v, e8, f);
+        const F ca = smp.channel(3, e8, f, has);
         // Non-finite values and zero opacity are transparent.
         const M visible = V::both(V::both(live, Sampler::finite(v)), V::gt(ca, V::f(0.0f)));
         if (!V::any(visible)) continue;
         // integrate_sample's compositing, in the visible lanes.
         const F w = V::mul(V::sub(one, A), smp.opacity(ca));
-        F cr = smp.channel(0, e4, f, visible), cg = smp.channel(1, e4, f, visible), cb = smp.channel(2, e4, f, visible);
+        F cr = smp.channel(0, e8, f, visible), cg = smp.channel(1, e8, f, visible), cb = smp.channel(2, e8, f, visible);
         if (shaded) smp.shade(qx, qy, qz, dx, dy, dz, visible, cr, cg, cb);
         R = V::select(visible, R, V::add(R, V::mul(w, cr)));
         G = V::select(visible, G, V::add(G, V::mul(w, cg)));

@@ -40,7 +40,14 @@ struct Avx2Ops {
     LFDVR_OPS I mul(I a, I b) { return _mm256_mullo_epi32(a, b); }
     LFDVR_OPS I min(I a, I b) { return _mm256_min_epi32(a, b); }
     LFDVR_OPS I max(I a, I b) { return _mm256_max_epi32(a, b); }
-    LFDVR_OPS I shl2(I a) { return _mm256_slli_epi32(a, 2); }
+    LFDVR_OPS I shl3(I a) { return _mm256_slli_epi32(a, 3); }
+    // Bits: the float's bits as an integer and back, shifts by the mantissa width.
+    LFDVR_OPS I as_int(F a) { return _mm256_castps_si256(a); }
+    LFDVR_OPS F as_float(I a) { return _mm256_castsi256_ps(a); }
+    LFDVR_OPS I shr23(I a) { return _mm256_srli_epi32(a, 23); }
+    LFDVR_OPS I shl23(I a) { return _mm256_slli_epi32(a, 23); }
+    LFDVR_OPS I bit_and(I a, I b) { return _mm256_and_si256(a, b); }
+    LFDVR_OPS I bit_or(I a, I b) { return _mm256_or_si256(a, b); }
     // Comparisons (ordered: false where a NaN is involved).
     LFDVR_OPS M lt(F a, F b) { return _mm256_castps_si256(_mm256_cmp_ps(a, b, _CMP_LT_OQ)); }
     LFDVR_OPS M le(F a, F b) { return _mm256_castps_si256(_mm256_cmp_ps(a, b, _CMP_LE_OQ)); }
@@ -122,7 +129,13 @@ struct Avx512Ops {
     LFDVR_OPS I mul(I a, I b) { return _mm512_mullo_epi32(a, b); }
     LFDVR_OPS I min(I a, I b) { return _mm512_min_epi32(a, b); }
     LFDVR_OPS I max(I a, I b) { return _mm512_max_epi32(a, b); }
-    LFDVR_OPS I shl2(I a) { return _mm512_slli_epi32(a, 2); }
+    LFDVR_OPS I shl3(I a) { return _mm512_slli_epi32(a, 3); }
+    LFDVR_OPS I as_int(F a) { return _mm512_castps_si512(a); }
+    LFDVR_OPS F as_float(I a) { return _mm512_castsi512_ps(a); }
+    LFDVR_OPS I shr23(I a) { return _mm512_srli_epi32(a, 23); }
+    LFDVR_OPS I shl23(I a) { return _mm512_slli_epi32(a, 23); }
+    LFDVR_OPS I bit_and(I a, I b) { return _mm512_and_epi32(a, b); }
+    LFDVR_OPS I bit_or(I a, I b) { return _mm512_or_epi32(a, b); }
     LFDVR_OPS M lt(F a, F b) { return _mm512_cmp_ps_mask(a, b, _CMP_LT_OQ); }
     LFDVR_OPS M le(F a, F b) { return _mm512_cmp_ps_mask(a, b, _CMP_LE_OQ); }
     LFDVR_OPS M gt(F a, F b) { return _mm512_cmp_ps_mask(a, b, _CMP_GT_OQ); }
@@ -169,7 +182,8 @@ struct Avx512Ops {
     LFDVR_OPS void store(float* p, F v) { _mm512_storeu_ps(p, v); }
     LFDVR_OPS void store(int* p, I v) { _mm512_storeu_si512(p, v); }
     LFDVR_OPS int compress(int* out, I v, M m, const int (*)[8]) {
-        _mm512_mask_compressstoreu_epi32(out, m, v);
+        // In a register, then stored whole: the compressing store to memory is microcoded and slow.
+        _mm512_storeu_si512(out, _mm512_maskz_compress_epi32(m, v));
         return __builtin_popcount((unsigned)m);
     }
 };

@@ -89,7 +89,13 @@ const SimdRun* simd_params(SimdRun& s, const GridParams& g, const TFParams& tf, 
     // another thread takes effect from the next render, never inside one.
     const bool wide = cpu_isa() == Isa::avx512;
     s = SimdRun{g.nx,   g.ny, g.nz, tf, e, m.ert, m.shading, 2.0f * g.spacing.x, 2.0f * g.spacing.y,
-                2.0f * g.spacing.z, wide, wide ? 16 : 8};
+                2.0f * g.spacing.z, wide, wide ? 16 : 8, {}};
+    s.tf_pairs.resize((size_t)8 * (tf.n - 1));
+    for (int e = 0; e + 1 < tf.n; ++e)
+        for (int c = 0; c < 4; ++c) {
+            s.tf_pairs[8 * e + 2 * c] = tf.table[4 * e + c];
+            s.tf_pairs[8 * e + 2 * c + 1] = tf.table[4 * e + 4 + c];
+        }
     return &s;
 }
 

@@ -25,6 +25,11 @@ struct SimdRun {
     float two_sx, two_sy, two_sz;  // 2 * spacing: the gradient's divisors
     bool avx512;  // the instruction set, chosen once per render
     int lanes;    // rays per packet: 16 with AVX-512, 8 with AVX2
+    // The table as pairs of neighbouring entries per channel: entry e holds
+    // r[e], r[e+1], g[e], g[e+1], b[e], b[e+1], a[e], a[e+1], so that a
+    // lane's lookup of one channel is one 64-bit load (half the loads of
+    // two gathers of the n x 4 table; measured 5-10% of a render).
+    std::vector<float> tf_pairs;
 };
 
 // Runs shorter than this take the scalar loop (a vector of mostly idle lanes

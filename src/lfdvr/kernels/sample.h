@@ -59,13 +59,53 @@ LFDVR_HD V3 gradient(const VoxelBlock<T>& b, const GridParams& g, V3 q) {
     return v3(gx / (2.0f * g.spacing.x), gy / (2.0f * g.spacing.y), gz / (2.0f * g.spacing.z));
 }
 
+LFDVR_HD unsigned float_bits(float f) {
+    union { float f; unsigned u; } c;
+    c.f = f;
+    return c.u;
+}
+LFDVR_HD float bits_float(unsigned u) {
+    union { unsigned u; float f; } c;
+    c.u = u;
+    return c.f;
+}
+
+// x^s for x in [0, 1] and s >= 0, the specular power: 2^(s log2 x) by short
+// series in plain float operations, within 1.2e-7 of powf. Every backend
+// computes the same bits with it (powf differs between libm, the GPU and
+// any vector pow), so the CPU's SIMD shading is bitwise its scalar shading;
+// simd_kernels.inc repeats these operations in their order.
+LFDVR_HD float unit_pow(float x, float s) {
+    if (!(x > 0.0f)) return s == 0.0f ? 1.0f : 0.0f;
+    // x = 2^e m, m in [sqrt(1/2), sqrt(2)); subnormals scaled up first.
+    const bool tiny = x < 1.17549435e-38f;
+    const float xn = tiny ? x * 16777216.0f : x;
+    const unsigned b = float_bits(xn);
+    float e = (float)((int)(b >> 23) - 127) - (tiny ? 24.0f : 0.0f);
+    float m = bits_float((b & 0x007fffffu) | 0x3f800000u);
+    if (m > 1.41421354f) {
+        m = m * 0.5f;
+        e = e + 1.0f;
+    }
+    // log2 m = (2 / ln 2) atanh(t), t = (m - 1) / (m + 1), |t| < 0.172.
+    const float t = (m - 1.0f) / (m + 1.0f), t2 = t * t;
+    const float l = t * (2.88539008f + t2 * (0.961796694f + t2 * (0.577078009f + t2 * (0.412198573f + t2 * 0.320598877f))));
+    const float y = s * (e + l);
+    if (!(y >= -126.0f)) return 0.0f;  // below the smallest normal float
+    // 2^y = 2^n 2^f, n the nearest integer, |f| <= 1/2.
+    const float n = floorf(y + 0.5f), f = y - n;
+    const float p = 1.0f + f * (0.693147182f + f * (0.240226507f + f * (0.0555041087f + f * (0.00961812911f +
+                    f * (0.00133335581f + f * (0.000154035304f + f * 1.52527336e-05f))))));
+    return p * bits_float((unsigned)((int)n + 127) << 23);
+}
+
 // Two-sided Blinn-Phong headlight: n.l = |g.d| / |g|, 1 where |g| = 0 or the
 // gradient is not finite (a NaN voxel in the stencil).
 LFDVR_HD void shade(const ShadingParams& s, V3 grad, V3 dir, Rgba& c) {
     float len = sqrtf(dot(grad, grad));
     float ndl = 1.0f;
     if (len > 0.0f && !not_finite(len)) ndl = minf(fabsf(dot(grad, dir)) / len, 1.0f);
-    float spec = s.ks * powf(ndl, s.shininess);
+    float spec = s.ks * unit_pow(ndl, s.shininess);
     float diff = s.ka + s.kd * ndl;
     c.r = clampf(c.r * diff + spec, 0.0f, 1.0f);
     c.g = clampf(c.g * diff + spec, 0.0f, 1.0f);
