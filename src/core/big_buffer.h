@@ -23,6 +23,12 @@ public:
 #endif
         data_ = static_cast<T*>(p);
     }
+    // Takes ownership of a mapping that release() gave up.
+    static BigBuffer adopt(std::pair<T*, size_t> region) {
+        BigBuffer b;
+        b.data_ = region.first, b.bytes_ = region.second;
+        return b;
+    }
     BigBuffer(BigBuffer&& o) noexcept { *this = std::move(o); }
     BigBuffer& operator=(BigBuffer&& o) noexcept {
         std::swap(data_, o.data_);

@@ -94,6 +94,22 @@ nb::ndarray<nb::numpy, T> owned_array(BigBuffer<T> data, std::initializer_list<s
     return nb::ndarray<nb::numpy, T>(region->first, shape, owner);
 }
 
+// A render's light field handed to numpy: when numpy is done with it, its
+// pages go back to the image cache for the next render (buffers.h).
+nb::ndarray<nb::numpy, float> owned_image(BigBuffer<float> data, size_t count, std::initializer_list<size_t> shape) {
+    struct Held {
+        std::pair<float*, size_t> region;
+        size_t count;
+    };
+    auto* held = new Held{data.release(), count};
+    nb::capsule owner(held, [](void* p) noexcept {
+        auto* h = static_cast<Held*>(p);
+        BufferCache<float>::shared(BufferUse::image).give(BigBuffer<float>::adopt(h->region), (i64)h->count);
+        delete h;
+    });
+    return nb::ndarray<nb::numpy, float>(held->region.first, shape, owner);
+}
+
 // Records handed to numpy as bytes; lfdvr/backends/cuda_memory.py views them
 // with dtypes built from record_layouts().
 template <typename R>
@@ -258,7 +274,8 @@ NB_MODULE(_core, m) {
               RenderInputs in{volume_from(volume, spacing, origin), tf_from(table, lo, hi), march, camera, progress};
               const CameraParams& c = in.camera;
               const size_t nfloat = (size_t)c.nu * c.nv * c.height * c.width * 4;
-              BigBuffer<float> image(nfloat);
+              // Every renderer writes every pixel: the pages need no zeroing.
+              BigBuffer<float> image = BufferCache<float>::shared(BufferUse::image).take((i64)nfloat, false);
               RenderStats st;
               {
                   nb::gil_scoped_release release;
@@ -271,7 +288,8 @@ NB_MODULE(_core, m) {
                       execute_bricked(in, *prepared, image.get(), st);
                   } else throw std::invalid_argument("unknown method " + method);
               }
-              auto arr = owned_array(std::move(image), {(size_t)c.nv, (size_t)c.nu, (size_t)c.height, (size_t)c.width, 4});
+              auto arr = owned_image(std::move(image), nfloat,
+                                     {(size_t)c.nv, (size_t)c.nu, (size_t)c.height, (size_t)c.width, 4});
               return nb::make_tuple(arr, stats_dict(st));
           },
           nb::arg("method"), nb::arg("volume"), nb::arg("spacing"), nb::arg("origin"), nb::arg("table"),

@@ -55,7 +55,7 @@ template <typename T>
 BrickPool<T> make_pool(const T* data, const GridParams& g, const Plan& plan, int apron) {
     BrickPool<T> pool;
     pool.layout = pool_layout(g, plan, apron);
-    pool.voxels = BufferCache<T>::shared().take(pool.layout.size(), false);  // every voxel is copied in
+    pool.voxels = BufferCache<T>::shared(BufferUse::pool).take(pool.layout.size(), false);  // every voxel is copied in
     fill_pool(data, g, pool.layout, pool.voxels.get());
     for (size_t k = 0; k < pool.layout.ranges.size(); ++k) pool.blocks.push_back(pool_block(pool.layout, k, pool.voxels.get()));
     return pool;
@@ -67,7 +67,7 @@ template <typename T>
 BrickPool<T> make_pool(const T* block, const LocalBlock& b, const GridParams& g, const Plan& plan, int apron) {
     BrickPool<T> pool;
     pool.layout = pool_layout(g, plan, apron);
-    pool.voxels = BufferCache<T>::shared().take(pool.layout.size(), false);
+    pool.voxels = BufferCache<T>::shared(BufferUse::pool).take(pool.layout.size(), false);
     T* dst = pool.voxels.get();
     const i64 n = (i64)pool.layout.ranges.size();
 #pragma omp parallel for schedule(dynamic, 1)
@@ -87,7 +87,7 @@ BrickPool<T> make_pool(const T* block, const LocalBlock& b, const GridParams& g,
 
 template <typename T>
 void recycle(BrickPool<T>& pool) {
-    BufferCache<T>::shared().give(std::move(pool.voxels), pool.layout.size());
+    BufferCache<T>::shared(BufferUse::pool).give(std::move(pool.voxels), pool.layout.size());
 }
 
 }  // namespace lfdvr

@@ -1,8 +1,10 @@
-// The big buffers of a bricked render (its sub-buffers, its brick pool),
-// kept for the next render: a stream renders the same rig every step, and
-// reusing mapped pages costs a memset (or nothing) where fresh ones cost page
-// faults (seconds of kernel time for ~1 GB). A render that needs much less
-// memory, or runs while another holds the cache, maps its own.
+// The big buffers of a render (its brick pool, its sub-buffers, the light
+// field it returns), each kept for the next render in a slot of its own: a
+// stream renders the same rig every step, and reusing mapped pages costs a
+// memset (or nothing) where fresh ones cost page faults taken by the render
+// threads (measured at 512^3 / 32^2 views: 40-60 ms of a 1 s render for the
+// 16 MB light field alone). A render that needs much less memory, or runs
+// while another holds the slot, maps its own.
 #pragma once
 #include <algorithm>
 #include <cstring>
@@ -12,6 +14,8 @@
 #include "device.h"
 
 namespace lfdvr {
+
+enum class BufferUse { pool, subbuffers, image };
 
 template <typename T>
 class BufferCache {
@@ -35,10 +39,10 @@ public:
         cached_n_ = (size_t)std::max<i64>(count, 1);
     }
 
-    // The process-wide cache of one element type.
-    static BufferCache& shared() {
-        static BufferCache cache;
-        return cache;
+    // The process-wide cache of one element type and use.
+    static BufferCache& shared(BufferUse use) {
+        static BufferCache cache[3];
+        return cache[(int)use];
     }
 
 private:

@@ -269,18 +269,40 @@ private:
     const SimdRun* simd_ = nullptr;
 };
 
+// The view images from the sub-buffers, a tile of a view at a time: each
+// sub-buffer of the view that overlaps the tile, front to back, is
+// composited under the tile's pixels row by row. Every pixel takes
+// composite_tile's composite_under steps in their order (the same bits),
+// but the sub-buffers are read as rows, not looked up pixel by pixel.
 void composite(const Plan& plan, const CameraParams& c, const float* subbuffers, float* image) {
-    const int tile = 16;
+    constexpr int tile = 32;
     const int tx = (c.width + tile - 1) / tile, ty = (c.height + tile - 1) / tile;
     const i64 items = (i64)c.nu * c.nv * tx * ty;
 #pragma omp parallel for schedule(dynamic, 4)
     for (i64 it = 0; it < items; ++it) {
-        int view = (int)(it / (tx * ty)), t = (int)(it % (tx * ty));
-        PixelRect r{(t % tx) * tile, (t / tx) * tile, 0, 0};
-        r.x1 = std::min(r.x0 + tile, c.width), r.y1 = std::min(r.y0 + tile, c.height);
-        const i64 b0 = plan.view_buffer_offset[view], b1 = plan.view_buffer_offset[view + 1];
-        composite_tile(plan.buffers.data() + b0, (int)(b1 - b0), subbuffers, r, c.width,
-                       image + 4 * (i64)view * c.width * c.height);
+        const int view = (int)(it / (tx * ty)), t = (int)(it % (tx * ty));
+        const int x0 = (t % tx) * tile, y0 = (t / tx) * tile;
+        const int x1 = std::min(x0 + tile, c.width), y1 = std::min(y0 + tile, c.height), w = x1 - x0;
+        alignas(64) float acc[4 * tile * tile];
+        std::fill(acc, acc + 4 * w * (y1 - y0), 0.0f);
+        for (i64 s = plan.view_buffer_offset[view]; s < plan.view_buffer_offset[view + 1]; ++s) {
+            const SubBuffer& sb = plan.buffers[s];
+            const int bx0 = std::max(sb.rect.x0, x0), bx1 = std::min(sb.rect.x1, x1);
+            const int by0 = std::max(sb.rect.y0, y0), by1 = std::min(sb.rect.y1, y1);
+            const int bw = sb.rect.x1 - sb.rect.x0;
+            for (int y = by0; y < by1; ++y) {
+                const float* src = subbuffers + sb.offset + 4 * ((i64)(y - sb.rect.y0) * bw + (bx0 - sb.rect.x0));
+                float* dst = acc + 4 * ((y - y0) * w + (bx0 - x0));
+                for (int i = 0; i < 4 * (bx1 - bx0); i += 4) {
+                    const float k = 1.0f - dst[i + 3];  // composite_under
+                    dst[i] += k * src[i], dst[i + 1] += k * src[i + 1];
+                    dst[i + 2] += k * src[i + 2], dst[i + 3] += k * src[i + 3];
+                }
+            }
+        }
+        float* out = image + 4 * (i64)view * c.width * c.height;
+        for (int y = y0; y < y1; ++y)
+            std::memcpy(out + 4 * ((i64)y * c.width + x0), acc + 4 * (y - y0) * w, sizeof(float) * 4 * w);
     }
 }
 
@@ -322,7 +344,7 @@ void execute_bricked(const RenderInputs& in, const PreparedBricks& prepared, flo
         st.pool_bytes = pool.bytes();
         double t2 = now_seconds();
         st.t_transfer = t2 - t1;
-        BigBuffer<float> subbuffers = BufferCache<float>::shared().take(plan.pool_floats, true);  // zero: transparent
+        BigBuffer<float> subbuffers = BufferCache<float>::shared(BufferUse::subbuffers).take(plan.pool_floats, true);  // zero: transparent
         LeafMask mask{nullptr, 0, 0, 0, 0, nullptr, 0, 0};
         // The flags with 3 bytes of padding, for the packets' 32-bit gathers.
         std::vector<u8> leaf_flags(prepared.leaf_empty);
@@ -348,7 +370,7 @@ void execute_bricked(const RenderInputs& in, const PreparedBricks& prepared, flo
         st.t_render = t3 - t2;
         composite(plan, in.camera, subbuffers.get(), image);
         st.t_composite = now_seconds() - t3;
-        BufferCache<float>::shared().give(std::move(subbuffers), plan.pool_floats);
+        BufferCache<float>::shared(BufferUse::subbuffers).give(std::move(subbuffers), plan.pool_floats);
         recycle(pool);
         return 0;
     });
