@@ -29,8 +29,9 @@ class TestBackend:
 
     @property
     def exact_samples(self) -> bool:
-        """Whether its sample counts equal the CPU's everywhere: the GPU's powf may differ
-        by an ulp from glibc's, which can stop a saturating ray one sample apart."""
+        """Whether its sample counts equal the CPU's everywhere: the GPU's powf (an opacity
+        exponent other than 1 or 1/2) may differ by an ulp from glibc's, which can stop a
+        saturating ray one sample apart."""
         return self.name != "cuda"
 
     def render(self, vol, cam, tf, **kw) -> lfdvr.LightField:

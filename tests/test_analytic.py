@@ -112,7 +112,10 @@ def test_views_are_sheared_not_rotated():
     assert top[0] > 10  # camera above sees a near point lower in the image
 
 
-@pytest.mark.parametrize("shading", [None, True])
+# Shininess from below 1 to far above the default: the specular power is lfdvr's own
+# series (unit_pow), checked here against numpy's float64 power.
+@pytest.mark.parametrize("shading", [None, (0.25, 0.65, 0.35, 24.0), (0.1, 0.3, 0.9, 0.6),
+                                     (0.1, 0.3, 0.9, 3.7), (0.0, 0.2, 1.0, 300.0)])
 def test_naive_matches_float64_reference(rng, shading):
     data = rng.random((9, 8, 10), dtype=np.float32)
     data[2:5, 3:6, 1:4] += 1.0
@@ -122,9 +125,9 @@ def test_naive_matches_float64_reference(rng, shading):
     tf = lfdvr.TransferFunction(table, (0.2, 1.8))
     cam = lfdvr.LightFieldCamera((-6.0, 9.0, -8.0), vol.center + 0.3, views=(3, 2), view_size=(9, 7),
                                  fov_y=40.0, baseline=(0.7, 0.4))
-    ours = lfdvr.render(vol, cam, tf, method="naive", step=0.41, shading=shading).images
-    ref = reference_render(vol, cam, tf, step=0.41,
-                           shading=None if shading is None else (0.25, 0.65, 0.35, 24.0))
+    coefficients = None if shading is None else lfdvr.Shading(*shading)
+    ours = lfdvr.render(vol, cam, tf, method="naive", step=0.41, shading=coefficients).images
+    ref = reference_render(vol, cam, tf, step=0.41, shading=shading)
     np.testing.assert_allclose(ours, ref, atol=REFERENCE)
     assert ref[..., 3].max() > 0.2
 

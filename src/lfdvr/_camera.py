@@ -1,4 +1,4 @@
-"""The light-field camera of DESIGN.md: a plane of cameras sharing one window on the focal plane."""
+"""The light-field camera of docs/conventions.md: a plane of cameras sharing one window on the focal plane."""
 
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
-"""The scalar grid of DESIGN.md, placed in world space by an orthonormal `direction`.
+"""The scalar grid of docs/conventions.md, placed in world space by an orthonormal `direction`.
 
 Voxel ``data[k, j, i]`` sits at world ``origin + direction @ ((i, j, k) * spacing)``.
-With the default identity `direction` this is DESIGN.md's ``origin + (i, j, k) * spacing``.
+With the default identity `direction` this is the conventions' ``origin + (i, j, k) * spacing``.
 """
 
 from __future__ import annotations
