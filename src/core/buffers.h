@@ -31,6 +31,10 @@ public:
             if (zeroed) zero(b.get(), n);
             return b;
         }
+        if (lock.owns_lock()) {  // a kept buffer that does not fit is given back first
+            BigBuffer<T> unfit = std::move(cached_);
+            cached_n_ = 0;
+        }
         return BigBuffer<T>(n);  // fresh pages are zero
     }
     void give(BigBuffer<T> b, i64 count) {
