@@ -190,6 +190,18 @@ private:
         return samples;
     }
 
+    // Asks for row y of the entry's pixels in its sub-buffer and of its ERT
+    // map entries ahead of their use: a brick's entries read pixels that the
+    // previous bricks left far out of the caches (measured 10-20 % of a
+    // 512^3 render when the row ahead is prefetched; a whole entry ahead
+    // gained nothing).
+    void prefetch_row(const PlanEntry& pe, int y) const {
+        const char* first = (const char*)pixel(pe, pe.rect.x0, y);
+        const char* last = (const char*)(pixel(pe, pe.rect.x1 - 1, y) + 3);
+        for (const char* p = first; p <= last; p += 64) __builtin_prefetch(p, 1);
+        if (ended_) __builtin_prefetch(ended_at(pe, pe.rect.x0, y), 1);
+    }
+
     // The entry's rectangle into the batch: W pixels of a row at a time are
     // tested against the box of the brick's non-empty leaves; the rays that
     // reach it list their samples. A full batch is marched (flush).
@@ -202,6 +214,7 @@ private:
         const V3 q0 = index_ray(g_, in_.march, o0, d0).q0;
         RayBatch& rays = batch.rays;
         for (int y = pe.rect.y0; y < pe.rect.y1; ++y) {
+            if (y + 1 < pe.rect.y1) prefetch_row(pe, y + 1);
             for (int x0 = pe.rect.x0; x0 < pe.rect.x1; x0 += lanes) {
                 float kmin[16], kmax[16], dq[3][16], inv_dq[3][16], dir[3][16];
                 int hits = pixel_rays_simd(*simd_, c_, g_, in_.march, pe.view, y, x0, std::min(lanes, pe.rect.x1 - x0),
