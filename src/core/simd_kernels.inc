@@ -78,9 +78,17 @@ struct Sampler {
         shininess = s.shading.shininess;
     }
 
+    // A sample's cell, kept for its gradient: the stencil's values along y
+    // and z lie one row or layer over and share half of its rows.
+    struct Cell {
+        I j, l, cell;
+        F fx, fy, fz;
+        F c00, c10, c01, c11;  // the rows (j, l), (j + 1, l), (j, l + 1), (j + 1, l + 1) blended along x
+    };
+
     // The value at q: the cell clamped into [0, n - 2], its eight corners.
     // Lanes outside `m` load nothing (their cells may lie outside the block).
-    __attribute__((always_inline)) F value(F qx, F qy, F qz, M m) const {
+    __attribute__((always_inline)) F value(F qx, F qy, F qz, M m, Cell* kept = nullptr) const {
         const I zero = V::i(0);
         const I i = V::min(V::max(V::floor_i(qx), zero), hix);
         const I j = V::min(V::max(V::floor_i(qy), zero), hiy);
@@ -94,7 +102,56 @@ struct Sampler {
         V::gather_pair(m, p, V::add(cell, ozy), c011, c111);
         const F c00 = lerp(c000, c100, fx), c10 = lerp(c010, c110, fx);
         const F c01 = lerp(c001, c101, fx), c11 = lerp(c011, c111, fx);
+        if (kept) *kept = Cell{j, l, cell, fx, fy, fz, c00, c10, c01, c11};
         return lerp(lerp(c00, c10, fy), lerp(c01, c11, fy), fz);
+    }
+
+    // The row at `offset` from the cell blended along x, in the lanes of m.
+    __attribute__((always_inline)) F row(const Cell& c, I offset, M m) const {
+        F a, b;
+        V::gather_pair(m, p, V::add(c.cell, offset), a, b);
+        return lerp(a, b, c.fx);
+    }
+
+    // value(qx, y, qz, m) for y = qy + d clamped (d = +1 or -1): where y's
+    // cell row is c's plus d, the row it shares with c is c's and only the
+    // other is loaded; lanes where it is not (y clamped at the domain, or
+    // rounded onto another row) take value() itself. Bitwise value()'s.
+    __attribute__((always_inline)) F value_dy(F qx, F y, F qz, M m, const Cell& c, int d) const {
+        const I j2 = V::min(V::max(V::floor_i(y), V::i(0)), hiy);
+        const F fy2 = V::sub(y, V::to_f(j2));
+        const M ok = V::both(m, V::eq(j2, V::add(c.j, V::i(d))));
+        const I twice = V::add(vsy, vsy);
+        F c00, c10, c01, c11;
+        if (d > 0) {
+            c00 = c.c10, c01 = c.c11;
+            c10 = row(c, twice, ok), c11 = row(c, V::add(twice, vsz), ok);
+        } else {
+            c10 = c.c00, c11 = c.c01;
+            c00 = row(c, V::sub(V::i(0), vsy), ok), c01 = row(c, V::sub(vsz, vsy), ok);
+        }
+        const F v = lerp(lerp(c00, c10, fy2), lerp(c01, c11, fy2), c.fz);
+        const M rest = V::but_not(m, ok);
+        return V::any(rest) ? V::select(rest, v, value(qx, y, qz, rest)) : v;
+    }
+
+    // The same along z: value(qx, qy, z, m) for z = qz + d clamped.
+    __attribute__((always_inline)) F value_dz(F qx, F qy, F z, M m, const Cell& c, int d) const {
+        const I l2 = V::min(V::max(V::floor_i(z), V::i(0)), hiz);
+        const F fz2 = V::sub(z, V::to_f(l2));
+        const M ok = V::both(m, V::eq(l2, V::add(c.l, V::i(d))));
+        const I twice = V::add(vsz, vsz);
+        F c00, c10, c01, c11;
+        if (d > 0) {
+            c00 = c.c01, c10 = c.c11;
+            c01 = row(c, twice, ok), c11 = row(c, V::add(twice, vsy), ok);
+        } else {
+            c01 = c.c00, c11 = c.c10;
+            c00 = row(c, V::sub(V::i(0), vsz), ok), c10 = row(c, V::sub(vsy, vsz), ok);
+        }
+        const F v = lerp(lerp(c00, c10, c.fy), lerp(c01, c11, c.fy), fz2);
+        const M rest = V::but_not(m, ok);
+        return V::any(rest) ? V::select(rest, v, value(qx, qy, z, rest)) : v;
     }
 
     // not_finite(v) is false.
@@ -122,14 +179,15 @@ struct Sampler {
 
     // shade(s, gradient(b, g, q), dir, c) of sample.h in the lanes of m: the
     // central differences of six trilinear values, n.l and Blinn-Phong.
-    __attribute__((always_inline)) void shade(F qx, F qy, F qz, F dx, F dy, F dz, M m, F& r, F& g, F& b) const {
+    __attribute__((always_inline)) void shade(F qx, F qy, F qz, F dx, F dy, F dz, M m, const Cell& c, F& r, F& g,
+                                              F& b) const {
         const F one = V::f(1.0f), zero = V::f(0.0f);
         const F gx = V::div(V::sub(value(clamp(V::add(qx, one), hx), qy, qz, m),
                                    value(clamp(V::sub(qx, one), hx), qy, qz, m)), two_sx);
-        const F gy = V::div(V::sub(value(qx, clamp(V::add(qy, one), hy), qz, m),
-                                   value(qx, clamp(V::sub(qy, one), hy), qz, m)), two_sy);
-        const F gz = V::div(V::sub(value(qx, qy, clamp(V::add(qz, one), hz), m),
-                                   value(qx, qy, clamp(V::sub(qz, one), hz), m)), two_sz);
+        const F gy = V::div(V::sub(value_dy(qx, clamp(V::add(qy, one), hy), qz, m, c, 1),
+                                   value_dy(qx, clamp(V::sub(qy, one), hy), qz, m, c, -1)), two_sy);
+        const F gz = V::div(V::sub(value_dz(qx, qy, clamp(V::add(qz, one), hz), m, c, 1),
+                                   value_dz(qx, qy, clamp(V::sub(qz, one), hz), m, c, -1)), two_sz);
         const F len = V::sqrt(V::add(V::add(V::mul(gx, gx), V::mul(gy, gy)), V::mul(gz, gz)));
         const F gd = V::add(V::add(V::mul(gx, dx), V::mul(gy, dy)), V::mul(gz, dz));
         const M lit = V::both(V::gt(len, zero), finite(len));
@@ -156,7 +214,8 @@ bool integrate_run(const SimdRun& s, const VoxelBlock<float>& b, const IndexRay&
         const M active = V::first(lanes);
         const F kf = V::to_f(V::add(V::i(k), V::iota()));
         const F qx = at(q0x, kf, dqx), qy = at(q0y, kf, dqy), qz = at(q0z, kf, dqz);
-        const F v = smp.value(qx, qy, qz, active);
+        Sampler::Cell cell;
+        const F v = smp.value(qx, qy, qz, active, s.shading.enabled ? &cell : nullptr);
         I e8;
         F f;
         smp.position(v, e8, f);
@@ -170,7 +229,8 @@ bool integrate_run(const SimdRun& s, const VoxelBlock<float>& b, const IndexRay&
         }
         V::store(A, smp.opacity(ca));
         F cr = smp.channel(0, e8, f, seen), cg = smp.channel(1, e8, f, seen), cb = smp.channel(2, e8, f, seen);
-        if (s.shading.enabled) smp.shade(qx, qy, qz, V::f(r.dir.x), V::f(r.dir.y), V::f(r.dir.z), seen, cr, cg, cb);
+        if (s.shading.enabled)
+            smp.shade(qx, qy, qz, V::f(r.dir.x), V::f(r.dir.y), V::f(r.dir.z), seen, cell, cr, cg, cb);
         V::store(R, cr);
         V::store(G, cg);
         V::store(B, cb);
@@ -315,7 +375,8 @@ i64 sample_packet(const SimdRun& s, const VoxelBlock<float>& b, RayBatch& batch,
         const F kf = V::to_f(V::gather(has, ks, V::add(list, V::i(n))));
         const F qx = at(q0x, kf, dqx), qy = at(q0y, kf, dqy), qz = at(q0z, kf, dqz);
         taken = V::count(taken, live);
-        const F v = smp.value(qx, qy, qz, has);
+        Sampler::Cell cell;
+        const F v = smp.value(qx, qy, qz, has, shaded ? &cell : nullptr);
         I e8;
         F f;
         smp.position(v, e8, f);
@@ -326,7 +387,7 @@ i64 sample_packet(const SimdRun& s, const VoxelBlock<float>& b, RayBatch& batch,
         // integrate_sample's compositing, in the visible lanes.
         const F w = V::mul(V::sub(one, A), smp.opacity(ca));
         F cr = smp.channel(0, e8, f, visible), cg = smp.channel(1, e8, f, visible), cb = smp.channel(2, e8, f, visible);
-        if (shaded) smp.shade(qx, qy, qz, dx, dy, dz, visible, cr, cg, cb);
+        if (shaded) smp.shade(qx, qy, qz, dx, dy, dz, visible, cell, cr, cg, cb);
         R = V::select(visible, R, V::add(R, V::mul(w, cr)));
         G = V::select(visible, G, V::add(G, V::mul(w, cg)));
         B = V::select(visible, B, V::add(B, V::mul(w, cb)));
