@@ -43,9 +43,11 @@ public:
         cached_n_ = (size_t)std::max<i64>(count, 1);
     }
 
-    // The process-wide cache of one element type and use.
+    // The process-wide cache of one element type and use. Never destroyed:
+    // a light field numpy frees during interpreter shutdown still gives its
+    // pages back to a live cache (the OS takes them all at exit).
     static BufferCache& shared(BufferUse use) {
-        static BufferCache cache[3];
+        static BufferCache* cache = new BufferCache[3];
         return cache[(int)use];
     }
 
