@@ -1,5 +1,8 @@
 // The CPU backend: OpenMP loops around the device-agnostic kernels.
 #include <omp.h>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 #include <algorithm>
 #include <cstring>
@@ -282,6 +285,26 @@ private:
     const SimdRun* simd_ = nullptr;
 };
 
+// composite_under of n pixels of src under those of dst: a pixel per SSE
+// vector on x86-64 (its alpha broadcast by a shuffle), the same operations
+// per channel as the scalar loop, so the same bits.
+inline void composite_row(float* dst, const float* src, int n) {
+#if defined(__SSE2__)
+    const __m128 one = _mm_set1_ps(1.0f);
+    for (int i = 0; i < 4 * n; i += 4) {
+        const __m128 d = _mm_loadu_ps(dst + i);
+        const __m128 k = _mm_sub_ps(one, _mm_shuffle_ps(d, d, _MM_SHUFFLE(3, 3, 3, 3)));
+        _mm_storeu_ps(dst + i, _mm_add_ps(d, _mm_mul_ps(k, _mm_loadu_ps(src + i))));
+    }
+#else
+    for (int i = 0; i < 4 * n; i += 4) {
+        const float k = 1.0f - dst[i + 3];
+        dst[i] += k * src[i], dst[i + 1] += k * src[i + 1];
+        dst[i + 2] += k * src[i + 2], dst[i + 3] += k * src[i + 3];
+    }
+#endif
+}
+
 // The view images from the sub-buffers, a tile of a view at a time: each
 // sub-buffer of the view that overlaps the tile, front to back, is
 // composited under the tile's pixels row by row. Every pixel takes
@@ -306,11 +329,7 @@ void composite(const Plan& plan, const CameraParams& c, const float* subbuffers,
             for (int y = by0; y < by1; ++y) {
                 const float* src = subbuffers + sb.offset + 4 * ((i64)(y - sb.rect.y0) * bw + (bx0 - sb.rect.x0));
                 float* dst = acc + 4 * ((y - y0) * w + (bx0 - x0));
-                for (int i = 0; i < 4 * (bx1 - bx0); i += 4) {
-                    const float k = 1.0f - dst[i + 3];  // composite_under
-                    dst[i] += k * src[i], dst[i + 1] += k * src[i + 1];
-                    dst[i + 2] += k * src[i + 2], dst[i + 3] += k * src[i + 3];
-                }
+                composite_row(dst, src, bx1 - bx0);
             }
         }
         float* out = image + 4 * (i64)view * c.width * c.height;
