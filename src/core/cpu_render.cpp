@@ -286,8 +286,8 @@ private:
 };
 
 // composite_under of n pixels of src under those of dst: a pixel per SSE
-// vector on x86-64 (its alpha broadcast by a shuffle), the same operations
-// per channel as the scalar loop, so the same bits.
+// vector on x86-64 (its alpha broadcast by a shuffle), composite_under's
+// operations per channel, so the same bits.
 inline void composite_row(float* dst, const float* src, int n) {
 #if defined(__SSE2__)
     const __m128 one = _mm_set1_ps(1.0f);
@@ -297,11 +297,7 @@ inline void composite_row(float* dst, const float* src, int n) {
         _mm_storeu_ps(dst + i, _mm_add_ps(d, _mm_mul_ps(k, _mm_loadu_ps(src + i))));
     }
 #else
-    for (int i = 0; i < 4 * n; i += 4) {
-        const float k = 1.0f - dst[i + 3];
-        dst[i] += k * src[i], dst[i + 1] += k * src[i + 1];
-        dst[i + 2] += k * src[i + 2], dst[i + 3] += k * src[i + 3];
-    }
+    for (int i = 0; i < 4 * n; i += 4) composite_under(*reinterpret_cast<Rgba*>(dst + i), src + i);
 #endif
 }
 

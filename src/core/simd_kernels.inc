@@ -113,45 +113,33 @@ struct Sampler {
         return lerp(a, b, c.fx);
     }
 
-    // value(qx, y, qz, m) for y = qy + d clamped (d = +1 or -1): where y's
-    // cell row is c's plus d, the row it shares with c is c's and only the
-    // other is loaded; lanes where it is not (y clamped at the domain, or
-    // rounded onto another row) take value() itself. Bitwise value()'s.
-    __attribute__((always_inline)) F value_dy(F qx, F y, F qz, M m, const Cell& c, int d) const {
-        const I j2 = V::min(V::max(V::floor_i(y), V::i(0)), hiy);
-        const F fy2 = V::sub(y, V::to_f(j2));
-        const M ok = V::both(m, V::eq(j2, V::add(c.j, V::i(d))));
-        const I twice = V::add(vsy, vsy);
-        F c00, c10, c01, c11;
+    // value() with the y coordinate (Z false) or the z coordinate (Z true)
+    // moved to w = q + d clamped (d = +1 or -1): where w's cell index is c's
+    // plus d, the rows it shares with c are c's and only the other two are
+    // loaded; lanes where it is not (w clamped at the domain, or rounded onto
+    // another cell) take value() itself. Bitwise value()'s.
+    template <bool Z>
+    __attribute__((always_inline)) F value_shifted(F qx, F qy, F qz, F w, M m, const Cell& c, int d) const {
+        const I k = V::min(V::max(V::floor_i(w), V::i(0)), Z ? hiz : hiy);
+        const F fw = V::sub(w, V::to_f(k));
+        const M ok = V::both(m, V::eq(k, V::add(Z ? c.l : c.j, V::i(d))));
+        const I along = Z ? vsz : vsy, across = Z ? vsy : vsz;
+        // The rows at the moved axis' lower and upper index (lo, hi) and at
+        // the other axis' lower and upper index (0, 1).
+        F lo0, lo1, hi0, hi1;
         if (d > 0) {
-            c00 = c.c10, c01 = c.c11;
-            c10 = row(c, twice, ok), c11 = row(c, V::add(twice, vsz), ok);
+            lo0 = Z ? c.c01 : c.c10, lo1 = c.c11;
+            hi0 = row(c, V::add(along, along), ok), hi1 = row(c, V::add(V::add(along, along), across), ok);
         } else {
-            c10 = c.c00, c11 = c.c01;
-            c00 = row(c, V::sub(V::i(0), vsy), ok), c01 = row(c, V::sub(vsz, vsy), ok);
+            hi0 = c.c00, hi1 = Z ? c.c10 : c.c01;
+            lo0 = row(c, V::sub(V::i(0), along), ok), lo1 = row(c, V::sub(across, along), ok);
         }
-        const F v = lerp(lerp(c00, c10, fy2), lerp(c01, c11, fy2), c.fz);
+        // value()'s order: along y first, then z.
+        const F v = Z ? lerp(lerp(lo0, lo1, c.fy), lerp(hi0, hi1, c.fy), fw)
+                      : lerp(lerp(lo0, hi0, fw), lerp(lo1, hi1, fw), c.fz);
         const M rest = V::but_not(m, ok);
-        return V::any(rest) ? V::select(rest, v, value(qx, y, qz, rest)) : v;
-    }
-
-    // The same along z: value(qx, qy, z, m) for z = qz + d clamped.
-    __attribute__((always_inline)) F value_dz(F qx, F qy, F z, M m, const Cell& c, int d) const {
-        const I l2 = V::min(V::max(V::floor_i(z), V::i(0)), hiz);
-        const F fz2 = V::sub(z, V::to_f(l2));
-        const M ok = V::both(m, V::eq(l2, V::add(c.l, V::i(d))));
-        const I twice = V::add(vsz, vsz);
-        F c00, c10, c01, c11;
-        if (d > 0) {
-            c00 = c.c01, c10 = c.c11;
-            c01 = row(c, twice, ok), c11 = row(c, V::add(twice, vsy), ok);
-        } else {
-            c01 = c.c00, c11 = c.c10;
-            c00 = row(c, V::sub(V::i(0), vsz), ok), c10 = row(c, V::sub(vsy, vsz), ok);
-        }
-        const F v = lerp(lerp(c00, c10, c.fy), lerp(c01, c11, c.fy), fz2);
-        const M rest = V::but_not(m, ok);
-        return V::any(rest) ? V::select(rest, v, value(qx, qy, z, rest)) : v;
+        if (!V::any(rest)) return v;
+        return V::select(rest, v, Z ? value(qx, qy, w, rest) : value(qx, w, qz, rest));
     }
 
     // not_finite(v) is false.
@@ -184,10 +172,10 @@ struct Sampler {
         const F one = V::f(1.0f), zero = V::f(0.0f);
         const F gx = V::div(V::sub(value(clamp(V::add(qx, one), hx), qy, qz, m),
                                    value(clamp(V::sub(qx, one), hx), qy, qz, m)), two_sx);
-        const F gy = V::div(V::sub(value_dy(qx, clamp(V::add(qy, one), hy), qz, m, c, 1),
-                                   value_dy(qx, clamp(V::sub(qy, one), hy), qz, m, c, -1)), two_sy);
-        const F gz = V::div(V::sub(value_dz(qx, qy, clamp(V::add(qz, one), hz), m, c, 1),
-                                   value_dz(qx, qy, clamp(V::sub(qz, one), hz), m, c, -1)), two_sz);
+        const F gy = V::div(V::sub(value_shifted<false>(qx, qy, qz, clamp(V::add(qy, one), hy), m, c, 1),
+                                   value_shifted<false>(qx, qy, qz, clamp(V::sub(qy, one), hy), m, c, -1)), two_sy);
+        const F gz = V::div(V::sub(value_shifted<true>(qx, qy, qz, clamp(V::add(qz, one), hz), m, c, 1),
+                                   value_shifted<true>(qx, qy, qz, clamp(V::sub(qz, one), hz), m, c, -1)), two_sz);
         const F len = V::sqrt(V::add(V::add(V::mul(gx, gx), V::mul(gy, gy)), V::mul(gz, gz)));
         const F gd = V::add(V::add(V::mul(gx, dx), V::mul(gy, dy)), V::mul(gz, dz));
         const M lit = V::both(V::gt(len, zero), finite(len));
