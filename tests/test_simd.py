@@ -112,6 +112,24 @@ def test_simd_shading_on_an_anisotropic_grid(renderer):
     assert not np.array_equal(scalar.images, flat.images)  # the shading did something
 
 
+@pytest.mark.parametrize("brick", [64, 72, 128])
+def test_simd_leaf_tests_in_a_register_and_from_the_flags(brick):
+    # The listing tests a sample's leaf in a register where its brick spans at
+    # most 8 leaves along each axis (64: 8, aligned), else by loading its flag
+    # (72 spans 10, 128 spans 16): both list march_leaves' samples.
+    rng = np.random.default_rng(7)
+    n = 140
+    z, y, x = np.mgrid[:n, :n, :n].astype(np.float32) / (n - 1) - 0.5
+    r = np.sqrt(x * x + y * y + z * z)
+    data = np.where(np.abs(r - 0.3) < 0.06, rng.random((n, n, n), dtype=np.float32), 0.0).astype(np.float32)
+    vol = lfdvr.Volume(data)
+    tf = lfdvr.TransferFunction.preset("fire", (0.0, 1.0))
+    cam = lfdvr.LightFieldCamera.orbit(vol, step=3, views=(3, 2), view_size=(24, 20))
+    scalar = assert_simd_is_scalar(vol, cam, tf, brick_size=brick)
+    paper = lfdvr.render(vol, cam, tf, brick_size=brick, leaf_skip=False)
+    assert 0 < scalar.stats["samples"] < 0.8 * paper.stats["samples"]  # the empty leaves were skipped
+
+
 def test_simd_rays_longer_than_a_packet_list():
     # A step of 1/1000 voxel (the smallest allowed) gives a diagonal ray ~19 000
     # samples in a brick: more than a packet lists (kMaxListed, 16 384), so those

@@ -142,6 +142,8 @@ private:
         BrickBounds bounds;
         const VoxelBlock<T>* block;
         Box tight;  // with SIMD: the box of its non-empty leaves, where rays are tested
+        bool has_bits;  // with SIMD: its leaves fit LeafBits
+        LeafBits leaves;
     };
 
     Brick brick_at(size_t k) const {
@@ -153,6 +155,7 @@ private:
         b.block = &pool_.blocks[k];
         b.tight = simd_ && mask_.empty ? nonempty_box(g_, mask_, b.bounds.lo, b.bounds.hi)
                                        : Box{b.bounds.lo, b.bounds.hi, false};
+        b.has_bits = simd_ && brick_leaf_bits(g_, mask_, b.bounds.owner, b.leaves);
         return b;
     }
 
@@ -199,9 +202,9 @@ private:
     // 512^3 render when the row ahead is prefetched; a whole entry ahead
     // gained nothing).
     void prefetch_row(const PlanEntry& pe, int y) const {
-        const char* first = (const char*)pixel(pe, pe.rect.x0, y);
-        const char* last = (const char*)(pixel(pe, pe.rect.x1 - 1, y) + 3);
-        for (const char* p = first; p <= last; p += 64) __builtin_prefetch(p, 1);
+        const uintptr_t first = (uintptr_t)pixel(pe, pe.rect.x0, y) & ~(uintptr_t)63;  // its first cache line
+        const uintptr_t last = (uintptr_t)(pixel(pe, pe.rect.x1 - 1, y) + 3);
+        for (uintptr_t p = first; p <= last; p += 64) __builtin_prefetch((const void*)p, 1);
         if (ended_) __builtin_prefetch(ended_at(pe, pe.rect.x0, y), 1);
     }
 
@@ -211,20 +214,21 @@ private:
     i64 packet_entry(const Brick& b, const PlanEntry& pe, Batch& batch) const {
         i64 samples = 0;
         const int lanes = simd_->lanes;
-        const ListParams listing{b.bounds.owner, mask_};
+        const ListParams listing{b.bounds.owner, mask_, b.has_bits ? &b.leaves : nullptr};
         V3 o0, d0;  // every ray of a view starts at the same q0 (before its jitter)
         view_ray(c_, pe.view % c_.nu, pe.view / c_.nu, 0, 0, o0, d0);
         const V3 q0 = index_ray(g_, in_.march, o0, d0).q0;
         RayBatch& rays = batch.rays;
         for (int y = pe.rect.y0; y < pe.rect.y1; ++y) {
             if (y + 1 < pe.rect.y1) prefetch_row(pe, y + 1);
+            float* row = pixel(pe, pe.rect.x0, y);  // the entry's pixels of the row
             for (int x0 = pe.rect.x0; x0 < pe.rect.x1; x0 += lanes) {
                 float kmin[16], kmax[16], dq[3][16], inv_dq[3][16], dir[3][16];
                 int hits = pixel_rays_simd(*simd_, c_, g_, in_.march, pe.view, y, x0, std::min(lanes, pe.rect.x1 - x0),
                                            q0, b.tight.lo, b.tight.hi, kmin, kmax, dq, inv_dq, dir);
                 for (; hits; hits &= hits - 1) {
                     const int l = __builtin_ctz((unsigned)hits), x = x0 + l;
-                    float* px = pixel(pe, x, y);
+                    float* px = row + 4 * (x - pe.rect.x0);
                     unsigned* first = ended_at(pe, x, y);
                     if (done(pe, px, first)) continue;
                     IndexRay r;

@@ -60,6 +60,11 @@ struct Sampler {
     const float* p;
     const float* t;  // the TF as pairs of entries (SimdRun::tf_pairs)
     bool sqrt_opacity;
+    // Where the block's strides and the grid's extents fit 15 bits, a cell's
+    // row and layer offset is one 16-bit multiply-add of the packed
+    // (row, layer) with the packed strides instead of two 32-bit multiplies.
+    bool packed;
+    I strides16;
 
     __attribute__((always_inline)) Sampler(const SimdRun& s, const VoxelBlock<float>& b) {
         const int sy = (int)b.stride_y, sz = (int)b.stride_z;
@@ -76,6 +81,8 @@ struct Sampler {
         two_sx = V::f(s.two_sx), two_sy = V::f(s.two_sy), two_sz = V::f(s.two_sz);
         ka = V::f(s.shading.ka), kd = V::f(s.shading.kd), ks = V::f(s.shading.ks);
         shininess = s.shading.shininess;
+        packed = sy < 32768 && sz < 32768 && s.ny < 32768 && s.nz < 32768;
+        strides16 = V::i(packed ? sy | (sz << 16) : 0);
     }
 
     // A sample's cell, kept for its gradient: the stencil's values along y
@@ -94,7 +101,9 @@ struct Sampler {
         const I j = V::min(V::max(V::floor_i(qy), zero), hiy);
         const I l = V::min(V::max(V::floor_i(qz), zero), hiz);
         const F fx = V::sub(qx, V::to_f(i)), fy = V::sub(qy, V::to_f(j)), fz = V::sub(qz, V::to_f(l));
-        const I cell = V::add(V::add(V::mul(V::sub(l, bz0), vsz), V::mul(V::sub(j, by0), vsy)), V::sub(i, bx0));
+        const I cell = packed
+                           ? V::add(V::madd16(V::bit_or(V::sub(j, by0), V::shl16(V::sub(l, bz0))), strides16), V::sub(i, bx0))
+                           : V::add(V::add(V::mul(V::sub(l, bz0), vsz), V::mul(V::sub(j, by0), vsy)), V::sub(i, bx0));
         F c000, c100, c010, c110, c001, c101, c011, c111;  // x-neighbours in pairs
         V::gather_pair(m, p, cell, c000, c100);
         V::gather_pair(m, p, V::add(cell, oy), c010, c110);
@@ -303,6 +312,12 @@ int list_samples(const ListParams& p, const IndexRay& r, int k0, int k1, int* ou
     const F hiz = V::f(o.bz == o.nbz - 1 ? big : (o.bz + 1) * o.size);
     const float leaf = (float)m.leaf, leaf_inv = exact_inverse(leaf);
     const I lhx = V::i(m.nx - 1), lhy = V::i(m.ny - 1), lhz = V::i(m.nz - 1), lnx = V::i(m.nx), lny = V::i(m.ny);
+    // Leaves are tested where some are empty: in a register (LeafBits), or by their flags.
+    const bool test_leaves = m.empty && !(p.leaves && p.leaves->full);
+    const bool in_register = p.leaves != nullptr;
+    const typename V::Bits bits = V::load_bits(in_register ? p.leaves->bits : kNoBits);
+    const I llx = V::i(in_register ? p.leaves->lo[0] : 0), lly = V::i(in_register ? p.leaves->lo[1] : 0),
+            llz = V::i(in_register ? p.leaves->lo[2] : 0);
     int n = 0;
     for (int k = k0; k < k1; k += W) {
         const I kv = V::add(V::i(k), V::iota());
@@ -320,11 +335,16 @@ int list_samples(const ListParams& p, const IndexRay& r, int k0, int k1, int* ou
                                                  V::eq(region(qy, o.size, o.inv, bhy), by)),
                                          V::eq(region(qz, o.size, o.inv, bhz), bz)));
         }
-        if (m.empty && V::any(keep)) {  // and its leaf is not empty
+        if (test_leaves && V::any(keep)) {  // and its leaf is not empty
             const I lx = region(qx, leaf, leaf_inv, lhx), ly = region(qy, leaf, leaf_inv, lhy),
                     lz = region(qz, leaf, leaf_inv, lhz);
-            const I id = V::add(V::mul(V::add(V::mul(lz, lny), ly), lnx), lx);
-            keep = V::but_not(keep, V::lt(V::i(0), V::gather_u8(keep, m.empty, id)));
+            if (in_register) {
+                const I bit = V::add(V::shl3(V::add(V::shl3(V::sub(lz, llz)), V::sub(ly, lly))), V::sub(lx, llx));
+                keep = V::test_bit(keep, bits, bit);
+            } else {
+                const I id = V::add(V::mul(V::add(V::mul(lz, lny), ly), lnx), lx);
+                keep = V::but_not(keep, V::lt(V::i(0), V::gather_u8(keep, m.empty, id)));
+            }
         }
         n += V::compress(out + n, kv, keep, compress);
     }

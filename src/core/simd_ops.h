@@ -41,6 +41,9 @@ struct Avx2Ops {
     LFDVR_OPS I min(I a, I b) { return _mm256_min_epi32(a, b); }
     LFDVR_OPS I max(I a, I b) { return _mm256_max_epi32(a, b); }
     LFDVR_OPS I shl3(I a) { return _mm256_slli_epi32(a, 3); }
+    LFDVR_OPS I shl16(I a) { return _mm256_slli_epi32(a, 16); }
+    // Per lane lo16(a) * lo16(b) + hi16(a) * hi16(b), signed 16-bit halves.
+    LFDVR_OPS I madd16(I a, I b) { return _mm256_madd_epi16(a, b); }
     // Bits: the float's bits as an integer and back, shifts by the mantissa width.
     LFDVR_OPS I as_int(F a) { return _mm256_castps_si256(a); }
     LFDVR_OPS F as_float(I a) { return _mm256_castsi256_ps(a); }
@@ -85,6 +88,23 @@ struct Avx2Ops {
         return _mm256_and_si256(_mm256_mask_i32gather_epi32(_mm256_setzero_si256(), (const int*)base, idx, m, 1),
                                 _mm256_set1_epi32(0xff));
     }
+    // 512 bits (LeafBits) as two registers, and whether bit id (0..511) of
+    // them is set, in the lanes of m (any id elsewhere).
+    struct Bits {
+        __m256i lo, hi;
+    };
+    LFDVR_OPS Bits load_bits(const unsigned* b) {
+        return {_mm256_loadu_si256((const __m256i*)b), _mm256_loadu_si256((const __m256i*)(b + 8))};
+    }
+    LFDVR_OPS M test_bit(M m, const Bits& b, I id) {
+        const I w = _mm256_srli_epi32(id, 5);
+        const __m256 lo = _mm256_castsi256_ps(_mm256_permutevar8x32_epi32(b.lo, w));
+        const __m256 hi = _mm256_castsi256_ps(_mm256_permutevar8x32_epi32(b.hi, w));
+        const I word = _mm256_castps_si256(_mm256_blendv_ps(lo, hi, _mm256_castsi256_ps(_mm256_slli_epi32(w, 28))));
+        const I one = _mm256_set1_epi32(1);
+        const I bit = _mm256_and_si256(_mm256_srlv_epi32(word, _mm256_and_si256(id, _mm256_set1_epi32(31))), one);
+        return _mm256_and_si256(m, _mm256_cmpeq_epi32(bit, one));
+    }
     LFDVR_OPS F load(const float* p) { return _mm256_loadu_ps(p); }
     LFDVR_OPS I load(const int* p) { return _mm256_loadu_si256((const __m256i*)p); }
     LFDVR_OPS void store(float* p, F v) { _mm256_storeu_ps(p, v); }
@@ -101,7 +121,7 @@ struct Avx2Ops {
 #pragma GCC pop_options
 
 #pragma GCC push_options
-#pragma GCC target("avx512f")
+#pragma GCC target("avx512f,avx512bw")
 
 struct Avx512Ops {
     static constexpr int W = 16;
@@ -121,15 +141,17 @@ struct Avx512Ops {
     LFDVR_OPS F max(F a, F b) { return _mm512_max_ps(a, b); }  // a > b ? a : b
     LFDVR_OPS F abs(F a) { return _mm512_castsi512_ps(_mm512_and_epi32(_mm512_castps_si512(a), _mm512_set1_epi32(0x7fffffff))); }
     LFDVR_OPS F to_f(I a) { return _mm512_cvtepi32_ps(a); }
-    LFDVR_OPS I floor_i(F a) {
-        return _mm512_cvttps_epi32(_mm512_roundscale_ps(a, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC));
-    }
+    // One conversion rounding down: floorf then the truncation, the same
+    // integers (and the same 0x80000000 for NaN and out of range).
+    LFDVR_OPS I floor_i(F a) { return _mm512_cvt_roundps_epi32(a, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC); }
     LFDVR_OPS I add(I a, I b) { return _mm512_add_epi32(a, b); }
     LFDVR_OPS I sub(I a, I b) { return _mm512_sub_epi32(a, b); }
     LFDVR_OPS I mul(I a, I b) { return _mm512_mullo_epi32(a, b); }
     LFDVR_OPS I min(I a, I b) { return _mm512_min_epi32(a, b); }
     LFDVR_OPS I max(I a, I b) { return _mm512_max_epi32(a, b); }
     LFDVR_OPS I shl3(I a) { return _mm512_slli_epi32(a, 3); }
+    LFDVR_OPS I shl16(I a) { return _mm512_slli_epi32(a, 16); }
+    LFDVR_OPS I madd16(I a, I b) { return _mm512_madd_epi16(a, b); }
     LFDVR_OPS I as_int(F a) { return _mm512_castps_si512(a); }
     LFDVR_OPS F as_float(I a) { return _mm512_castsi512_ps(a); }
     LFDVR_OPS I shr23(I a) { return _mm512_srli_epi32(a, 23); }
@@ -176,6 +198,15 @@ struct Avx512Ops {
     LFDVR_OPS I gather_u8(M m, const u8* base, I idx) {
         return _mm512_and_epi32(_mm512_mask_i32gather_epi32(_mm512_setzero_si512(), m, idx, base, 1),
                                 _mm512_set1_epi32(0xff));
+    }
+    // 512 bits (LeafBits) in a register, and whether bit id (0..511) of it
+    // is set, in the lanes of m (any id elsewhere).
+    using Bits = __m512i;
+    LFDVR_OPS Bits load_bits(const unsigned* b) { return _mm512_loadu_si512(b); }
+    LFDVR_OPS M test_bit(M m, Bits b, I id) {
+        const I word = _mm512_permutexvar_epi32(_mm512_srli_epi32(id, 5), b);
+        const I bit = _mm512_srlv_epi32(word, _mm512_and_epi32(id, _mm512_set1_epi32(31)));
+        return _mm512_mask_test_epi32_mask(m, bit, _mm512_set1_epi32(1));
     }
     LFDVR_OPS F load(const float* p) { return _mm512_loadu_ps(p); }
     LFDVR_OPS I load(const int* p) { return _mm512_loadu_si512(p); }

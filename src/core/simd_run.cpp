@@ -4,6 +4,7 @@
 // (and these entry points) is built for any x86-64 CPU.
 #include "simd_run.h"
 
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <stdexcept>
@@ -21,7 +22,7 @@ enum class Isa { none, avx2, avx512 };
 
 Isa detected_isa() {
 #ifdef LFDVR_X86
-    static const Isa isa = __builtin_cpu_supports("avx512f") ? Isa::avx512
+    static const Isa isa = __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") ? Isa::avx512
                            : __builtin_cpu_supports("avx2")  ? Isa::avx2
                                                              : Isa::none;
     return isa;
@@ -56,6 +57,9 @@ struct CompressTable {
     }
 };
 const CompressTable compress_table;
+
+// The bits of a listing without LeafBits (never tested).
+alignas(64) const unsigned kNoBits[16] = {};
 
 }  // namespace
 
@@ -99,6 +103,38 @@ const SimdRun* simd_params(SimdRun& s, const GridParams& g, const TFParams& tf, 
     return &s;
 }
 
+bool brick_leaf_bits(const GridParams& g, const LeafMask& m, const BrickOwner& o, LeafBits& out) {
+    if (!m.empty) return false;
+    const float leaf = (float)m.leaf, inv = exact_inverse(leaf);
+    const int nb[3] = {o.nbx, o.nby, o.nbz}, b[3] = {o.bx, o.by, o.bz}, nl[3] = {m.nx, m.ny, m.nz};
+    const float dh[3] = {(float)(g.nx - 1), (float)(g.ny - 1), (float)(g.nz - 1)};
+    int hi[3];
+    for (int a = 0; a < 3; ++a) {
+        // The lowest and highest coordinates the brick owns: its lower face
+        // (a coordinate just below it where ownership divides, which may
+        // round into the brick), and just below its upper face or the
+        // domain's end. Leaf indices grow with the coordinate, so every
+        // sample the brick owns lies in a leaf from lo to hi.
+        const float face = (float)b[a] * o.size;
+        const float first = b[a] == 0 ? 0.0f : o.inv != 0.0f ? face : std::nextafter(face, 0.0f);
+        const float last = b[a] == nb[a] - 1 ? dh[a] : std::min(std::nextafter((float)(b[a] + 1) * o.size, 0.0f), dh[a]);
+        out.lo[a] = region_index(first, leaf, inv, nl[a]);
+        hi[a] = region_index(last, leaf, inv, nl[a]);
+        if (hi[a] - out.lo[a] >= 8) return false;
+    }
+    std::fill(out.bits, out.bits + 16, 0u);
+    out.full = true;
+    for (int z = 0; z <= hi[2] - out.lo[2]; ++z)
+        for (int y = 0; y <= hi[1] - out.lo[1]; ++y)
+            for (int x = 0; x <= hi[0] - out.lo[0]; ++x) {
+                const i64 id = ((i64)(out.lo[2] + z) * m.ny + out.lo[1] + y) * m.nx + out.lo[0] + x;
+                const int bit = 64 * z + 8 * y + x;
+                if (m.empty[id]) out.full = false;
+                else out.bits[bit >> 5] |= 1u << (bit & 31);
+            }
+    return true;
+}
+
 #ifdef LFDVR_X86
 
 #pragma GCC push_options
@@ -110,7 +146,7 @@ using V = Avx2Ops;
 #pragma GCC pop_options
 
 #pragma GCC push_options
-#pragma GCC target("avx512f")
+#pragma GCC target("avx512f,avx512bw")
 namespace avx512 {
 using V = Avx512Ops;
 #include "simd_kernels.inc"

@@ -96,9 +96,24 @@ struct RayBatch {
 
 // The samples a packet lists for a ray: those its brick owns (BrickOwner)
 // in a leaf that is not TF-empty (m.empty null: every leaf counts).
+// A brick's leaves as 512 bits, where the brick's samples fall in at most 8
+// leaves per axis from `lo` (64^3 bricks of 8^3 leaves): bit 64 z + 8 y + x
+// is set where leaf lo + (x, y, z) is not empty. The listing then tests a
+// sample's leaf in a register instead of loading its flag.
+struct LeafBits {
+    bool full = false;  // no leaf of the brick is empty
+    int lo[3] = {0, 0, 0};
+    alignas(64) unsigned bits[16] = {};
+};
+
+// The leaves of the brick `owner` as bits, or false where its samples span
+// more than 8 leaves along an axis (or nothing is skipped: m.empty null).
+bool brick_leaf_bits(const GridParams& g, const LeafMask& m, const BrickOwner& owner, LeafBits& out);
+
 struct ListParams {
     BrickOwner brick;
     LeafMask m;  // m.empty readable 3 bytes past its last flag (32-bit gathers)
+    const LeafBits* leaves;  // the brick's leaves as bits, or null: m's flags are loaded
 };
 
 // Lists at out the samples of r in k0 .. k1 - 1 that p takes, in order, and
