@@ -113,6 +113,7 @@ public:
 #pragma omp for schedule(dynamic, 8) nowait
                 for (size_t e = 0; e < (brick.tight.empty ? 0 : entries.size()); ++e) {
                     const PlanEntry& pe = plan_.entries[entries[e]];
+                    if (simd_ && e + 1 < entries.size()) prefetch_start(plan_.entries[entries[e + 1]]);
                     samples += simd_ ? packet_entry(brick, pe, batch) : scalar_entry(brick, pe);
                 }
                 if (batch.rays.rays) samples += flush(brick, batch);
@@ -196,16 +197,23 @@ private:
         return samples;
     }
 
-    // Asks for row y of the entry's pixels in its sub-buffer and of its ERT
+    // Asks for row y of an entry's pixels in its sub-buffer and of its ERT
     // map entries ahead of their use: a brick's entries read pixels that the
-    // previous bricks left far out of the caches (measured 10-20 % of a
-    // 512^3 render when the row ahead is prefetched; a whole entry ahead
-    // gained nothing).
+    // previous bricks left far out of the caches, and an entry is often a few
+    // rows of a few pixels, too few to hide the latency of its own rows. So
+    // the first rows of the next entry are asked for while this one is
+    // marched, and each row a window of rows ahead (512^3 render: -7 to -11 %
+    // against the next row alone).
     void prefetch_row(const PlanEntry& pe, int y) const {
         const uintptr_t first = (uintptr_t)pixel(pe, pe.rect.x0, y) & ~(uintptr_t)63;  // its first cache line
         const uintptr_t last = (uintptr_t)(pixel(pe, pe.rect.x1 - 1, y) + 3);
         for (uintptr_t p = first; p <= last; p += 64) __builtin_prefetch((const void*)p, 1);
         if (ended_) __builtin_prefetch(ended_at(pe, pe.rect.x0, y), 1);
+    }
+    // The rows of that window: about 32 cache lines of pixels.
+    static int rows_ahead(const PlanEntry& pe) { return std::max(1, 32 / ((pe.rect.x1 - pe.rect.x0) / 4 + 2)); }
+    void prefetch_start(const PlanEntry& pe) const {
+        for (int y = pe.rect.y0; y < std::min(pe.rect.y1, pe.rect.y0 + rows_ahead(pe)); ++y) prefetch_row(pe, y);
     }
 
     // The entry's rectangle into the batch: W pixels of a row at a time are
@@ -219,8 +227,9 @@ private:
         view_ray(c_, pe.view % c_.nu, pe.view / c_.nu, 0, 0, o0, d0);
         const V3 q0 = index_ray(g_, in_.march, o0, d0).q0;
         RayBatch& rays = batch.rays;
+        const int ahead = rows_ahead(pe);
         for (int y = pe.rect.y0; y < pe.rect.y1; ++y) {
-            if (y + 1 < pe.rect.y1) prefetch_row(pe, y + 1);
+            if (y + ahead < pe.rect.y1) prefetch_row(pe, y + ahead);
             float* row = pixel(pe, pe.rect.x0, y);  // the entry's pixels of the row
             for (int x0 = pe.rect.x0; x0 < pe.rect.x1; x0 += lanes) {
                 float kmin[16], kmax[16], dq[3][16], inv_dq[3][16], dir[3][16];
