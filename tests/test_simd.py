@@ -112,6 +112,21 @@ def test_simd_shading_on_an_anisotropic_grid(renderer):
     assert not np.array_equal(scalar.images, flat.images)  # the shading did something
 
 
+@pytest.mark.parametrize("renderer", sorted(RENDERERS))
+@pytest.mark.parametrize("step", [0.3, 0.75, 2.0, 3.7])
+def test_simd_takes_any_step(renderer, step):
+    # Steps whose opacity exponent (step / reference step) is neither 1 nor 1/2:
+    # the correction is unit_pow on both paths, so they run SIMD, bitwise.
+    rng = np.random.default_rng(11)
+    vol = lfdvr.Volume(rng.random((14, 11, 12), dtype=np.float32), spacing=(1.0, 0.9, 1.2))
+    tf = lfdvr.TransferFunction.preset("fire", (0.1, 0.9))
+    cam = lfdvr.LightFieldCamera.orbit(vol, step=2, views=(3, 2), view_size=(10, 8))
+    for shading in (None, True):
+        scalar = assert_simd_is_scalar(vol, cam, tf, step=step * 0.9, brick_size=5, shading=shading,
+                                       **RENDERERS[renderer])
+        assert scalar.images[..., 3].max() > 0.3
+
+
 @pytest.mark.parametrize("brick", [64, 72, 128])
 def test_simd_leaf_tests_in_a_register_and_from_the_flags(brick):
     # The listing tests a sample's leaf in a register where its brick spans at

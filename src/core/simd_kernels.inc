@@ -59,7 +59,7 @@ struct Sampler {
     float shininess;
     const float* p;
     const float* t;  // the TF as pairs of entries (SimdRun::tf_pairs)
-    bool sqrt_opacity;
+    float exponent;  // the opacity correction's
     // Where the block's strides and the grid's extents fit 15 bits, a cell's
     // row and layer offset is one 16-bit multiply-add of the packed
     // (row, layer) with the packed strides instead of two 32-bit multiplies.
@@ -76,7 +76,7 @@ struct Sampler {
         lo = V::f(s.tf.lo), inv_range = V::f(s.tf.inv_range), last = V::f((float)(s.tf.n - 1));
         tf_hi = V::i(s.tf.n - 2);
         p = b.data, t = s.tf_pairs.data();
-        sqrt_opacity = s.opacity_exponent == 0.5f;
+        exponent = s.opacity_exponent;
         hx = V::f((float)(s.nx - 1)), hy = V::f((float)(s.ny - 1)), hz = V::f((float)(s.nz - 1));
         two_sx = V::f(s.two_sx), two_sy = V::f(s.two_sy), two_sz = V::f(s.two_sz);
         ka = V::f(s.shading.ka), kd = V::f(s.shading.kd), ks = V::f(s.shading.ks);
@@ -196,7 +196,13 @@ struct Sampler {
         b = clamp(V::add(V::mul(b, diff), spec), one);
     }
 
-    __attribute__((always_inline)) F opacity(F a) const { return sqrt_opacity ? V::sub(V::f(1.0f), V::sqrt(V::sub(V::f(1.0f), a))) : a; }
+    // opacity_correct(a, exponent).
+    __attribute__((always_inline)) F opacity(F a) const {
+        if (exponent == 1.0f) return a;
+        const F one = V::f(1.0f);
+        if (exponent == 0.5f) return V::sub(one, V::sqrt(V::sub(one, a)));
+        return V::sub(one, unit_pow(V::sub(one, a), exponent));
+    }
 };
 
 // Along one ray: W consecutive samples at a time, composited in order.

@@ -85,14 +85,11 @@ void set_simd(const std::string& isa) {
 
 const SimdRun* simd_params(SimdRun& s, const GridParams& g, const TFParams& tf, const MarchParams& m,
                            bool float_voxels, i64 block_voxels) {
-    const float e = m.opacity_exponent;
-    if (cpu_isa() == Isa::none || !float_voxels || (e != 1.0f && e != 0.5f) ||
-        block_voxels >= (i64)1 << 31 || tf.n < 2)
-        return nullptr;
+    if (cpu_isa() == Isa::none || !float_voxels || block_voxels >= (i64)1 << 31 || tf.n < 2) return nullptr;
     // The instruction set is read once per render: a change (set_simd) from
     // another thread takes effect from the next render, never inside one.
     const bool wide = cpu_isa() == Isa::avx512;
-    s = SimdRun{g.nx,   g.ny, g.nz, tf, e, m.ert, m.shading, 2.0f * g.spacing.x, 2.0f * g.spacing.y,
+    s = SimdRun{g.nx,   g.ny, g.nz, tf, m.opacity_exponent, m.ert, m.shading, 2.0f * g.spacing.x, 2.0f * g.spacing.y,
                 2.0f * g.spacing.z, wide, wide ? 16 : 8, {}};
     s.tf_pairs.resize((size_t)8 * (tf.n - 1));
     for (int e = 0; e + 1 < tf.n; ++e)

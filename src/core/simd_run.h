@@ -45,9 +45,8 @@ std::vector<std::string> simd_isas();
 void set_simd(const std::string& isa);
 
 // The SIMD parameters of a render, or nullptr where it must stay scalar: no
-// AVX2 here or set_simd("none"), voxels other than float32, an opacity
-// exponent other than 1 or 1/2, or
-// blocks too big for 32-bit gather offsets (`block_voxels` is the largest).
+// AVX2 here or set_simd("none"), voxels other than float32, or blocks too
+// big for 32-bit gather offsets (`block_voxels` is the largest).
 const SimdRun* simd_params(SimdRun& storage, const GridParams& g, const TFParams& tf, const MarchParams& m,
                            bool float_voxels, i64 block_voxels);
 

@@ -70,11 +70,12 @@ LFDVR_HD float bits_float(unsigned u) {
     return c.f;
 }
 
-// x^s for x in [0, 1] and s >= 0, the specular power: 2^(s log2 x) by short
-// series in plain float operations, within 1.2e-7 of powf. Every backend
-// computes the same bits with it (powf differs between libm, the GPU and
-// any vector pow), so the CPU's SIMD shading is bitwise its scalar shading;
-// simd_kernels.inc repeats these operations in their order.
+// x^s for x in [0, 1] and s >= 0 (the specular power and the opacity
+// correction): 2^(s log2 x) by short series in plain float operations,
+// within 1.2e-7 of powf. Every backend computes the same bits with it (powf
+// differs between libm, the GPU and any vector pow), so the CPU's SIMD
+// kernels are bitwise its scalar ones; simd_kernels.inc repeats these
+// operations in their order.
 LFDVR_HD float unit_pow(float x, float s) {
     if (!(x > 0.0f)) return s == 0.0f ? 1.0f : 0.0f;
     // x = 2^e m, m in [sqrt(1/2), sqrt(2)); subnormals scaled up first.
@@ -114,11 +115,13 @@ LFDVR_HD void shade(const ShadingParams& s, V3 grad, V3 dir, Rgba& c) {
 
 // alpha = 1 - (1 - a)^e for a step e times the TF's reference step. The
 // default step (half the spacing) gives e = 1/2: sqrtf there, which is a few
-// cycles where powf costs tens (and rounds within an ulp of it).
+// cycles where a power costs tens. Other steps take unit_pow, not powf: the
+// same bits on every backend, so the CPU's SIMD kernels take any step (with
+// powf they had to leave other exponents to the scalar loops, 3-8x slower).
 LFDVR_HD float opacity_correct(float a, float e) {
     if (e == 1.0f) return a;
     if (e == 0.5f) return 1.0f - sqrtf(1.0f - a);
-    return 1.0f - powf(1.0f - a, e);
+    return 1.0f - unit_pow(1.0f - a, e);
 }
 
 // One sample at q into acc; returns false once the ray is terminated.
