@@ -93,8 +93,6 @@ struct RayBatch {
     }
 };
 
-// The samples a packet lists for a ray: those its brick owns (BrickOwner)
-// in a leaf that is not TF-empty (m.empty null: every leaf counts).
 // A brick's leaves as 512 bits, where the brick's samples fall in at most 8
 // leaves per axis from `lo` (64^3 bricks of 8^3 leaves): bit 64 z + 8 y + x
 // is set where leaf lo + (x, y, z) is not empty. The listing then tests a
@@ -109,6 +107,8 @@ struct LeafBits {
 // more than 8 leaves along an axis (or nothing is skipped: m.empty null).
 bool brick_leaf_bits(const GridParams& g, const LeafMask& m, const BrickOwner& owner, LeafBits& out);
 
+// The samples a packet lists for a ray: those its brick owns (BrickOwner)
+// in a leaf that is not TF-empty (m.empty null: every leaf counts).
 struct ListParams {
     BrickOwner brick;
     LeafMask m;  // m.empty readable 3 bytes past its last flag (32-bit gathers)
