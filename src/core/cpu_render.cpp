@@ -257,7 +257,7 @@ private:
                     }
                     const int i = rays.rays;
                     rays.reserve(k1 - k0);
-                    rays.len[i] = list_samples_simd(*simd_, listing, r, k0, k1, rays.list(i));
+                    rays.len[i] = list_samples_simd(*simd_, listing, r, k0, k1, rays.list(i), rays.nruns[i]);
                     if (rays.len[i] == 0) continue;  // every sample in empty leaves
                     rays.q0x[i] = r.q0.x, rays.q0y[i] = r.q0.y, rays.q0z[i] = r.q0.z;
                     rays.dqx[i] = r.dq.x, rays.dqy[i] = r.dq.y, rays.dqz[i] = r.dq.z;

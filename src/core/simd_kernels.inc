@@ -297,8 +297,9 @@ int pixel_rays(const CameraParams& c, const GridParams& g, const MarchParams& m,
     return (int)V::bits(V::but_not(V::le(kmin, V::add(kmax, V::f(2.0f))), miss));
 }
 
-// The samples k0 .. k1 - 1 of r its brick owns in a non-empty leaf, W at a time.
-int list_samples(const ListParams& p, const IndexRay& r, int k0, int k1, int* out, const int (*compress)[8]) {
+// The samples k0 .. k1 - 1 of r its brick owns in a non-empty leaf, W at a
+// time, as runs of consecutive k.
+int list_samples(const ListParams& p, const IndexRay& r, int k0, int k1, int* runs, int& nruns) {
     const BrickOwner& o = p.brick;
     const LeafMask& m = p.m;
     const F q0x = V::f(r.q0.x), q0y = V::f(r.q0.y), q0z = V::f(r.q0.z);
@@ -324,10 +325,9 @@ int list_samples(const ListParams& p, const IndexRay& r, int k0, int k1, int* ou
     const typename V::Bits bits = V::load_bits(in_register ? p.leaves->bits : kNoBits);
     const I llx = V::i(in_register ? p.leaves->lo[0] : 0), lly = V::i(in_register ? p.leaves->lo[1] : 0),
             llz = V::i(in_register ? p.leaves->lo[2] : 0);
-    int n = 0;
+    int n = 0, m_runs = 0;
     for (int k = k0; k < k1; k += W) {
-        const I kv = V::add(V::i(k), V::iota());
-        const F kf = V::to_f(kv);
+        const F kf = V::to_f(V::add(V::i(k), V::iota()));
         const F qx = at(q0x, kf, dqx), qy = at(q0y, kf, dqy), qz = at(q0z, kf, dqz);
         // BrickOwner: in the domain and in this brick.
         M keep = V::first(k1 - k);
@@ -352,8 +352,21 @@ int list_samples(const ListParams& p, const IndexRay& r, int k0, int k1, int* ou
                 keep = V::but_not(keep, V::lt(V::i(0), V::gather_u8(keep, m.empty, id)));
             }
         }
-        n += V::compress(out + n, kv, keep, compress);
+        // The kept lanes' runs, the first joined to the last run where it continues it.
+        unsigned kept = V::bits(keep);
+        n += __builtin_popcount(kept);
+        while (kept) {
+            const int a = __builtin_ctz(kept), len = __builtin_ctz(~(kept >> a));
+            if (m_runs && runs[2 * m_runs - 1] == k + a) {
+                runs[2 * m_runs - 1] = k + a + len;
+            } else {
+                runs[2 * m_runs] = k + a, runs[2 * m_runs + 1] = k + a + len;
+                ++m_runs;
+            }
+            kept &= ~0u << (a + len);
+        }
     }
+    nruns = m_runs;
     return n;
 }
 
@@ -369,7 +382,6 @@ i64 sample_packet(const SimdRun& s, const VoxelBlock<float>& b, RayBatch& batch,
     const F q0x = V::gather(batch.q0x, id), q0y = V::gather(batch.q0y, id), q0z = V::gather(batch.q0z, id);
     const F dqx = V::gather(batch.dqx, id), dqy = V::gather(batch.dqy, id), dqz = V::gather(batch.dqz, id);
     F R = V::gather(batch.r, id), G = V::gather(batch.g, id), B = V::gather(batch.b, id), A = V::gather(batch.a, id);
-    const I len = V::select(in_packet, V::i(0), V::gather(batch.len, id));
     const bool shaded = s.shading.enabled;
     const F dx = shaded ? V::gather(batch.dirx, id) : V::f(0.0f), dy = shaded ? V::gather(batch.diry, id) : dx,
             dz = shaded ? V::gather(batch.dirz, id) : dx;
@@ -377,24 +389,43 @@ i64 sample_packet(const SimdRun& s, const VoxelBlock<float>& b, RayBatch& batch,
     for (int l = 0; l < lanes; ++l) longest = batch.len[ray[l]] > longest ? batch.len[ray[l]] : longest;
     M alive = in_packet;
     I taken = V::i(0);
-    const int* ks = batch.ks.data();
-    const I list = V::mul(id, V::i(batch.room));
+    // Each lane walks its runs: k up to the end of run `run`, the next run's
+    // bounds loaded a run ahead, so that no step's k waits on a load.
+    const int* runs = batch.runs.data();
+    const I list = V::mul(id, V::i(batch.room)), one_i = V::i(1), two_i = V::i(2);
+    const I nruns = V::select(in_packet, V::i(0), V::gather(batch.nruns, id));
+    I run = V::i(0);
+    M has = V::lt(run, nruns);
+    I k = V::gather(has, runs, list), end = V::gather(has, runs, V::add(list, one_i));
+    M ahead = V::lt(one_i, nruns);
+    I next_k = V::gather(ahead, runs, V::add(list, two_i)), next_end = V::gather(ahead, runs, V::add(list, V::i(3)));
 
     for (int n = 0; n < longest; ++n) {
         // Lanes with an n-th sample load voxels whether terminated or not:
         // masking the loads by termination would chain each step to the last.
-        const M has = V::lt(V::i(n), len);
-        const M live = V::both(has, alive);
+        const M live = V::both(has, alive), in_run = has;
         if (!V::any(live)) break;
-        const F kf = V::to_f(V::gather(has, ks, V::add(list, V::i(n))));
+        const F kf = V::to_f(k);
+        // The next step's k: the run's next sample, or the next run's first.
+        k = V::add(k, one_i);
+        const M ended = V::both(has, V::eq(k, end));
+        if (V::any(ended)) {
+            run = V::select(ended, run, V::add(run, one_i));
+            k = V::select(ended, k, next_k), end = V::select(ended, end, next_end);
+            has = V::lt(run, nruns);
+            const M more = V::both(ended, V::lt(V::add(run, one_i), nruns));
+            const I at = V::add(V::add(list, two_i), V::add(run, run));
+            next_k = V::select(more, next_k, V::gather(more, runs, at));
+            next_end = V::select(more, next_end, V::gather(more, runs, V::add(at, one_i)));
+        }
         const F qx = at(q0x, kf, dqx), qy = at(q0y, kf, dqy), qz = at(q0z, kf, dqz);
         taken = V::count(taken, live);
         Sampler::Cell cell;
-        const F v = smp.value(qx, qy, qz, has, shaded ? &cell : nullptr);
+        const F v = smp.value(qx, qy, qz, in_run, shaded ? &cell : nullptr);
         I e8;
         F f;
         smp.position(v, e8, f);
-        const F ca = smp.channel(3, e8, f, has);
+        const F ca = smp.channel(3, e8, f, in_run);
         // Non-finite values and zero opacity are transparent.
         const M visible = V::both(V::both(live, Sampler::finite(v)), V::gt(ca, V::f(0.0f)));
         if (!V::any(visible)) continue;

@@ -109,13 +109,6 @@ struct Avx2Ops {
     LFDVR_OPS I load(const int* p) { return _mm256_loadu_si256((const __m256i*)p); }
     LFDVR_OPS void store(float* p, F v) { _mm256_storeu_ps(p, v); }
     LFDVR_OPS void store(int* p, I v) { _mm256_storeu_si256((__m256i*)p, v); }
-    // The lanes of v set in m, in order, at out (which has room for W); how many.
-    LFDVR_OPS int compress(int* out, I v, M m, const int (*table)[8]) {
-        const unsigned b = bits(m);
-        _mm256_storeu_si256((__m256i*)out,
-                            _mm256_permutevar8x32_epi32(v, _mm256_load_si256((const __m256i*)table[b])));
-        return __builtin_popcount(b);
-    }
 };
 
 #pragma GCC pop_options
@@ -212,11 +205,6 @@ struct Avx512Ops {
     LFDVR_OPS I load(const int* p) { return _mm512_loadu_si512(p); }
     LFDVR_OPS void store(float* p, F v) { _mm512_storeu_ps(p, v); }
     LFDVR_OPS void store(int* p, I v) { _mm512_storeu_si512(p, v); }
-    LFDVR_OPS int compress(int* out, I v, M m, const int (*)[8]) {
-        // In a register, then stored whole: the compressing store to memory is microcoded and slow.
-        _mm512_storeu_si512(out, _mm512_maskz_compress_epi32(m, v));
-        return __builtin_popcount((unsigned)m);
-    }
 };
 
 #pragma GCC pop_options

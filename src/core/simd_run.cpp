@@ -43,21 +43,6 @@ const char* isa_name(Isa isa) {
     }
 }
 
-// For each 8-bit lane mask, the permutation that moves the set lanes to the
-// front in order: AVX2's stand-in for a compressing store.
-struct CompressTable {
-    alignas(32) int index[256][8];
-    CompressTable() {
-        for (int bits = 0; bits < 256; ++bits) {
-            int n = 0;
-            for (int l = 0; l < 8; ++l)
-                if (bits & (1 << l)) index[bits][n++] = l;
-            for (; n < 8; ++n) index[bits][n] = 0;
-        }
-    }
-};
-const CompressTable compress_table;
-
 // The bits of a listing without LeafBits (never tested).
 alignas(64) const unsigned kNoBits[16] = {};
 
@@ -169,8 +154,9 @@ bool integrate_run_simd(const SimdRun& s, const VoxelBlock<float>& block, const 
 #endif
 }
 
-int list_samples_simd(const SimdRun& s, const ListParams& p, const IndexRay& r, int k0, int k1, int* out) {
-    return LFDVR_ISA_CALL(s, list_samples(p, r, k0, k1, out, compress_table.index));
+int list_samples_simd(const SimdRun& s, const ListParams& p, const IndexRay& r, int k0, int k1, int* runs,
+                      int& nruns) {
+    return LFDVR_ISA_CALL(s, list_samples(p, r, k0, k1, runs, nruns));
 }
 
 int pixel_rays_simd(const SimdRun& s, const CameraParams& c, const GridParams& g, const MarchParams& m, int view,

@@ -58,33 +58,35 @@ bool integrate_run_simd(const SimdRun& s, const VoxelBlock<float>& block, const 
 // Rays through one brick, marched W at a time, one per lane: the brick
 // renderer's packets. First each ray lists its samples: those of its run in
 // the brick whose leaf is not TF-empty (march_leaves' samples, found by
-// testing each sample's leaf, W samples at a time); then a packet of W rays
-// takes each one's n-th listed sample at once, so the sampling carries no
-// chain of dependent steps from a walk. A batch holds up to 64 rays and
-// packs them by their number of samples, keeping the lanes busy.
+// testing each sample's leaf, W samples at a time), as runs of consecutive
+// samples; then a packet of W rays takes each one's n-th listed sample at
+// once, so the sampling carries no chain of dependent steps from a walk. A
+// batch holds up to 64 rays and packs them by their number of samples,
+// keeping the lanes busy.
 struct RayBatch {
     static constexpr int kRays = 64;
     alignas(32) float q0x[kRays], q0y[kRays], q0z[kRays], dqx[kRays], dqy[kRays], dqz[kRays];
-    alignas(32) int len[kRays];  // samples listed per ray
+    alignas(32) int len[kRays];    // samples listed per ray
+    alignas(32) int nruns[kRays];  // and the runs they form
     alignas(32) float r[kRays], g[kRays], b[kRays], a[kRays];
     alignas(32) float dirx[kRays], diry[kRays], dirz[kRays];  // world direction (shading)
     int rays = 0;
-    int room = 0;         // samples a ray's list holds
-    std::vector<int> ks;  // ks[room * i + n]: ray i's n-th sample (its k)
+    int room = 0;           // ints a ray's runs hold
+    std::vector<int> runs;  // runs[room * i + 2 n], [.. + 2 n + 1]: ray i's n-th run, its first k and its end
 
-    // Room for a ray of `samples` samples (and the 16 a vector store may
-    // write past them); lists already made keep their samples.
+    // Room for the runs of a ray of `samples` samples (at most one run per
+    // two samples); runs already listed are kept.
     void reserve(int samples) {
-        if (samples + 16 <= room) return;
+        if (samples + 2 <= room) return;
         const int grown = samples + 64;
         std::vector<int> more((size_t)kRays * grown);
         for (int i = 0; i < rays; ++i)
-            std::copy(ks.begin() + (size_t)room * i, ks.begin() + (size_t)room * i + len[i],
+            std::copy(runs.begin() + (size_t)room * i, runs.begin() + (size_t)room * i + 2 * nruns[i],
                       more.begin() + (size_t)grown * i);
-        ks.swap(more);
+        runs.swap(more);
         room = grown;
     }
-    int* list(int ray) { return ks.data() + (size_t)room * ray; }
+    int* list(int ray) { return runs.data() + (size_t)room * ray; }
     // The rays in packing order: longest lists first, so that each W
     // consecutive ones take about as many samples.
     void packing_order(int* order) const {
@@ -115,11 +117,13 @@ struct ListParams {
     const LeafBits* leaves;  // the brick's leaves as bits, or null: m's flags are loaded
 };
 
-// Lists at out the samples of r in k0 .. k1 - 1 that p takes, in order, and
-// returns how many; out has room for k1 - k0 + 16. Every sample is tested, so
-// any range holding the brick's non-empty samples lists exactly
+// Lists at `runs` the samples of r in k0 .. k1 - 1 that p takes, in order, as
+// runs of consecutive k (first, end), and returns how many samples, their
+// runs in `nruns`; runs has room for k1 - k0 + 2 ints. Every sample is
+// tested, so any range holding the brick's non-empty samples lists exactly
 // march_leaves' samples.
-int list_samples_simd(const SimdRun& s, const ListParams& p, const IndexRay& r, int k0, int k1, int* out);
+int list_samples_simd(const SimdRun& s, const ListParams& p, const IndexRay& r, int k0, int k1, int* runs,
+                      int& nruns);
 
 // The index-space rays (index_ray of view_ray) of pixels x0 .. x0 + W - 1 of
 // row y of `view`, whose origin is q0, into dq[axis][lane],
