@@ -372,7 +372,8 @@ int list_samples(const ListParams& p, const IndexRay& r, int k0, int k1, int* ru
 
 // A packet of up to W rays of the batch, each taking its n-th listed sample
 // at step n; compositing blended into the visible lanes.
-i64 sample_packet(const SimdRun& s, const VoxelBlock<float>& b, RayBatch& batch, const int* rays, int lanes) {
+template <bool shaded>
+i64 sample_packet_as(const SimdRun& s, const VoxelBlock<float>& b, RayBatch& batch, const int* rays, int lanes) {
     const Sampler smp(s, b);
     const F one = V::f(1.0f), ert = V::f(s.ert);
     alignas(64) int ray[W] = {};
@@ -382,7 +383,6 @@ i64 sample_packet(const SimdRun& s, const VoxelBlock<float>& b, RayBatch& batch,
     const F q0x = V::gather(batch.q0x, id), q0y = V::gather(batch.q0y, id), q0z = V::gather(batch.q0z, id);
     const F dqx = V::gather(batch.dqx, id), dqy = V::gather(batch.dqy, id), dqz = V::gather(batch.dqz, id);
     F R = V::gather(batch.r, id), G = V::gather(batch.g, id), B = V::gather(batch.b, id), A = V::gather(batch.a, id);
-    const bool shaded = s.shading.enabled;
     const F dx = shaded ? V::gather(batch.dirx, id) : V::f(0.0f), dy = shaded ? V::gather(batch.diry, id) : dx,
             dz = shaded ? V::gather(batch.dirz, id) : dx;
     int longest = 0;
@@ -397,16 +397,24 @@ i64 sample_packet(const SimdRun& s, const VoxelBlock<float>& b, RayBatch& batch,
     I run = V::i(0);
     M has = V::lt(run, nruns);
     I k = V::gather(has, runs, list), end = V::gather(has, runs, V::add(list, one_i));
-    M ahead = V::lt(one_i, nruns);
-    I next_k = V::gather(ahead, runs, V::add(list, two_i)), next_end = V::gather(ahead, runs, V::add(list, V::i(3)));
+    const M second = V::lt(one_i, nruns);
+    I next_k = V::gather(second, runs, V::add(list, two_i)), next_end = V::gather(second, runs, V::add(list, V::i(3)));
 
-    for (int n = 0; n < longest; ++n) {
-        // Lanes with an n-th sample load voxels whether terminated or not:
-        // masking the loads by termination would chain each step to the last.
-        const M live = V::both(has, alive), in_run = has;
-        if (!V::any(live)) break;
+    // A step's position and value are computed a step ahead: the next
+    // step's voxel loads issue before this step's table lookups and
+    // compositing, so that their latencies overlap. Lanes with a sample
+    // load voxels whether terminated or not: masking the loads by
+    // termination would chain each step to the last.
+    struct Ahead {
+        M in_run;
+        F qx, qy, qz, v;
+        Sampler::Cell cell;
+    };
+    auto fetch = [&](Ahead& a) __attribute__((always_inline)) {
+        a.in_run = has;
+        if (!V::any(has)) return;
         const F kf = V::to_f(k);
-        // The next step's k: the run's next sample, or the next run's first.
+        // The next k: the run's next sample, or the next run's first.
         k = V::add(k, one_i);
         const M ended = V::both(has, V::eq(k, end));
         if (V::any(ended)) {
@@ -418,27 +426,37 @@ i64 sample_packet(const SimdRun& s, const VoxelBlock<float>& b, RayBatch& batch,
             next_k = V::select(more, next_k, V::gather(more, runs, at));
             next_end = V::select(more, next_end, V::gather(more, runs, V::add(at, one_i)));
         }
-        const F qx = at(q0x, kf, dqx), qy = at(q0y, kf, dqy), qz = at(q0z, kf, dqz);
+        a.qx = at(q0x, kf, dqx), a.qy = at(q0y, kf, dqy), a.qz = at(q0z, kf, dqz);
+        a.v = smp.value(a.qx, a.qy, a.qz, a.in_run, shaded ? &a.cell : nullptr);
+    };
+    Ahead cur, next;
+    fetch(cur);
+    for (int n = 0; n < longest; ++n) {
+        const M live = V::both(cur.in_run, alive);
+        if (!V::any(live)) break;
+        fetch(next);
         taken = V::count(taken, live);
-        Sampler::Cell cell;
-        const F v = smp.value(qx, qy, qz, in_run, shaded ? &cell : nullptr);
+        const F v = cur.v;
         I e8;
         F f;
         smp.position(v, e8, f);
-        const F ca = smp.channel(3, e8, f, in_run);
+        const F ca = smp.channel(3, e8, f, cur.in_run);
         // Non-finite values and zero opacity are transparent.
         const M visible = V::both(V::both(live, Sampler::finite(v)), V::gt(ca, V::f(0.0f)));
-        if (!V::any(visible)) continue;
-        // integrate_sample's compositing, in the visible lanes.
-        const F w = V::mul(V::sub(one, A), smp.opacity(ca));
-        F cr = smp.channel(0, e8, f, visible), cg = smp.channel(1, e8, f, visible), cb = smp.channel(2, e8, f, visible);
-        if (shaded) smp.shade(qx, qy, qz, dx, dy, dz, visible, cell, cr, cg, cb);
-        R = V::select(visible, R, V::add(R, V::mul(w, cr)));
-        G = V::select(visible, G, V::add(G, V::mul(w, cg)));
-        B = V::select(visible, B, V::add(B, V::mul(w, cb)));
-        A = V::select(visible, A, V::add(A, w));
-        // A lane stops at the sample that takes it to the ERT threshold.
-        alive = V::but_not(alive, V::both(visible, V::not_lt(A, ert)));
+        if (V::any(visible)) {
+            // integrate_sample's compositing, in the visible lanes.
+            const F w = V::mul(V::sub(one, A), smp.opacity(ca));
+            F cr = smp.channel(0, e8, f, visible), cg = smp.channel(1, e8, f, visible),
+              cb = smp.channel(2, e8, f, visible);
+            if (shaded) smp.shade(cur.qx, cur.qy, cur.qz, dx, dy, dz, visible, cur.cell, cr, cg, cb);
+            R = V::select(visible, R, V::add(R, V::mul(w, cr)));
+            G = V::select(visible, G, V::add(G, V::mul(w, cg)));
+            B = V::select(visible, B, V::add(B, V::mul(w, cb)));
+            A = V::select(visible, A, V::add(A, w));
+            // A lane stops at the sample that takes it to the ERT threshold.
+            alive = V::but_not(alive, V::both(visible, V::not_lt(A, ert)));
+        }
+        cur = next;
     }
     alignas(64) float r[W], g[W], bl[W], a[W];
     alignas(64) int counts[W];
@@ -450,6 +468,11 @@ i64 sample_packet(const SimdRun& s, const VoxelBlock<float>& b, RayBatch& batch,
         total += counts[l];
     }
     return total;
+}
+
+i64 sample_packet(const SimdRun& s, const VoxelBlock<float>& b, RayBatch& batch, const int* rays, int lanes) {
+    return s.shading.enabled ? sample_packet_as<true>(s, b, batch, rays, lanes)
+                             : sample_packet_as<false>(s, b, batch, rays, lanes);
 }
 
 #undef LFDVR_INLINE
