@@ -83,6 +83,19 @@ def test_summary_takes_medians_and_speedups_at_the_same_configuration():
     assert "speedup_vs_octree" in report.table(list(summary.values()))
 
 
+def test_shading_cost_pairs_each_shaded_run_with_its_flat_one():
+    rows = [_row("bricked", 1.0, brick=8), _row("bricked", 2.5, brick=8, shading=True),
+            _row("bricked", 1.0, brick=16, shading=True),  # no flat run at this brick
+            _row("octree", 4.0), _row("octree", 6.0, shading=True)]
+    cost = {(c["renderer"], c["brick"]): c for c in report.shading_cost(report.summarise(rows))}
+    assert set(cost) == {("bricked", 8), ("octree", None)}
+    assert cost[("bricked", 8)]["shaded_over_flat"] == pytest.approx(2.5)
+    assert cost[("octree", None)]["shaded_over_flat"] == pytest.approx(1.5)
+    doc = report.document({"omp_threads": 2}, "quick", [], rows, report.summarise(rows))
+    assert any(line.startswith("shading cost s 8x8x8 2x2 views 64²: bricked (brick 8)") and line.endswith("2.50x")
+               for line in report.text(doc))
+
+
 def test_a_tiny_run_writes_consistent_results(tmp_path):
     study = Study("tiny", size=20, views=((2, 2),), totals=(32,), bricks=(8, "auto"),
                   renderers=("naive", "octree", "bricked", "bricked-paper"), steps=2)

@@ -76,6 +76,24 @@ def headline(summary: list[dict]) -> list[dict]:
     return list(best.values())
 
 
+def shading_cost(summary: list[dict]) -> list[dict]:
+    """Per configuration run with shading off and on, each renderer's shaded cost per sample over
+    its unshaded one (core-ns per sample; CPU runs only)."""
+    flat = {}
+    for s in summary:
+        if not s["shading"] and s.get("core_ns_per_sample"):
+            flat[(s["study"], s["dims"], s["views"], s["total"], s["renderer"], s.get("brick_request"))] = s
+    out = []
+    for s in summary:
+        f = flat.get((s["study"], s["dims"], s["views"], s["total"], s["renderer"], s.get("brick_request")))
+        if s["shading"] and f and s.get("core_ns_per_sample"):
+            out.append({"study": s["study"], "dims": s["dims"], "views": s["views"], "total": s["total"],
+                        "renderer": s["renderer"], "brick": s.get("brick"),
+                        "flat_core_ns": f["core_ns_per_sample"], "shaded_core_ns": s["core_ns_per_sample"],
+                        "shaded_over_flat": s["core_ns_per_sample"] / f["core_ns_per_sample"]})
+    return out
+
+
 def _fmt(v, digits=3):
     if v is None:
         return "-"
@@ -103,7 +121,8 @@ def table(summary: list[dict], columns=TIMES) -> str:
 def document(machine: dict, preset: str, studies, rows, summary, peer=None, stream=None) -> dict:
     """Everything a run measured, as results.json holds it."""
     return {"machine": machine, "preset": preset, "studies": [dataclasses.asdict(s) for s in studies],
-            "summary": summary, "headline": headline(summary), "peer": peer, "stream": stream, "runs": rows}
+            "summary": summary, "headline": headline(summary), "shading_cost": shading_cost(summary),
+            "peer": peer, "stream": stream, "runs": rows}
 
 
 def text(doc: dict) -> list[str]:
@@ -144,6 +163,11 @@ def text(doc: dict) -> list[str]:
             if h.get(f"speedup_vs_{ref}"):
                 parts.append(f"{h[f'speedup_vs_{ref}']:.2f}x {ref}")
         lines.append("; ".join(parts))
+    for c in shading_cost(summary):
+        brick = f" (brick {c['brick']})" if c["brick"] else ""
+        lines.append(f"shading cost {c['study']} {c['dims']} {c['views']} views {c['total']}²: {c['renderer']}{brick} "
+                     f"{c['shaded_core_ns']:.3g} core-ns/sample shaded vs {c['flat_core_ns']:.3g} flat: "
+                     f"{c['shaded_over_flat']:.2f}x")
     return lines
 
 
