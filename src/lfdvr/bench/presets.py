@@ -93,9 +93,10 @@ PRESETS: dict[str, tuple[Study, ...]] = {
         # Figure 2 / 3 at 256^3: render time vs brick size per view count.
         Study("sweep", size=256, views=_v(1, 4, 16, 32), totals=(1024,), bricks=(16, 32, 64, 128, 256),
               renderers=("octree", "bricked")),
-        # Shading off and on at the same configurations: the shaded sample's cost over the flat one's.
+        # Shading off and on at the same configurations: the shaded sample's cost over the flat one's
+        # (3 repetitions: a single render's time swings by 10-30 % on a shared machine).
         Study("shading", size=256, views=_v(16, 32), totals=(1024,), bricks=(16, 32, 64),
-              renderers=("octree", "bricked"), shading=(False, True)),
+              renderers=("octree", "bricked"), shading=(False, True), repeats=3),
         Study("resolution", size=256, views=_v(32), totals=(2048,), bricks=(32, 64),
               renderers=("octree", "bricked")),
     ),
