@@ -65,7 +65,7 @@ def errors(rows: list[dict]) -> list[dict]:
 
 def headline(summary: list[dict]) -> list[dict]:
     """Per configuration of each study, the fastest brick size of each brick renderer with
-    its speed-ups: the numbers the paper (and issue 5's targets) are about."""
+    its speed-ups: the numbers the paper and docs/benchmarks.md's targets are about."""
     best: dict[tuple, dict] = {}
     for s in summary:
         if s["renderer"] not in BRICKED:
