@@ -2,7 +2,9 @@
 
 A refactor of the kernels or the host code must leave them bitwise equal;
 `python tests/golden.py` rewrites the file (only when a change of the images
-is intended, and said so in the commit).
+is intended, and said so in the commit). The file holds the float32 volume
+the renders start from as well: the scene is made with numpy's exp, whose
+last bits differ between numpy builds and CPUs, and the renders must not.
 """
 
 from __future__ import annotations
@@ -21,9 +23,17 @@ DTYPES = {"float32": np.float32, "uint8": np.uint8, "uint16": np.uint16, "float1
 RENDERERS = {name: dict(kw, brick_size=8) for name, kw in STRATEGY_RENDERERS.items()}
 
 
+def _scene() -> np.ndarray:
+    """The float32 volume of every case: as stored, or (no file yet) made anew."""
+    if PATH.exists():
+        with np.load(PATH) as stored:
+            if "input:float32" in stored:
+                return stored["input:float32"]
+    return scenes.supernova((20, 17, 23), t=0.4).data
+
+
 def _volume(dtype: str) -> lfdvr.Volume:
-    vol = scenes.supernova((20, 17, 23), t=0.4)
-    data = vol.data
+    data = _scene()
     if dtype in ("uint8", "uint16"):
         scale = 255 if dtype == "uint8" else 4000
         data = np.round(np.clip(data, 0, 1) * scale)
@@ -55,14 +65,14 @@ def render_case(dtype: str, kwargs: dict):
 
 
 def main():
-    out = {}
+    out = {"input:float32": _scene()}
     for name, dtype, kw in cases():
         images, samples = render_case(dtype, kw)
         out[name] = images
         out[name + ":samples"] = np.array(samples)
     PATH.parent.mkdir(exist_ok=True)
     np.savez_compressed(PATH, **out)
-    print(f"wrote {len(out) // 2} renders to {PATH}")
+    print(f"wrote {(len(out) - 1) // 2} renders and their volume to {PATH}")
 
 
 if __name__ == "__main__":
