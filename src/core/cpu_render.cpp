@@ -169,8 +169,8 @@ private:
         return ended_ ? ended_ + ((i64)pe.view * c_.height + y) * c_.width + x : nullptr;
     }
     // A pixel whose ray saturated here, or in a sub-buffer in front of this one, is done.
-    bool done(const PlanEntry& pe, const float* px, const unsigned* first) const {
-        return px[3] >= ert_ || (first && *first < (unsigned)pe.buffer);
+    bool done(const float* px, const unsigned* first, unsigned buffer) const {
+        return px[3] >= ert_ || (first && *first < buffer);
     }
     void finish(const RayOut& o, const Rgba& acc) const {
         o.px[0] = acc.r, o.px[1] = acc.g, o.px[2] = acc.b, o.px[3] = acc.a;
@@ -192,7 +192,7 @@ private:
             for (int x = pe.rect.x0; x < pe.rect.x1; ++x) {
                 float* px = pixel(pe, x, y);
                 unsigned* first = ended_at(pe, x, y);
-                if (done(pe, px, first)) continue;
+                if (done(px, first, (unsigned)pe.buffer)) continue;
                 samples += march_alone(b, pe, pixel_ray(c_, g_, in_.march, pe.view, x, y), px, first);
             }
         return samples;
@@ -219,7 +219,10 @@ private:
 
     // The entry's rectangle into the batch: W pixels of a row at a time are
     // tested against the box of the brick's non-empty leaves; the rays that
-    // reach it list their samples. A full batch is marched (flush).
+    // reach it list their samples. A full batch is marched (flush). Their
+    // pixels are read only then, a batch later: an entry reads pixels that
+    // earlier bricks left far out of the caches, and reading each as its ray
+    // was listed waited on memory (512^3 render: 12 % of it).
     i64 packet_entry(const Brick& b, const PlanEntry& pe, Batch& batch) const {
         i64 samples = 0;
         const int lanes = simd_->lanes;
@@ -240,7 +243,6 @@ private:
                     const int l = __builtin_ctz((unsigned)hits), x = x0 + l;
                     float* px = row + 4 * (x - pe.rect.x0);
                     unsigned* first = ended_at(pe, x, y);
-                    if (done(pe, px, first)) continue;
                     IndexRay r;
                     r.q0 = q0, r.dq = v3(dq[0][l], dq[1][l], dq[2][l]);
                     r.inv_dq = v3(inv_dq[0][l], inv_dq[1][l], inv_dq[2][l]);
@@ -252,7 +254,7 @@ private:
                     const int k0 = (int)maxf(floorf(kmin[l]) - 2.0f, 0.0f);
                     const int k1 = (int)minf(floorf(kmax[l]) + 3.0f, 2.0e9f);
                     if (k1 - k0 > kMaxListed) {  // a tiny step
-                        samples += march_alone(b, pe, r, px, first);
+                        if (!done(px, first, (unsigned)pe.buffer)) samples += march_alone(b, pe, r, px, first);
                         continue;
                     }
                     const int i = rays.rays;
@@ -262,7 +264,6 @@ private:
                     rays.q0x[i] = r.q0.x, rays.q0y[i] = r.q0.y, rays.q0z[i] = r.q0.z;
                     rays.dqx[i] = r.dq.x, rays.dqy[i] = r.dq.y, rays.dqz[i] = r.dq.z;
                     rays.dirx[i] = r.dir.x, rays.diry[i] = r.dir.y, rays.dirz[i] = r.dir.z;
-                    rays.r[i] = px[0], rays.g[i] = px[1], rays.b[i] = px[2], rays.a[i] = px[3];
                     batch.out[i] = RayOut{px, first, (unsigned)pe.buffer};
                     if (++rays.rays == RayBatch::kRays) samples += flush(b, batch);
                 }
@@ -271,17 +272,26 @@ private:
         return samples;
     }
 
-    // Marches the batch's rays in packets of W and writes them back.
+    // Marches the batch's rays in packets of W, each from its pixel, and
+    // writes them back; a ray whose pixel is done takes no sample.
     i64 flush(const Brick& b, Batch& batch) const {
         i64 samples = 0;
         RayBatch& rays = batch.rays;
+        bool skipped[RayBatch::kRays];
+        for (int i = 0; i < rays.rays; ++i) {
+            const RayOut& o = batch.out[i];
+            skipped[i] = done(o.px, o.ended, o.buffer);
+            if (skipped[i]) rays.len[i] = 0, rays.nruns[i] = 0;
+            rays.r[i] = o.px[0], rays.g[i] = o.px[1], rays.b[i] = o.px[2], rays.a[i] = o.px[3];
+        }
         if constexpr (std::is_same_v<T, float>) {
             int order[RayBatch::kRays];
             rays.packing_order(order);
             for (int p = 0; p < rays.rays; p += simd_->lanes)
                 samples += sample_packet_simd(*simd_, *b.block, rays, order + p, std::min(simd_->lanes, rays.rays - p));
         }
-        for (int i = 0; i < rays.rays; ++i) finish(batch.out[i], Rgba{rays.r[i], rays.g[i], rays.b[i], rays.a[i]});
+        for (int i = 0; i < rays.rays; ++i)
+            if (!skipped[i]) finish(batch.out[i], Rgba{rays.r[i], rays.g[i], rays.b[i], rays.a[i]});
         rays.rays = 0;
         return samples;
     }
