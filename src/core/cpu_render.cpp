@@ -231,42 +231,50 @@ private:
         view_ray(c_, pe.view % c_.nu, pe.view / c_.nu, 0, 0, o0, d0);
         const V3 q0 = index_ray(g_, in_.march, o0, d0).q0;
         RayBatch& rays = batch.rays;
+        const PixelRect& rect = pe.rect;
+        const int width = rect.x1 - rect.x0, count = width * (rect.y1 - rect.y0);
         const int ahead = rows_ahead(pe);
-        for (int y = pe.rect.y0; y < pe.rect.y1; ++y) {
-            if (y + ahead < pe.rect.y1) prefetch_row(pe, y + ahead);
-            float* row = pixel(pe, pe.rect.x0, y);  // the entry's pixels of the row
-            for (int x0 = pe.rect.x0; x0 < pe.rect.x1; x0 += lanes) {
-                float kmin[16], kmax[16], dq[3][16], inv_dq[3][16], dir[3][16];
-                int hits = pixel_rays_simd(*simd_, c_, g_, in_.march, pe.view, y, x0, std::min(lanes, pe.rect.x1 - x0),
-                                           q0, b.tight.lo, b.tight.hi, kmin, kmax, dq, inv_dq, dir);
-                for (; hits; hits &= hits - 1) {
-                    const int l = __builtin_ctz((unsigned)hits), x = x0 + l;
-                    float* px = row + 4 * (x - pe.rect.x0);
-                    unsigned* first = ended_at(pe, x, y);
-                    IndexRay r;
-                    r.q0 = q0, r.dq = v3(dq[0][l], dq[1][l], dq[2][l]);
-                    r.inv_dq = v3(inv_dq[0][l], inv_dq[1][l], inv_dq[2][l]);
-                    r.dir = v3(dir[0][l], dir[1][l], dir[2][l]);
-                    if (in_.march.jitter) jitter_ray(r, ray_jitter(pe.view, x, y));
-                    // The listing tests every sample: a range two samples wider
-                    // than the box's estimate either way (less than a step of
-                    // jitter included) holds all it can take.
-                    const int k0 = (int)maxf(floorf(kmin[l]) - 2.0f, 0.0f);
-                    const int k1 = (int)minf(floorf(kmax[l]) + 3.0f, 2.0e9f);
-                    if (k1 - k0 > kMaxListed) {  // a tiny step
-                        if (!done(px, first, (unsigned)pe.buffer)) samples += march_alone(b, pe, r, px, first);
-                        continue;
-                    }
-                    const int i = rays.rays;
-                    rays.reserve(k1 - k0);
-                    rays.len[i] = list_samples_simd(*simd_, listing, r, k0, k1, rays.list(i), rays.nruns[i]);
-                    if (rays.len[i] == 0) continue;  // every sample in empty leaves
-                    rays.q0x[i] = r.q0.x, rays.q0y[i] = r.q0.y, rays.q0z[i] = r.q0.z;
-                    rays.dqx[i] = r.dq.x, rays.dqy[i] = r.dq.y, rays.dqz[i] = r.dq.z;
-                    rays.dirx[i] = r.dir.x, rays.diry[i] = r.dir.y, rays.dirz[i] = r.dir.z;
-                    batch.out[i] = RayOut{px, first, (unsigned)pe.buffer};
-                    if (++rays.rays == RayBatch::kRays) samples += flush(b, batch);
+        int next_prefetch = rect.y0 + ahead;  // prefetch_start asked for the rows before it
+        // W pixels at a time, in row order, several rows to a vector where rows are short.
+        for (int i0 = 0; i0 < count; i0 += lanes) {
+            alignas(64) int xs[16], ys[16];
+            const int n = std::min(lanes, count - i0);
+            for (int l = 0; l < lanes; ++l) {
+                const int i = i0 + std::min(l, n - 1);
+                xs[l] = rect.x0 + i % width, ys[l] = rect.y0 + i / width;
+            }
+            for (; next_prefetch < rect.y1 && next_prefetch <= ys[n - 1] + ahead; ++next_prefetch)
+                prefetch_row(pe, next_prefetch);
+            float kmin[16], kmax[16], dq[3][16], inv_dq[3][16], dir[3][16];
+            int hits = pixel_rays_simd(*simd_, c_, g_, in_.march, pe.view, xs, ys, n, q0, b.tight.lo, b.tight.hi,
+                                       kmin, kmax, dq, inv_dq, dir);
+            for (; hits; hits &= hits - 1) {
+                const int l = __builtin_ctz((unsigned)hits), x = xs[l], y = ys[l];
+                float* px = pixel(pe, x, y);
+                unsigned* first = ended_at(pe, x, y);
+                IndexRay r;
+                r.q0 = q0, r.dq = v3(dq[0][l], dq[1][l], dq[2][l]);
+                r.inv_dq = v3(inv_dq[0][l], inv_dq[1][l], inv_dq[2][l]);
+                r.dir = v3(dir[0][l], dir[1][l], dir[2][l]);
+                if (in_.march.jitter) jitter_ray(r, ray_jitter(pe.view, x, y));
+                // The listing tests every sample: a range two samples wider
+                // than the box's estimate either way (less than a step of
+                // jitter included) holds all it can take.
+                const int k0 = (int)maxf(floorf(kmin[l]) - 2.0f, 0.0f);
+                const int k1 = (int)minf(floorf(kmax[l]) + 3.0f, 2.0e9f);
+                if (k1 - k0 > kMaxListed) {  // a tiny step
+                    if (!done(px, first, (unsigned)pe.buffer)) samples += march_alone(b, pe, r, px, first);
+                    continue;
                 }
+                const int i = rays.rays;
+                rays.reserve(k1 - k0);
+                rays.len[i] = list_samples_simd(*simd_, listing, r, k0, k1, rays.list(i), rays.nruns[i]);
+                if (rays.len[i] == 0) continue;  // every sample in empty leaves
+                rays.q0x[i] = r.q0.x, rays.q0y[i] = r.q0.y, rays.q0z[i] = r.q0.z;
+                rays.dqx[i] = r.dq.x, rays.dqy[i] = r.dq.y, rays.dqz[i] = r.dq.z;
+                rays.dirx[i] = r.dir.x, rays.diry[i] = r.dir.y, rays.dirz[i] = r.dir.z;
+                batch.out[i] = RayOut{px, first, (unsigned)pe.buffer};
+                if (++rays.rays == RayBatch::kRays) samples += flush(b, batch);
             }
         }
         return samples;

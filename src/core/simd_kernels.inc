@@ -251,26 +251,28 @@ bool integrate_run(const SimdRun& s, const VoxelBlock<float>& b, const IndexRay&
     return true;
 }
 
-// The rays of pixels x0 .. x0 + W - 1 of row y of `view` (index_ray of
-// view_ray; their origin, q0, is the view's), and which of the first
-// `lanes` box_range(r, lo, hi) keeps, as bits, with their estimated
-// [kmin, kmax]: computed here rather than stored, a brick pass touches no
-// per-pixel memory but its sub-buffers.
-int pixel_rays(const CameraParams& c, const GridParams& g, const MarchParams& m, int view, int y, int x0, int lanes,
-               V3 q0, V3 lo, V3 hi, float* kmin_out, float* kmax_out, float* dq_out, float* idq_out,
-               float* dir_out) {
-    // view_ray(): the scalar parts, then the pixel's window point a.
+// The rays of pixels (xs[l], ys[l]) of `view` (index_ray of view_ray; their
+// origin, q0, is the view's), and which of the first `lanes` box_range(r,
+// lo, hi) keeps, as bits, with their estimated [kmin, kmax]: computed here
+// rather than stored, a brick pass touches no per-pixel memory but its
+// sub-buffers. The lanes take pixels of several rows where an entry's rows
+// are short (a brick's rectangle is a few pixels wide).
+int pixel_rays(const CameraParams& c, const GridParams& g, const MarchParams& m, int view, const int* xs,
+               const int* ys, int lanes, V3 q0, V3 lo, V3 hi, float* kmin_out, float* kmax_out, float* dq_out,
+               float* idq_out, float* dir_out) {
+    // view_ray(): the scalar parts, then the pixel's window point (a, b).
     const float ox = ((float)(view % c.nu) - 0.5f * (float)(c.nu - 1)) * c.bx;
     const float oy = -((float)(view / c.nu) - 0.5f * (float)(c.nv - 1)) * c.by;
-    const float b = (1.0f - 2.0f * ((float)y + 0.5f) / (float)c.height) * c.half_h;
-    const F x = V::to_f(V::add(V::i(x0), V::iota()));
-    const F a = V::mul(V::sub(V::div(V::mul(V::f(2.0f), V::add(x, V::f(0.5f))), V::f((float)c.width)), V::f(1.0f)),
-                       V::f(c.half_w));
-    const F a_ox = V::sub(a, V::f(ox));
-    const V3 f = c.focus * c.forward, u = (b - oy) * c.up;
-    const F vx = V::add(V::add(V::f(f.x), V::mul(a_ox, V::f(c.right.x))), V::f(u.x));
-    const F vy = V::add(V::add(V::f(f.y), V::mul(a_ox, V::f(c.right.y))), V::f(u.y));
-    const F vz = V::add(V::add(V::f(f.z), V::mul(a_ox, V::f(c.right.z))), V::f(u.z));
+    const F x = V::to_f(V::load(xs)), y = V::to_f(V::load(ys));
+    const F half = V::f(0.5f), one = V::f(1.0f), two = V::f(2.0f);
+    const F b = V::mul(V::sub(one, V::div(V::mul(two, V::add(y, half)), V::f((float)c.height))), V::f(c.half_h));
+    const F a = V::mul(V::sub(V::div(V::mul(two, V::add(x, half)), V::f((float)c.width)), one), V::f(c.half_w));
+    const F a_ox = V::sub(a, V::f(ox)), b_oy = V::sub(b, V::f(oy));
+    const V3 f = c.focus * c.forward;
+    // u = (b - oy) * up, added last
+    const F vx = V::add(V::add(V::f(f.x), V::mul(a_ox, V::f(c.right.x))), V::mul(b_oy, V::f(c.up.x)));
+    const F vy = V::add(V::add(V::f(f.y), V::mul(a_ox, V::f(c.right.y))), V::mul(b_oy, V::f(c.up.y)));
+    const F vz = V::add(V::add(V::f(f.z), V::mul(a_ox, V::f(c.right.z))), V::mul(b_oy, V::f(c.up.z)));
     const F inv_len = V::div(V::f(1.0f), V::sqrt(V::add(V::add(V::mul(vx, vx), V::mul(vy, vy)), V::mul(vz, vz))));
     // index_ray(): dq = step * (dir * inv_spacing), tiny components flushed.
     const F dirs[3] = {V::mul(inv_len, vx), V::mul(inv_len, vy), V::mul(inv_len, vz)};

@@ -160,9 +160,9 @@ int list_samples_simd(const SimdRun& s, const ListParams& p, const IndexRay& r, 
 }
 
 int pixel_rays_simd(const SimdRun& s, const CameraParams& c, const GridParams& g, const MarchParams& m, int view,
-                    int y, int x0, int lanes, V3 q0, V3 lo, V3 hi, float* kmin, float* kmax, float (*dq)[16],
-                    float (*inv_dq)[16], float (*dir)[16]) {
-    return LFDVR_ISA_CALL(s, pixel_rays(c, g, m, view, y, x0, lanes, q0, lo, hi, kmin, kmax, dq[0], inv_dq[0], dir[0]));
+                    const int* x, const int* y, int lanes, V3 q0, V3 lo, V3 hi, float* kmin, float* kmax,
+                    float (*dq)[16], float (*inv_dq)[16], float (*dir)[16]) {
+    return LFDVR_ISA_CALL(s, pixel_rays(c, g, m, view, x, y, lanes, q0, lo, hi, kmin, kmax, dq[0], inv_dq[0], dir[0]));
 }
 
 i64 sample_packet_simd(const SimdRun& s, const VoxelBlock<float>& block, RayBatch& batch, const int* rays,

@@ -125,14 +125,14 @@ struct ListParams {
 int list_samples_simd(const SimdRun& s, const ListParams& p, const IndexRay& r, int k0, int k1, int* runs,
                       int& nruns);
 
-// The index-space rays (index_ray of view_ray) of pixels x0 .. x0 + W - 1 of
-// row y of `view`, whose origin is q0, into dq[axis][lane],
-// inv_dq[axis][lane] and dir[axis][lane] (the world direction), and which of the first `lanes` box_range(r, lo, hi)
-// keeps, as bits, with each one's estimated [kmin, kmax]: the scalar
-// operations, W pixels at a time.
+// The index-space rays (index_ray of view_ray) of the pixels (x[l], y[l])
+// of `view`, l < W, whose origin is q0, into dq[axis][lane],
+// inv_dq[axis][lane] and dir[axis][lane] (the world direction), and which of
+// the first `lanes` box_range(r, lo, hi) keeps, as bits, with each one's
+// estimated [kmin, kmax]: the scalar operations, W pixels at a time.
 int pixel_rays_simd(const SimdRun& s, const CameraParams& c, const GridParams& g, const MarchParams& m, int view,
-                    int y, int x0, int lanes, V3 q0, V3 lo, V3 hi, float* kmin, float* kmax, float (*dq)[16],
-                    float (*inv_dq)[16], float (*dir)[16]);
+                    const int* x, const int* y, int lanes, V3 q0, V3 lo, V3 hi, float* kmin, float* kmax,
+                    float (*dq)[16], float (*inv_dq)[16], float (*dir)[16]);
 
 // Integrates the listed samples of the batch's rays rays[0 .. lanes - 1]
 // (lanes <= W) into their accumulators, front to back, as IntegrateBody
