@@ -114,7 +114,6 @@ public:
 #pragma omp for schedule(dynamic, 8) nowait
                 for (size_t e = 0; e < (brick.tight.empty ? 0 : entries.size()); ++e) {
                     const PlanEntry& pe = plan_.entries[entries[e]];
-                    if (simd_ && e + 1 < entries.size()) prefetch_start(plan_.entries[entries[e + 1]]);
                     samples += simd_ ? packet_entry(brick, pe, batch) : scalar_entry(brick, pe);
                 }
                 if (batch.rays.rays) samples += flush(brick, batch);
@@ -198,31 +197,14 @@ private:
         return samples;
     }
 
-    // Asks for row y of an entry's pixels in its sub-buffer and of its ERT
-    // map entries ahead of their use: a brick's entries read pixels that the
-    // previous bricks left far out of the caches, and an entry is often a few
-    // rows of a few pixels, too few to hide the latency of its own rows. So
-    // the first rows of the next entry are asked for while this one is
-    // marched, and each row a window of rows ahead (512^3 render: -7 to -11 %
-    // against the next row alone).
-    void prefetch_row(const PlanEntry& pe, int y) const {
-        const uintptr_t first = (uintptr_t)pixel(pe, pe.rect.x0, y) & ~(uintptr_t)63;  // its first cache line
-        const uintptr_t last = (uintptr_t)(pixel(pe, pe.rect.x1 - 1, y) + 3);
-        for (uintptr_t p = first; p <= last; p += 64) __builtin_prefetch((const void*)p, 1);
-        if (ended_) __builtin_prefetch(ended_at(pe, pe.rect.x0, y), 1);
-    }
-    // The rows of that window: about 32 cache lines of pixels.
-    static int rows_ahead(const PlanEntry& pe) { return std::max(1, 32 / ((pe.rect.x1 - pe.rect.x0) / 4 + 2)); }
-    void prefetch_start(const PlanEntry& pe) const {
-        for (int y = pe.rect.y0; y < std::min(pe.rect.y1, pe.rect.y0 + rows_ahead(pe)); ++y) prefetch_row(pe, y);
-    }
-
-    // The entry's rectangle into the batch: W pixels of a row at a time are
+    // The entry's rectangle into the batch: W of its pixels at a time are
     // tested against the box of the brick's non-empty leaves; the rays that
     // reach it list their samples. A full batch is marched (flush). Their
-    // pixels are read only then, a batch later: an entry reads pixels that
-    // earlier bricks left far out of the caches, and reading each as its ray
-    // was listed waited on memory (512^3 render: 12 % of it).
+    // pixels are read only then, and asked for as each ray is listed: an
+    // entry reads pixels that earlier bricks left far out of the caches, and
+    // reading each as its ray was listed waited on memory (512^3 render:
+    // 12 % of it; the prefetch another 4-10 %, where asking for the entry's
+    // rows an entry ahead gained nothing more).
     i64 packet_entry(const Brick& b, const PlanEntry& pe, Batch& batch) const {
         i64 samples = 0;
         const int lanes = simd_->lanes;
@@ -233,8 +215,6 @@ private:
         RayBatch& rays = batch.rays;
         const PixelRect& rect = pe.rect;
         const int width = rect.x1 - rect.x0, count = width * (rect.y1 - rect.y0);
-        const int ahead = rows_ahead(pe);
-        int next_prefetch = rect.y0 + ahead;  // prefetch_start asked for the rows before it
         // W pixels at a time, in row order, several rows to a vector where rows are short.
         for (int i0 = 0; i0 < count; i0 += lanes) {
             alignas(64) int xs[16], ys[16];
@@ -243,8 +223,6 @@ private:
                 const int i = i0 + std::min(l, n - 1);
                 xs[l] = rect.x0 + i % width, ys[l] = rect.y0 + i / width;
             }
-            for (; next_prefetch < rect.y1 && next_prefetch <= ys[n - 1] + ahead; ++next_prefetch)
-                prefetch_row(pe, next_prefetch);
             float kmin[16], kmax[16], dq[3][16], inv_dq[3][16], dir[3][16];
             int hits = pixel_rays_simd(*simd_, c_, g_, in_.march, pe.view, xs, ys, n, q0, b.tight.lo, b.tight.hi,
                                        kmin, kmax, dq, inv_dq, dir);
@@ -274,6 +252,8 @@ private:
                 rays.dqx[i] = r.dq.x, rays.dqy[i] = r.dq.y, rays.dqz[i] = r.dq.z;
                 rays.dirx[i] = r.dir.x, rays.diry[i] = r.dir.y, rays.dirz[i] = r.dir.z;
                 batch.out[i] = RayOut{px, first, (unsigned)pe.buffer};
+                __builtin_prefetch(px, 1);  // read when the batch is marched
+                if (first) __builtin_prefetch(first, 1);
                 if (++rays.rays == RayBatch::kRays) samples += flush(b, batch);
             }
         }
