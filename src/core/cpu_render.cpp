@@ -216,12 +216,15 @@ private:
         const PixelRect& rect = pe.rect;
         const int width = rect.x1 - rect.x0, count = width * (rect.y1 - rect.y0);
         // W pixels at a time, in row order, several rows to a vector where rows are short.
+        int next_x = rect.x0, next_y = rect.y0;
         for (int i0 = 0; i0 < count; i0 += lanes) {
             alignas(64) int xs[16], ys[16];
             const int n = std::min(lanes, count - i0);
-            for (int l = 0; l < lanes; ++l) {
-                const int i = i0 + std::min(l, n - 1);
-                xs[l] = rect.x0 + i % width, ys[l] = rect.y0 + i / width;
+            for (int l = 0; l < lanes; ++l) {  // the lanes past n repeat the last pixel
+                xs[l] = next_x, ys[l] = next_y;
+                if (l < n - 1 || (l == n - 1 && i0 + n < count)) {
+                    if (++next_x == rect.x1) next_x = rect.x0, ++next_y;
+                }
             }
             float kmin[16], kmax[16], dq[3][16], inv_dq[3][16], dir[3][16];
             int hits = pixel_rays_simd(*simd_, c_, g_, in_.march, pe.view, xs, ys, n, q0, b.tight.lo, b.tight.hi,
