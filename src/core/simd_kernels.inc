@@ -171,6 +171,34 @@ struct Sampler {
         return lerp(lo, hi, f);
     }
 
+    // tf_lookup of values v: where the instruction set reads the table as
+    // rows (V::kTableRows), all four channels of every lane at once (a lane
+    // outside the caller's mask reads a valid entry and is ignored); else
+    // by channel, the colours only for the lanes that need them.
+    struct Lookup {
+        I e8;
+        F f, lo[4], hi[4];
+    };
+    __attribute__((always_inline)) Lookup lookup(F v) const {
+        Lookup l;
+        position(v, l.e8, l.f);  // an entry of the table whatever v is (NaN included)
+        if constexpr (V::kTableRows) V::table_rows(t, l.e8, l.lo, l.hi);
+        return l;
+    }
+    // The opacity at l, in the lanes of m (any value elsewhere).
+    __attribute__((always_inline)) F alpha(const Lookup& l, M m) const {
+        if constexpr (V::kTableRows) return lerp(l.lo[3], l.hi[3], l.f);
+        return channel(3, l.e8, l.f, m);
+    }
+    // The colour at l, in the lanes of m (any value elsewhere).
+    __attribute__((always_inline)) void colour(const Lookup& l, M m, F& r, F& g, F& b) const {
+        if constexpr (V::kTableRows) {
+            r = lerp(l.lo[0], l.hi[0], l.f), g = lerp(l.lo[1], l.hi[1], l.f), b = lerp(l.lo[2], l.hi[2], l.f);
+        } else {
+            r = channel(0, l.e8, l.f, m), g = channel(1, l.e8, l.f, m), b = channel(2, l.e8, l.f, m);
+        }
+    }
+
     // clampf(v, 0, hi): NaN gives 0.
     __attribute__((always_inline)) static F clamp(F v, F hi) { return V::min(V::max(v, V::f(0.0f)), hi); }
 
@@ -219,10 +247,8 @@ bool integrate_run(const SimdRun& s, const VoxelBlock<float>& b, const IndexRay&
         const F qx = at(q0x, kf, dqx), qy = at(q0y, kf, dqy), qz = at(q0z, kf, dqz);
         Sampler::Cell cell;
         const F v = smp.value(qx, qy, qz, active, s.shading.enabled ? &cell : nullptr);
-        I e8;
-        F f;
-        smp.position(v, e8, f);
-        const F ca = smp.channel(3, e8, f, active);
+        const Sampler::Lookup at_v = smp.lookup(v);
+        const F ca = smp.alpha(at_v, active);
         // Non-finite values and zero opacity are transparent.
         const M seen = V::both(V::both(active, Sampler::finite(v)), V::gt(ca, V::f(0.0f)));
         const unsigned visible = V::bits(seen);
@@ -231,7 +257,8 @@ bool integrate_run(const SimdRun& s, const VoxelBlock<float>& b, const IndexRay&
             continue;
         }
         V::store(A, smp.opacity(ca));
-        F cr = smp.channel(0, e8, f, seen), cg = smp.channel(1, e8, f, seen), cb = smp.channel(2, e8, f, seen);
+        F cr, cg, cb;
+        smp.colour(at_v, seen, cr, cg, cb);
         if (s.shading.enabled)
             smp.shade(qx, qy, qz, V::f(r.dir.x), V::f(r.dir.y), V::f(r.dir.z), seen, cell, cr, cg, cb);
         V::store(R, cr);
@@ -439,17 +466,15 @@ i64 sample_packet_as(const SimdRun& s, const VoxelBlock<float>& b, RayBatch& bat
         fetch(next);
         taken = V::count(taken, live);
         const F v = cur.v;
-        I e8;
-        F f;
-        smp.position(v, e8, f);
-        const F ca = smp.channel(3, e8, f, cur.in_run);
+        const Sampler::Lookup at_v = smp.lookup(v);
+        const F ca = smp.alpha(at_v, cur.in_run);
         // Non-finite values and zero opacity are transparent.
         const M visible = V::both(V::both(live, Sampler::finite(v)), V::gt(ca, V::f(0.0f)));
         if (V::any(visible)) {
             // integrate_sample's compositing, in the visible lanes.
             const F w = V::mul(V::sub(one, A), smp.opacity(ca));
-            F cr = smp.channel(0, e8, f, visible), cg = smp.channel(1, e8, f, visible),
-              cb = smp.channel(2, e8, f, visible);
+            F cr, cg, cb;
+            smp.colour(at_v, visible, cr, cg, cb);
             if (shaded) smp.shade(cur.qx, cur.qy, cur.qz, dx, dy, dz, visible, cur.cell, cr, cg, cb);
             R = V::select(visible, R, V::add(R, V::mul(w, cr)));
             G = V::select(visible, G, V::add(G, V::mul(w, cg)));

@@ -109,6 +109,12 @@ struct Avx2Ops {
     LFDVR_OPS I load(const int* p) { return _mm256_loadu_si256((const __m256i*)p); }
     LFDVR_OPS void store(float* p, F v) { _mm256_storeu_ps(p, v); }
     LFDVR_OPS void store(int* p, I v) { _mm256_storeu_si256((__m256i*)p, v); }
+    // Gathers stay cheaper than loads and shuffles here: the kernels read the
+    // table by channel (gather_pair) and skip table_rows.
+    static constexpr bool kTableRows = false;
+    LFDVR_OPS void table_rows(const float* t, I e8, F* lo, F* hi) {
+        for (int c = 0; c < 4; ++c) gather_pair(_mm256_set1_epi32(-1), t + 2 * c, e8, lo[c], hi[c]);
+    }
 };
 
 #pragma GCC pop_options
@@ -205,6 +211,36 @@ struct Avx512Ops {
     LFDVR_OPS I load(const int* p) { return _mm512_loadu_si512(p); }
     LFDVR_OPS void store(float* p, F v) { _mm512_storeu_ps(p, v); }
     LFDVR_OPS void store(int* p, I v) { _mm512_storeu_si512(p, v); }
+    // Each lane's 8 floats at t + e8 (e8 a multiple of 8: one entry of the
+    // table's pairs, 4 channels of 2 values) as channel c's lower and upper
+    // values lo[c], hi[c] of the 16 lanes: 16 loads of 32 bytes and a
+    // transpose, at about half the cost of the 8 gathers of 8 pairs the
+    // four channels take otherwise (a gather costs the same whatever its mask).
+    static constexpr bool kTableRows = true;
+    LFDVR_OPS void table_rows(const float* t, I e8, F* lo, F* hi) {
+        alignas(64) int e[16];
+        _mm512_store_si512(e, e8);
+        __m512d r[8];  // r[j]: lanes 2j and 2j + 1, each as 4 pairs (one per channel)
+        for (int j = 0; j < 8; ++j)
+            r[j] = _mm512_insertf64x4(_mm512_castpd256_pd512(_mm256_loadu_pd((const double*)(t + e[2 * j]))),
+                                      _mm256_loadu_pd((const double*)(t + e[2 * j + 1])), 1);
+        const __m512i c01 = _mm512_setr_epi64(0, 1, 4, 5, 8, 9, 12, 13), c23 = _mm512_setr_epi64(2, 3, 6, 7, 10, 11, 14, 15);
+        const __m512i even = _mm512_setr_epi64(0, 2, 4, 6, 8, 10, 12, 14), odd = _mm512_setr_epi64(1, 3, 5, 7, 9, 11, 13, 15);
+        __m512d q[2][4];  // q[h][c]: channel c's pair of lanes 8h .. 8h + 7
+        for (int h = 0; h < 2; ++h) {
+            const __m512d* g = r + 4 * h;
+            const __m512d x01 = _mm512_permutex2var_pd(g[0], c01, g[1]), x23 = _mm512_permutex2var_pd(g[0], c23, g[1]);
+            const __m512d y01 = _mm512_permutex2var_pd(g[2], c01, g[3]), y23 = _mm512_permutex2var_pd(g[2], c23, g[3]);
+            q[h][0] = _mm512_permutex2var_pd(x01, even, y01), q[h][1] = _mm512_permutex2var_pd(x01, odd, y01);
+            q[h][2] = _mm512_permutex2var_pd(x23, even, y23), q[h][3] = _mm512_permutex2var_pd(x23, odd, y23);
+        }
+        const __m512i lo_of = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
+        const __m512i hi_of = _mm512_add_epi32(lo_of, _mm512_set1_epi32(1));
+        for (int c = 0; c < 4; ++c) {
+            lo[c] = _mm512_permutex2var_ps(_mm512_castpd_ps(q[0][c]), lo_of, _mm512_castpd_ps(q[1][c]));
+            hi[c] = _mm512_permutex2var_ps(_mm512_castpd_ps(q[0][c]), hi_of, _mm512_castpd_ps(q[1][c]));
+        }
+    }
 };
 
 #pragma GCC pop_options
