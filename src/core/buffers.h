@@ -1,5 +1,5 @@
 // The big buffers of a render (its brick pool, its sub-buffers, the light
-// field it returns), each kept for the next render in a slot of its own: a
+// field it returns, the brick pass's list of entries), each kept for the next render in a slot of its own: a
 // stream renders the same rig every step, and reusing mapped pages costs a
 // memset (or nothing) where fresh ones cost page faults taken by the render
 // threads (measured at 512^3 / 32^2 views: 40-60 ms of a 1 s render for the
@@ -15,7 +15,7 @@
 
 namespace lfdvr {
 
-enum class BufferUse { pool, subbuffers, image };
+enum class BufferUse { pool, subbuffers, image, entries };
 
 template <typename T>
 class BufferCache {
@@ -47,7 +47,7 @@ public:
     // a light field numpy frees during interpreter shutdown still gives its
     // pages back to a live cache (the OS takes them all at exit).
     static BufferCache& shared(BufferUse use) {
-        static BufferCache* cache = new BufferCache[3];
+        static BufferCache* cache = new BufferCache[4];
         return cache[(int)use];
     }
 

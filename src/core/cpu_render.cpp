@@ -86,6 +86,81 @@ Box nonempty_box(const GridParams& g, const LeafMask& m, V3 lo, V3 hi) {
                false};
 }
 
+// A plan entry as the brick pass reads it, with its sub-buffer's place:
+// pixel (x, y) of the entry is subbuffers + origin + y * row + 4 x. The
+// entries of each brick lie together (entries_for_bricks), so that the pass
+// reads them in a row instead of looking each entry and its sub-buffer up
+// in the plan, where they lie apart and missed the caches (512^3 render:
+// -11 %, for about 4 ms more to lay them out).
+struct EntryWork {
+    PixelRect rect;
+    int view;
+    unsigned buffer;
+    i64 origin, row;
+};
+
+// The plan's entries by render position of their brick, as one array with
+// each brick's entries together (brick k's from start[k] to start[k + 1]),
+// in plan order within a brick. The plan's entries are grouped by view, as
+// their sub-buffers are, so each thread streams through a range of them:
+// it counts its entries per brick, and after the prefix sums writes them.
+struct BrickEntries {
+    std::vector<i64> start;
+    BigBuffer<EntryWork> work;  // from the buffer cache: fresh pages would fault in each render
+    BrickEntries() = default;
+    BrickEntries(BrickEntries&&) = default;
+    ~BrickEntries() {
+        if (work.get()) BufferCache<EntryWork>::shared(BufferUse::entries).give(std::move(work), start.back());
+    }
+};
+
+BrickEntries entries_for_bricks(const Plan& p) {
+    const size_t bricks = p.render_order.size();
+    const i64 n = (i64)p.entries.size();
+    const int threads = std::max(1, std::min(omp_get_max_threads(), (int)(n / 65536) + 1));
+    std::vector<i64> count((size_t)threads * bricks, 0);  // count[t * bricks + k]: thread t's entries of brick k
+    auto range = [&](int t, i64& e0, i64& e1) { e0 = n * t / threads, e1 = n * (t + 1) / threads; };
+    bool bad = false;
+#pragma omp parallel for num_threads(threads) schedule(static, 1) reduction(|| : bad)
+    for (int t = 0; t < threads; ++t) {
+        i64 e0, e1;
+        range(t, e0, e1);
+        for (i64 e = e0; e < e1; ++e) {
+            const int pos = p.render_index[p.entries[e].brick];
+            if (pos < 0) bad = true;
+            else ++count[(size_t)t * bricks + pos];
+        }
+    }
+    if (bad) throw std::invalid_argument("plan entry of a brick that is not in the render order");
+    BrickEntries out;
+    out.start.assign(bricks + 1, 0);
+    i64 at = 0;
+    for (size_t k = 0; k < bricks; ++k) {  // the cursors: brick k's place for each thread's entries
+        out.start[k] = at;
+        for (int t = 0; t < threads; ++t) {
+            const i64 c = count[(size_t)t * bricks + k];
+            count[(size_t)t * bricks + k] = at;
+            at += c;
+        }
+    }
+    out.start[bricks] = at;
+    out.work = BufferCache<EntryWork>::shared(BufferUse::entries).take(at, false);  // every one is written
+#pragma omp parallel for num_threads(threads) schedule(static, 1)
+    for (int t = 0; t < threads; ++t) {
+        i64 e0, e1;
+        range(t, e0, e1);
+        i64* cursor = count.data() + (size_t)t * bricks;
+        for (i64 e = e0; e < e1; ++e) {
+            const PlanEntry& pe = p.entries[e];
+            const SubBuffer& sb = p.buffers[pe.buffer];
+            const i64 row = 4 * (i64)(sb.rect.x1 - sb.rect.x0);
+            out.work[cursor[p.render_index[pe.brick]]++] =
+                EntryWork{pe.rect, pe.view, (unsigned)pe.buffer, sb.offset - row * sb.rect.y0 - 4 * (i64)sb.rect.x0, row};
+        }
+    }
+    return out;
+}
+
 // Brick-major rendering: each brick, in render order, to every view that
 // sees it, all threads on the same brick (its entries, one rectangle of one
 // view each, are the work items). Without SIMD a thread marches its
@@ -101,7 +176,7 @@ public:
         simd_ = simd_params(simd_storage_, g_, in.tf, in.march, std::is_same_v<T, float>, largest_block(pool.layout));
     }
 
-    i64 run(const std::vector<std::vector<i64>>& brick_entries) {
+    i64 run(const BrickEntries& brick_entries) {
         i64 samples = 0;
         Progress* progress = in_.progress;
         if (progress) progress->total = (i64)plan_.render_order.size();
@@ -109,11 +184,12 @@ public:
         {
             Batch batch;
             for (size_t k = 0; k < plan_.render_order.size(); ++k) {
-                const std::vector<i64>& entries = brick_entries[k];
+                const EntryWork* entries = brick_entries.work.get() + brick_entries.start[k];
+                const size_t count = (size_t)(brick_entries.start[k + 1] - brick_entries.start[k]);
                 const Brick brick = brick_at(k);
 #pragma omp for schedule(dynamic, 8) nowait
-                for (size_t e = 0; e < (brick.tight.empty ? 0 : entries.size()); ++e) {
-                    const PlanEntry& pe = plan_.entries[entries[e]];
+                for (size_t e = 0; e < (brick.tight.empty ? 0 : count); ++e) {
+                    const EntryWork& pe = entries[e];
                     samples += simd_ ? packet_entry(brick, pe, batch) : scalar_entry(brick, pe);
                 }
                 if (batch.rays.rays) samples += flush(brick, batch);
@@ -160,11 +236,8 @@ private:
         return b;
     }
 
-    float* pixel(const PlanEntry& pe, int x, int y) const {
-        const SubBuffer& sb = plan_.buffers[pe.buffer];
-        return subbuffers_ + sb.offset + 4 * ((i64)(y - sb.rect.y0) * (sb.rect.x1 - sb.rect.x0) + (x - sb.rect.x0));
-    }
-    unsigned* ended_at(const PlanEntry& pe, int x, int y) const {
+    float* pixel(const EntryWork& pe, int x, int y) const { return subbuffers_ + (pe.origin + y * pe.row + 4 * (i64)x); }
+    unsigned* ended_at(const EntryWork& pe, int x, int y) const {
         return ended_ ? ended_ + ((i64)pe.view * c_.height + y) * c_.width + x : nullptr;
     }
     // A pixel whose ray saturated here, or in a sub-buffer in front of this one, is done.
@@ -177,21 +250,21 @@ private:
     }
 
     // One ray's piece in the brick, marched on its own.
-    i64 march_alone(const Brick& b, const PlanEntry& pe, const IndexRay& r, float* px, unsigned* first) const {
+    i64 march_alone(const Brick& b, const EntryWork& pe, const IndexRay& r, float* px, unsigned* first) const {
         auto body = cpu_body(b.block, &g_, &in_.tf, &in_.march, r.dir, {px[0], px[1], px[2], px[3]}, simd_);
         const int taken = march_brick(r, b.bounds, g_, mask_, body);
-        finish(RayOut{px, first, (unsigned)pe.buffer}, body.acc);  // unchanged where it missed the brick
+        finish(RayOut{px, first, pe.buffer}, body.acc);  // unchanged where it missed the brick
         return taken;
     }
 
     // The entry's rectangle, one ray at a time.
-    i64 scalar_entry(const Brick& b, const PlanEntry& pe) const {
+    i64 scalar_entry(const Brick& b, const EntryWork& pe) const {
         i64 samples = 0;
         for (int y = pe.rect.y0; y < pe.rect.y1; ++y)
             for (int x = pe.rect.x0; x < pe.rect.x1; ++x) {
                 float* px = pixel(pe, x, y);
                 unsigned* first = ended_at(pe, x, y);
-                if (done(px, first, (unsigned)pe.buffer)) continue;
+                if (done(px, first, pe.buffer)) continue;
                 samples += march_alone(b, pe, pixel_ray(c_, g_, in_.march, pe.view, x, y), px, first);
             }
         return samples;
@@ -205,7 +278,7 @@ private:
     // reading each as its ray was listed waited on memory (512^3 render:
     // 12 % of it; the prefetch another 4-10 %, where asking for the entry's
     // rows an entry ahead gained nothing more).
-    i64 packet_entry(const Brick& b, const PlanEntry& pe, Batch& batch) const {
+    i64 packet_entry(const Brick& b, const EntryWork& pe, Batch& batch) const {
         i64 samples = 0;
         const int lanes = simd_->lanes;
         const ListParams listing{b.bounds.owner, mask_, b.has_bits ? &b.leaves : nullptr};
@@ -244,7 +317,7 @@ private:
                 const int k0 = (int)maxf(floorf(kmin[l]) - 2.0f, 0.0f);
                 const int k1 = (int)minf(floorf(kmax[l]) + 3.0f, 2.0e9f);
                 if (k1 - k0 > kMaxListed) {  // a tiny step
-                    if (!done(px, first, (unsigned)pe.buffer)) samples += march_alone(b, pe, r, px, first);
+                    if (!done(px, first, pe.buffer)) samples += march_alone(b, pe, r, px, first);
                     continue;
                 }
                 const int i = rays.rays;
@@ -254,7 +327,7 @@ private:
                 rays.q0x[i] = r.q0.x, rays.q0y[i] = r.q0.y, rays.q0z[i] = r.q0.z;
                 rays.dqx[i] = r.dq.x, rays.dqy[i] = r.dq.y, rays.dqz[i] = r.dq.z;
                 rays.dirx[i] = r.dir.x, rays.diry[i] = r.dir.y, rays.dirz[i] = r.dir.z;
-                batch.out[i] = RayOut{px, first, (unsigned)pe.buffer};
+                batch.out[i] = RayOut{px, first, pe.buffer};
                 __builtin_prefetch(px, 1);  // read when the batch is marched
                 if (first) __builtin_prefetch(first, 1);
                 if (++rays.rays == RayBatch::kRays) samples += flush(b, batch);
@@ -378,7 +451,7 @@ void execute_bricked(const RenderInputs& in, const PreparedBricks& prepared, flo
         throw std::invalid_argument("the prepared plan is for a volume of another shape");
     if (std::memcmp(&in.camera, &prepared.camera, sizeof(CameraParams)) != 0)
         throw std::invalid_argument("the prepared plan is for another camera");
-    const std::vector<std::vector<i64>> brick_entries = entries_by_brick(plan);
+    const BrickEntries brick_entries = entries_for_bricks(plan);
 
     const int apron = in.march.shading.enabled ? 1 : 0;
     with_voxels(in.volume, [&](auto data) {
