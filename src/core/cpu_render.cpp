@@ -98,6 +98,7 @@ struct EntryWork {
     unsigned buffer;
     i64 origin, row;
 };
+static_assert(sizeof(EntryWork) == 40, "backends/cpu.py's memory_needs counts 40 bytes an entry");
 
 // The plan's entries by render position of their brick, as one array with
 // each brick's entries together (brick k's from start[k] to start[k + 1]),

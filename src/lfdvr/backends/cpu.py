@@ -41,6 +41,9 @@ def memory_needs(job, prepared) -> dict[str, int]:
         # Upper bound of the brick pool: every non-empty brick with its apron.
         block = math.prod(min(job.brick_size, n - 1) + 1 + 2 * apron for n in job.volume.dims)
         needs["brick pool"] = int(st["nonempty_bricks"]) * block * job.volume.data.itemsize
+        # The pass's entries by brick (40 bytes each; cpu_render.cpp EntryWork): at most
+        # every non-empty brick in every view.
+        needs["brick pass entries"] = int(st["nonempty_bricks"]) * c.nu * c.nv * 40
     elif job.method == "octree":
         needs["octree"] = _regions(job.volume.dims, job.octree_leaf) * 11  # nodes: leaves * 8/7, 9 bytes
     return needs
