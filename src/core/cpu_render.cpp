@@ -294,12 +294,11 @@ private:
         for (int i0 = 0; i0 < count; i0 += lanes) {
             alignas(64) int xs[16], ys[16];
             const int n = std::min(lanes, count - i0);
-            for (int l = 0; l < lanes; ++l) {  // the lanes past n repeat the last pixel
+            for (int l = 0; l < n; ++l) {
                 xs[l] = next_x, ys[l] = next_y;
-                if (l < n - 1 || (l == n - 1 && i0 + n < count)) {
-                    if (++next_x == rect.x1) next_x = rect.x0, ++next_y;
-                }
+                if (++next_x == rect.x1) next_x = rect.x0, ++next_y;
             }
+            for (int l = n; l < lanes; ++l) xs[l] = xs[n - 1], ys[l] = ys[n - 1];  // idle lanes repeat the last pixel
             float kmin[16], kmax[16], dq[3][16], inv_dq[3][16], dir[3][16];
             int hits = pixel_rays_simd(*simd_, c_, g_, in_.march, pe.view, xs, ys, n, q0, b.tight.lo, b.tight.hi,
                                        kmin, kmax, dq, inv_dq, dir);

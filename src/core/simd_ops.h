@@ -109,8 +109,9 @@ struct Avx2Ops {
     LFDVR_OPS I load(const int* p) { return _mm256_loadu_si256((const __m256i*)p); }
     LFDVR_OPS void store(float* p, F v) { _mm256_storeu_ps(p, v); }
     LFDVR_OPS void store(int* p, I v) { _mm256_storeu_si256((__m256i*)p, v); }
-    // Gathers stay cheaper than loads and shuffles here: the kernels read the
-    // table by channel (gather_pair) and skip table_rows.
+    // With AVX2 the kernels read the table by channel (gather_pair), the
+    // colours only where a lane is visible (rows were measured on AVX-512
+    // only); table_rows is here so that the kernels compile for both sets.
     static constexpr bool kTableRows = false;
     LFDVR_OPS void table_rows(const float* t, I e8, F* lo, F* hi) {
         for (int c = 0; c < 4; ++c) gather_pair(_mm256_set1_epi32(-1), t + 2 * c, e8, lo[c], hi[c]);
