@@ -53,7 +53,7 @@ LFDVR_INLINE I region(F c, float size, float inv, I last) {
 
 // W lanes of trilinear() + tf_lookup() + opacity_correct().
 struct Sampler {
-    I hix, hiy, hiz, bx0, by0, bz0, vsy, vsz, o1, oy, oy1, oz, oz1, ozy, ozy1, tf_hi;
+    I hix, hiy, hiz, bx0, by0, bz0, vsy, vsz, tf_hi;
     F lo, inv_range, last;
     F hx, hy, hz, two_sx, two_sy, two_sz, ka, kd, ks;  // shading
     float shininess;
@@ -65,14 +65,13 @@ struct Sampler {
     // (row, layer) with the packed strides instead of two 32-bit multiplies.
     bool packed;
     I strides16;
+    int sy, sz;  // the block's row and layer strides
 
     __attribute__((always_inline)) Sampler(const SimdRun& s, const VoxelBlock<float>& b) {
-        const int sy = (int)b.stride_y, sz = (int)b.stride_z;
+        sy = (int)b.stride_y, sz = (int)b.stride_z;
         hix = V::i(s.nx - 2), hiy = V::i(s.ny - 2), hiz = V::i(s.nz - 2);
         bx0 = V::i(b.x0), by0 = V::i(b.y0), bz0 = V::i(b.z0);
         vsy = V::i(sy), vsz = V::i(sz);
-        o1 = V::i(1), oy = V::i(sy), oy1 = V::i(sy + 1), oz = V::i(sz), oz1 = V::i(sz + 1);
-        ozy = V::i(sz + sy), ozy1 = V::i(sz + sy + 1);
         lo = V::f(s.tf.lo), inv_range = V::f(s.tf.inv_range), last = V::f((float)(s.tf.n - 1));
         tf_hi = V::i(s.tf.n - 2);
         p = b.data, t = s.tf_pairs.data();
@@ -94,7 +93,8 @@ struct Sampler {
     };
 
     // The value at q: the cell clamped into [0, n - 2], its eight corners.
-    // Lanes outside `m` load nothing (their cells may lie outside the block).
+    // Lanes outside `m` read none of their corners (their cells may lie
+    // outside the block) and give 0.
     __attribute__((always_inline)) F value(F qx, F qy, F qz, M m, Cell* kept = nullptr) const {
         const I zero = V::i(0);
         const I i = V::min(V::max(V::floor_i(qx), zero), hix);
@@ -104,13 +104,10 @@ struct Sampler {
         const I cell = packed
                            ? V::add(V::madd16(V::bit_or(V::sub(j, by0), V::shl16(V::sub(l, bz0))), strides16), V::sub(i, bx0))
                            : V::add(V::add(V::mul(V::sub(l, bz0), vsz), V::mul(V::sub(j, by0), vsy)), V::sub(i, bx0));
-        F c000, c100, c010, c110, c001, c101, c011, c111;  // x-neighbours in pairs
-        V::gather_pair(m, p, cell, c000, c100);
-        V::gather_pair(m, p, V::add(cell, oy), c010, c110);
-        V::gather_pair(m, p, V::add(cell, oz), c001, c101);
-        V::gather_pair(m, p, V::add(cell, ozy), c011, c111);
-        const F c00 = lerp(c000, c100, fx), c10 = lerp(c010, c110, fx);
-        const F c01 = lerp(c001, c101, fx), c11 = lerp(c011, c111, fx);
+        F c[8];  // c000, c100, c010, c110, c001, c101, c011, c111: x-neighbours in pairs
+        V::corners(m, p, cell, sy, sz, c);
+        const F c00 = lerp(c[0], c[1], fx), c10 = lerp(c[2], c[3], fx);
+        const F c01 = lerp(c[4], c[5], fx), c11 = lerp(c[6], c[7], fx);
         if (kept) *kept = Cell{j, l, cell, fx, fy, fz, c00, c10, c01, c11};
         return lerp(lerp(c00, c10, fy), lerp(c01, c11, fy), fz);
     }
@@ -164,39 +161,22 @@ struct Sampler {
         e8 = V::shl3(e);
     }
 
-    // Channel c (0..3) of the table at the position, in the lanes of m (0 elsewhere).
-    __attribute__((always_inline)) F channel(int c, I e8, F f, M m) const {
-        F lo, hi;
-        V::gather_pair(m, t + 2 * c, e8, lo, hi);
-        return lerp(lo, hi, f);
-    }
-
-    // tf_lookup of values v: where the instruction set reads the table as
-    // rows (V::kTableRows), all four channels of every lane at once (a lane
-    // outside the caller's mask reads a valid entry and is ignored); else
-    // by channel, the colours only for the lanes that need them.
+    // tf_lookup of values v: all four channels of every lane, read as the
+    // table's rows (V::table_rows; a lane the caller ignores reads a valid
+    // entry too).
     struct Lookup {
-        I e8;
         F f, lo[4], hi[4];
     };
     __attribute__((always_inline)) Lookup lookup(F v) const {
         Lookup l;
-        position(v, l.e8, l.f);  // an entry of the table whatever v is (NaN included)
-        if constexpr (V::kTableRows) V::table_rows(t, l.e8, l.lo, l.hi);
+        I e8;
+        position(v, e8, l.f);  // an entry of the table whatever v is (NaN included)
+        V::table_rows(t, e8, l.lo, l.hi);
         return l;
     }
-    // The opacity at l, in the lanes of m (any value elsewhere).
-    __attribute__((always_inline)) F alpha(const Lookup& l, M m) const {
-        if constexpr (V::kTableRows) return lerp(l.lo[3], l.hi[3], l.f);
-        return channel(3, l.e8, l.f, m);
-    }
-    // The colour at l, in the lanes of m (any value elsewhere).
-    __attribute__((always_inline)) void colour(const Lookup& l, M m, F& r, F& g, F& b) const {
-        if constexpr (V::kTableRows) {
-            r = lerp(l.lo[0], l.hi[0], l.f), g = lerp(l.lo[1], l.hi[1], l.f), b = lerp(l.lo[2], l.hi[2], l.f);
-        } else {
-            r = channel(0, l.e8, l.f, m), g = channel(1, l.e8, l.f, m), b = channel(2, l.e8, l.f, m);
-        }
+    __attribute__((always_inline)) static F alpha(const Lookup& l) { return lerp(l.lo[3], l.hi[3], l.f); }
+    __attribute__((always_inline)) static void colour(const Lookup& l, F& r, F& g, F& b) {
+        r = lerp(l.lo[0], l.hi[0], l.f), g = lerp(l.lo[1], l.hi[1], l.f), b = lerp(l.lo[2], l.hi[2], l.f);
     }
 
     // clampf(v, 0, hi): NaN gives 0.
@@ -248,7 +228,7 @@ bool integrate_run(const SimdRun& s, const VoxelBlock<float>& b, const IndexRay&
         Sampler::Cell cell;
         const F v = smp.value(qx, qy, qz, active, s.shading.enabled ? &cell : nullptr);
         const Sampler::Lookup at_v = smp.lookup(v);
-        const F ca = smp.alpha(at_v, active);
+        const F ca = smp.alpha(at_v);
         // Non-finite values and zero opacity are transparent.
         const M seen = V::both(V::both(active, Sampler::finite(v)), V::gt(ca, V::f(0.0f)));
         const unsigned visible = V::bits(seen);
@@ -258,7 +238,7 @@ bool integrate_run(const SimdRun& s, const VoxelBlock<float>& b, const IndexRay&
         }
         V::store(A, smp.opacity(ca));
         F cr, cg, cb;
-        smp.colour(at_v, seen, cr, cg, cb);
+        smp.colour(at_v, cr, cg, cb);
         if (s.shading.enabled)
             smp.shade(qx, qy, qz, V::f(r.dir.x), V::f(r.dir.y), V::f(r.dir.z), seen, cell, cr, cg, cb);
         V::store(R, cr);
@@ -467,14 +447,14 @@ i64 sample_packet_as(const SimdRun& s, const VoxelBlock<float>& b, RayBatch& bat
         taken = V::count(taken, live);
         const F v = cur.v;
         const Sampler::Lookup at_v = smp.lookup(v);
-        const F ca = smp.alpha(at_v, cur.in_run);
+        const F ca = smp.alpha(at_v);
         // Non-finite values and zero opacity are transparent.
         const M visible = V::both(V::both(live, Sampler::finite(v)), V::gt(ca, V::f(0.0f)));
         if (V::any(visible)) {
             // integrate_sample's compositing, in the visible lanes.
             const F w = V::mul(V::sub(one, A), smp.opacity(ca));
             F cr, cg, cb;
-            smp.colour(at_v, visible, cr, cg, cb);
+            smp.colour(at_v, cr, cg, cb);
             if (shaded) smp.shade(cur.qx, cur.qy, cur.qz, dx, dy, dz, visible, cur.cell, cr, cg, cb);
             R = V::select(visible, R, V::add(R, V::mul(w, cr)));
             G = V::select(visible, G, V::add(G, V::mul(w, cg)));

@@ -75,9 +75,37 @@ struct Avx2Ops {
         return _mm256_mask_i32gather_ps(_mm256_setzero_ps(), base, idx, _mm256_castsi256_ps(m), 4);
     }
     LFDVR_OPS F gather(const float* base, I idx) { return _mm256_i32gather_ps(base, idx, 4); }
-    // base[idx] and base[idx + 1] in the lanes of m.
+    // base[idx] and base[idx + 1] in the lanes of m (0 elsewhere), as one
+    // 64-bit load per lane rather than two gathers: a gather of 8 costs
+    // about 20 cycles on Zen 3 (and more on Intel CPUs since the 2023
+    // microcode), loads and shuffles a quarter of it. Lanes outside m read
+    // base[0] and base[1].
     LFDVR_OPS void gather_pair(M m, const float* base, I idx, F& lo, F& hi) {
-        lo = gather(m, base, idx), hi = gather(m, base + 1, idx);
+        alignas(32) int e[8];
+        _mm256_store_si256((__m256i*)e, _mm256_and_si256(idx, m));
+        pairs(base, e, _mm256_castsi256_ps(m), lo, hi);
+    }
+    // The cell's 8 corners in the lanes of m (0 elsewhere): its rows at
+    // cell, + sy, + sz and + sy + sz, each an x-pair (c[2r], c[2r + 1]).
+    // Lanes outside m read the block's first cell.
+    LFDVR_OPS void corners(M m, const float* base, I cell, int sy, int sz, F* c) {
+        alignas(32) int e[8];
+        _mm256_store_si256((__m256i*)e, _mm256_and_si256(cell, m));
+        const F fm = _mm256_castsi256_ps(m);
+        pairs(base, e, fm, c[0], c[1]);
+        pairs(base + sy, e, fm, c[2], c[3]);
+        pairs(base + sz, e, fm, c[4], c[5]);
+        pairs(base + sy + sz, e, fm, c[6], c[7]);
+    }
+    // Lane l's pair at base + e[l], split into lo and hi and masked by fm.
+    LFDVR_OPS void pairs(const float* base, const int* e, F fm, F& lo, F& hi) {
+        auto two = [&](int a, int b) {  // lanes a and b as [a a+1 b b+1]
+            return _mm_loadh_pd(_mm_castsi128_pd(_mm_loadu_si64(base + e[a])), (const double*)(base + e[b]));
+        };
+        const F y0 = _mm256_castpd_ps(_mm256_insertf128_pd(_mm256_castpd128_pd256(two(0, 1)), two(4, 5), 1));
+        const F y1 = _mm256_castpd_ps(_mm256_insertf128_pd(_mm256_castpd128_pd256(two(2, 3)), two(6, 7), 1));
+        lo = _mm256_and_ps(_mm256_shuffle_ps(y0, y1, _MM_SHUFFLE(2, 0, 2, 0)), fm);
+        hi = _mm256_and_ps(_mm256_shuffle_ps(y0, y1, _MM_SHUFFLE(3, 1, 3, 1)), fm);
     }
     LFDVR_OPS I gather(M m, const int* base, I idx) {
         return _mm256_mask_i32gather_epi32(_mm256_setzero_si256(), base, idx, m, 4);
@@ -109,12 +137,32 @@ struct Avx2Ops {
     LFDVR_OPS I load(const int* p) { return _mm256_loadu_si256((const __m256i*)p); }
     LFDVR_OPS void store(float* p, F v) { _mm256_storeu_ps(p, v); }
     LFDVR_OPS void store(int* p, I v) { _mm256_storeu_si256((__m256i*)p, v); }
-    // With AVX2 the kernels read the table by channel (gather_pair), the
-    // colours only where a lane is visible (rows were measured on AVX-512
-    // only); table_rows is here so that the kernels compile for both sets.
-    static constexpr bool kTableRows = false;
+    // Each lane's 8 floats at t + e8 (e8 a multiple of 8: one entry of the
+    // table's pairs, 4 channels of 2 values) as channel c's lower and upper
+    // values lo[c], hi[c] of the 8 lanes: 8 loads of 32 bytes and an 8 x 8
+    // transpose (24 shuffles) instead of 8 gathers of 8.
     LFDVR_OPS void table_rows(const float* t, I e8, F* lo, F* hi) {
-        for (int c = 0; c < 4; ++c) gather_pair(_mm256_set1_epi32(-1), t + 2 * c, e8, lo[c], hi[c]);
+        alignas(32) int e[8];
+        _mm256_store_si256((__m256i*)e, e8);
+        F u[8];  // u[2j], u[2j + 1]: lanes 2j and 2j + 1 interleaved
+        for (int j = 0; j < 4; ++j) {
+            const F a = _mm256_loadu_ps(t + e[2 * j]), b = _mm256_loadu_ps(t + e[2 * j + 1]);
+            u[2 * j] = _mm256_unpacklo_ps(a, b), u[2 * j + 1] = _mm256_unpackhi_ps(a, b);
+        }
+        F s[8];  // s[4h + k]: floats k and k + 4 of lanes 4h .. 4h + 3
+        for (int h = 0; h < 2; ++h) {
+            const F* v = u + 4 * h;
+            s[4 * h + 0] = _mm256_shuffle_ps(v[0], v[2], _MM_SHUFFLE(1, 0, 1, 0));
+            s[4 * h + 1] = _mm256_shuffle_ps(v[0], v[2], _MM_SHUFFLE(3, 2, 3, 2));
+            s[4 * h + 2] = _mm256_shuffle_ps(v[1], v[3], _MM_SHUFFLE(1, 0, 1, 0));
+            s[4 * h + 3] = _mm256_shuffle_ps(v[1], v[3], _MM_SHUFFLE(3, 2, 3, 2));
+        }
+        F col[8];  // col[k]: float k of every lane
+        for (int k = 0; k < 4; ++k) {
+            col[k] = _mm256_permute2f128_ps(s[k], s[4 + k], 0x20);
+            col[k + 4] = _mm256_permute2f128_ps(s[k], s[4 + k], 0x31);
+        }
+        for (int c = 0; c < 4; ++c) lo[c] = col[2 * c], hi[c] = col[2 * c + 1];
     }
 };
 
@@ -191,6 +239,14 @@ struct Avx512Ops {
         lo = _mm512_permutex2var_ps(a, even, b);
         hi = _mm512_permutex2var_ps(a, _mm512_add_epi32(even, _mm512_set1_epi32(1)), b);
     }
+    // The cell's 8 corners in the lanes of m (0 elsewhere): its rows at
+    // cell, + sy, + sz and + sy + sz, each an x-pair (c[2r], c[2r + 1]).
+    LFDVR_OPS void corners(M m, const float* base, I cell, int sy, int sz, F* c) {
+        gather_pair(m, base, cell, c[0], c[1]);
+        gather_pair(m, base, add(cell, i(sy)), c[2], c[3]);
+        gather_pair(m, base, add(cell, i(sz)), c[4], c[5]);
+        gather_pair(m, base, add(cell, i(sy + sz)), c[6], c[7]);
+    }
     LFDVR_OPS I gather(M m, const int* base, I idx) {
         return _mm512_mask_i32gather_epi32(_mm512_setzero_si512(), m, idx, base, 4);
     }
@@ -217,7 +273,6 @@ struct Avx512Ops {
     // values lo[c], hi[c] of the 16 lanes: 16 loads of 32 bytes and a
     // transpose, at about half the cost of the 8 gathers of 8 pairs the
     // four channels take otherwise (a gather costs the same whatever its mask).
-    static constexpr bool kTableRows = true;
     LFDVR_OPS void table_rows(const float* t, I e8, F* lo, F* hi) {
         alignas(64) int e[16];
         _mm512_store_si512(e, e8);
