@@ -122,23 +122,24 @@ def volume_args(volume: Volume) -> tuple:
 
 
 def default_brick_size(volume: Volume | None = None) -> int:
-    """Largest power-of-two brick (16..128) whose voxels, apron included, fit in twice one
-    core's L2 cache, and of which at least 4 fit along the volume's longest axis.
+    """Largest power-of-two brick (16..128) whose voxels, apron included, fit in four times
+    one core's L2 cache, and of which at least 4 fit along the volume's longest axis.
 
     The paper's argument: a brick that stays in the cache while every view
-    samples it; the rays of a brick touch its non-empty part, less than the
-    whole, so twice the L2 still holds what they read. The second bound keeps
-    enough bricks for the front-to-back lists to bite (the empty space inside
-    a brick is skipped leaf by leaf). Measured (docs/benchmarks.md): 64 is
-    the fastest at 256^3 and 512^3 on a 2 MiB-L2 Xeon and on a 1 MiB-L2 EPYC
-    (where one L2 alone would give 32, 17 % slower at 512^3). The L2 size is
-    read from sysfs; 2 MiB is assumed where it is not available.
+    samples it; the rays of a brick touch its non-empty part, a fraction of
+    the whole, so a few times the L2 still holds what they read. The second
+    bound keeps enough bricks for the front-to-back lists to bite (the empty
+    space inside a brick is skipped leaf by leaf). Measured
+    (docs/benchmarks.md): 64 is the fastest at 256^3 and 512^3 on a 2 MiB-L2
+    Xeon, a 1 MiB-L2 EPYC (where one L2 alone would give 32, 17 % slower at
+    512^3) and a 512 KiB-L2 EPYC (where twice the L2 gave 32, 22 % slower).
+    The L2 size is read from sysfs; 2 MiB is assumed where it is not available.
     """
     l2 = cache_bytes(level=2) or 2 * 1024 * 1024
     itemsize = volume.data.dtype.itemsize if volume is not None else 4
     longest = max(volume.dims) if volume is not None else 512
     size = 16
-    while size < 128 and (2 * size + 2) ** 3 * itemsize <= 2 * l2 and 2 * size <= longest // 4:
+    while size < 128 and (2 * size + 2) ** 3 * itemsize <= 4 * l2 and 2 * size <= longest // 4:
         size *= 2
     return size
 
