@@ -54,22 +54,23 @@ i64 cast_all(const T* data, const RenderInputs& in, const March& march, float* i
 // ray with more (a step far below the voxel size) is marched on its own.
 constexpr int kMaxListed = 1 << 14;
 
-// The index-space box of a brick's leaves that are not TF-empty (every
-// leaf that overlaps the brick's closed box is looked at); a ray's samples
-// outside it are in empty leaves. Empty where all its leaves are empty.
+// The index-space box of a brick's leaves that are not TF-empty (of the
+// leaves its samples can lie in: owned_leaves); a ray's samples outside it
+// are in empty leaves or another brick's. Empty where all its leaves are
+// empty. (Every leaf touching the brick's closed box, the next brick's
+// first layer too, once counted: at 512^3 a third of the samples listed lay
+// outside the brick and a fifth of the rays listed owned none; now 5 % and
+// under 1 %, and the render is 3-7 % faster.)
 struct Box {
     V3 lo, hi;
     bool empty;
 };
 
-Box nonempty_box(const GridParams& g, const LeafMask& m, V3 lo, V3 hi) {
+Box nonempty_box(const GridParams& g, const LeafMask& m, const BrickBounds& b) {
     const float leaf = (float)m.leaf;
     const int n[3] = {m.nx, m.ny, m.nz};
     int l0[3], l1[3];
-    for (int a = 0; a < 3; ++a) {
-        l0[a] = std::min((int)(comp(lo, a) / leaf), n[a] - 1);
-        l1[a] = std::min((int)(comp(hi, a) / leaf), n[a] - 1);
-    }
+    owned_leaves(g, m, b.owner, l0, l1);
     int b0[3] = {n[0], n[1], n[2]}, b1[3] = {-1, -1, -1};
     for (int z = l0[2]; z <= l1[2]; ++z)
         for (int y = l0[1]; y <= l1[1]; ++y)
@@ -78,7 +79,7 @@ Box nonempty_box(const GridParams& g, const LeafMask& m, V3 lo, V3 hi) {
                     const int c[3] = {x, y, z};
                     for (int a = 0; a < 3; ++a) b0[a] = std::min(b0[a], c[a]), b1[a] = std::max(b1[a], c[a]);
                 }
-    if (b1[0] < 0) return Box{lo, hi, true};
+    if (b1[0] < 0) return Box{b.lo, b.hi, true};
     V3 dhi = domain_hi(g);
     return Box{v3(b0[0] * leaf, b0[1] * leaf, b0[2] * leaf),
                v3(std::min((b1[0] + 1) * leaf, dhi.x), std::min((b1[1] + 1) * leaf, dhi.y),
@@ -231,7 +232,7 @@ private:
         Brick b;
         b.bounds = brick_bounds(g_, bg.size, bg.nb[0], bg.nb[1], bg.nb[2], bc[0], bc[1], bc[2]);
         b.block = &pool_.blocks[k];
-        b.tight = simd_ && mask_.empty ? nonempty_box(g_, mask_, b.bounds.lo, b.bounds.hi)
+        b.tight = simd_ && mask_.empty ? nonempty_box(g_, mask_, b.bounds)
                                        : Box{b.bounds.lo, b.bounds.hi, false};
         b.has_bits = simd_ && brick_leaf_bits(g_, mask_, b.bounds.owner, b.leaves);
         return b;

@@ -85,12 +85,10 @@ const SimdRun* simd_params(SimdRun& s, const GridParams& g, const TFParams& tf, 
     return &s;
 }
 
-bool brick_leaf_bits(const GridParams& g, const LeafMask& m, const BrickOwner& o, LeafBits& out) {
-    if (!m.empty) return false;
+void owned_leaves(const GridParams& g, const LeafMask& m, const BrickOwner& o, int lo[3], int hi[3]) {
     const float leaf = (float)m.leaf, inv = exact_inverse(leaf);
     const int nb[3] = {o.nbx, o.nby, o.nbz}, b[3] = {o.bx, o.by, o.bz}, nl[3] = {m.nx, m.ny, m.nz};
     const float dh[3] = {(float)(g.nx - 1), (float)(g.ny - 1), (float)(g.nz - 1)};
-    int hi[3];
     for (int a = 0; a < 3; ++a) {
         // The lowest and highest coordinates the brick owns: its lower face
         // (a coordinate just below it where ownership divides, which may
@@ -100,10 +98,17 @@ bool brick_leaf_bits(const GridParams& g, const LeafMask& m, const BrickOwner& o
         const float face = (float)b[a] * o.size;
         const float first = b[a] == 0 ? 0.0f : o.inv != 0.0f ? face : std::nextafter(face, 0.0f);
         const float last = b[a] == nb[a] - 1 ? dh[a] : std::min(std::nextafter((float)(b[a] + 1) * o.size, 0.0f), dh[a]);
-        out.lo[a] = region_index(first, leaf, inv, nl[a]);
+        lo[a] = region_index(first, leaf, inv, nl[a]);
         hi[a] = region_index(last, leaf, inv, nl[a]);
-        if (hi[a] - out.lo[a] >= 8) return false;
     }
+}
+
+bool brick_leaf_bits(const GridParams& g, const LeafMask& m, const BrickOwner& o, LeafBits& out) {
+    if (!m.empty) return false;
+    int hi[3];
+    owned_leaves(g, m, o, out.lo, hi);
+    for (int a = 0; a < 3; ++a)
+        if (hi[a] - out.lo[a] >= 8) return false;
     std::fill(out.bits, out.bits + 16, 0u);
     out.full = true;
     for (int z = 0; z <= hi[2] - out.lo[2]; ++z)

@@ -105,6 +105,11 @@ struct LeafBits {
     alignas(64) unsigned bits[16] = {};
 };
 
+// The leaves the samples of the brick `owner` can lie in: lo[a] .. hi[a]
+// along each axis (the leaves of its faces where ownership rounds across
+// them included, the next brick's first leaf not).
+void owned_leaves(const GridParams& g, const LeafMask& m, const BrickOwner& owner, int lo[3], int hi[3]);
+
 // The leaves of the brick `owner` as bits, or false where its samples span
 // more than 8 leaves along an axis (or nothing is skipped: m.empty null).
 bool brick_leaf_bits(const GridParams& g, const LeafMask& m, const BrickOwner& owner, LeafBits& out);
