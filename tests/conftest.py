@@ -1,4 +1,5 @@
 import os
+import signal
 
 import backends
 import numpy as np
@@ -14,6 +15,12 @@ settings.register_profile("ci", derandomize=True, max_examples=60, deadline=None
 settings.register_profile("dev", max_examples=400, deadline=None,
                           suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+
+# A shell starts a background job (`cmd &`, nohup) with Ctrl-C ignored, and
+# the servers and streams that the tests stop with SIGINT would inherit it:
+# Ctrl-C is Python's own here, as in a terminal.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture
