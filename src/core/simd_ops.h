@@ -70,10 +70,7 @@ struct Avx2Ops {
     LFDVR_OPS F select(M m, F a, F b) { return _mm256_blendv_ps(a, b, _mm256_castsi256_ps(m)); }  // m ? b : a
     LFDVR_OPS I select(M m, I a, I b) { return _mm256_blendv_epi8(a, b, m); }
     LFDVR_OPS I count(I n, M m) { return _mm256_sub_epi32(n, m); }  // + 1 where m
-    // Loads: lanes outside the mask read nothing and give 0.
-    LFDVR_OPS F gather(M m, const float* base, I idx) {
-        return _mm256_mask_i32gather_ps(_mm256_setzero_ps(), base, idx, _mm256_castsi256_ps(m), 4);
-    }
+    // Gathers; a masked one reads nothing outside its mask and gives 0 there.
     LFDVR_OPS F gather(const float* base, I idx) { return _mm256_i32gather_ps(base, idx, 4); }
     // base[idx] and base[idx + 1] in the lanes of m (0 elsewhere), as one
     // 64-bit load per lane rather than two gathers: on a Zen 3 the two
@@ -223,9 +220,6 @@ struct Avx512Ops {
     LFDVR_OPS F select(M m, F a, F b) { return _mm512_mask_blend_ps(m, a, b); }  // m ? b : a
     LFDVR_OPS I select(M m, I a, I b) { return _mm512_mask_blend_epi32(m, a, b); }
     LFDVR_OPS I count(I n, M m) { return _mm512_mask_add_epi32(n, m, n, _mm512_set1_epi32(1)); }
-    LFDVR_OPS F gather(M m, const float* base, I idx) {
-        return _mm512_mask_i32gather_ps(_mm512_setzero_ps(), m, idx, base, 4);
-    }
     LFDVR_OPS F gather(const float* base, I idx) { return _mm512_i32gather_ps(idx, base, 4); }
     // base[idx] and base[idx + 1] in the lanes of m: one 64-bit load per
     // lane (two gathers of eight), split into the two values.
