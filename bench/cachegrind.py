@@ -83,7 +83,9 @@ def child(args) -> None:
     elif renderer == "octree" and args.stage == "ess":
         # What render_octree does before it marches: build and classify the octree.
         lo, hi = tf.value_range
-        _core.octree(vol.data, list(vol.spacing), list(vol.origin), tf.table, lo, hi, job.octree_leaf)
+        _core.octree(
+            vol.data, list(vol.spacing), list(vol.origin), tf.table, lo, hi, job.octree_leaf
+        )
     else:
         stats = run_job(job).stats
     with open(args.stats, "w") as f:
@@ -134,37 +136,66 @@ def stage_by_function(after: str, before: str, top: int = 6) -> dict[str, int]:
     return dict(d.most_common(top))
 
 
-def run_under_cachegrind(args, renderer: str, workdir: str, stage: str = "all") -> tuple[dict, dict]:
+def run_under_cachegrind(
+    args, renderer: str, workdir: str, stage: str = "all"
+) -> tuple[dict, dict]:
     what = renderer if stage == "all" else f"{renderer}-{stage}"
     out = os.path.join(workdir, f"cachegrind.out.{what}")
     stats = os.path.join(workdir, f"stats.{what}.json")
-    cmd = ["valgrind", "--tool=cachegrind", *CACHE_ARGS, f"--cachegrind-out-file={out}",
-           sys.executable, os.path.abspath(__file__), "--child", renderer, "--stage", stage,
-           "--volume", args.volume, "--views", "x".join(map(str, args.views)),
-           "--total", "x".join(map(str, args.total)), "--brick-size", str(args.brick_size),
-           "--stats", stats]
+    cmd = [
+        "valgrind",
+        "--tool=cachegrind",
+        *CACHE_ARGS,
+        f"--cachegrind-out-file={out}",
+        sys.executable,
+        os.path.abspath(__file__),
+        "--child",
+        renderer,
+        "--stage",
+        stage,
+        "--volume",
+        args.volume,
+        "--views",
+        "x".join(map(str, args.views)),
+        "--total",
+        "x".join(map(str, args.total)),
+        "--brick-size",
+        str(args.brick_size),
+        "--stats",
+        stats,
+    ]
     # One thread: the simulated cache is one core's; fixed hash seed: same dict layouts.
     env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONHASHSEED="0")
     proc = subprocess.run(cmd, env=env, capture_output=True, text=True)
     if proc.returncode != 0:
-        raise RuntimeError(f"cachegrind run '{what}' failed ({proc.returncode}):\n"
-                           f"{proc.stderr[-3000:]}")
+        raise RuntimeError(
+            f"cachegrind run '{what}' failed ({proc.returncode}):\n{proc.stderr[-3000:]}"
+        )
     with open(stats) as f:
         return read_summary(out), json.load(f)
 
 
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--renderers", nargs="+", default=list(DEFAULT_RENDERERS), choices=list(RENDERERS),
-                   help=f"renderers to count ({' '.join(DEFAULT_RENDERERS)})")
+    p.add_argument(
+        "--renderers",
+        nargs="+",
+        default=list(DEFAULT_RENDERERS),
+        choices=list(RENDERERS),
+        help=f"renderers to count ({' '.join(DEFAULT_RENDERERS)})",
+    )
     p.add_argument("--size", type=int, default=128, help="supernova voxels per side (128)")
     p.add_argument("--time", type=float, default=0.5, help="supernova time step t (0.5)")
     p.add_argument("--views", type=_pair, default=(8, 8), help="columns x rows (8x8)")
     p.add_argument("--total", type=_pair, default=(256, 256), help="total resolution (256x256)")
-    p.add_argument("--brick-size", type=int, default=32,
-                   help="brick edge in cells (32: the largest power of two whose brick, apron "
-                        "included, fits in half the simulated 2 MiB LL, as default_brick_size "
-                        "picks for a 2 MiB L2)")
+    p.add_argument(
+        "--brick-size",
+        type=int,
+        default=32,
+        help="brick edge in cells (32: the largest power of two whose brick, apron "
+        "included, fits in half the simulated 2 MiB LL, as default_brick_size "
+        "picks for a 2 MiB L2)",
+    )
     p.add_argument("--out", help="folder for results.json and the cachegrind.out files")
     # Internal: the run under valgrind.
     p.add_argument("--child", choices=[BASELINE, *RENDERERS], help=argparse.SUPPRESS)
@@ -188,12 +219,16 @@ def main(argv=None) -> int:
 
     workdir = args.out or tempfile.mkdtemp(prefix="lfdvr-cachegrind-")
     os.makedirs(workdir, exist_ok=True)
-    args.volume = save_volume(VolumeSource(t=args.time, size=args.size).get(),
-                              os.path.join(workdir, "volume.npz"))
+    args.volume = save_volume(
+        VolumeSource(t=args.time, size=args.size).get(), os.path.join(workdir, "volume.npz")
+    )
 
     base, _ = run_under_cachegrind(args, BASELINE, workdir)
-    ess = {m: run_under_cachegrind(args, m, workdir, "ess")[0] for m in args.renderers
-           if m == "octree" or m in BRICKED}
+    ess = {
+        m: run_under_cachegrind(args, m, workdir, "ess")[0]
+        for m in args.renderers
+        if m == "octree" or m in BRICKED
+    }
     pixels = args.total[0] * args.total[1]
 
     def ll(counts, minus):
@@ -208,39 +243,70 @@ def main(argv=None) -> int:
         march = total - ess_ll
         # Timings taken under valgrind mean nothing; keep the counts.
         counts_only = {k: v for k, v in stats.items() if not k.startswith("t_")}
-        before = os.path.join(workdir, f"cachegrind.out.{m}-ess" if m in ess else
-                              f"cachegrind.out.{BASELINE}")
+        before = os.path.join(
+            workdir, f"cachegrind.out.{m}-ess" if m in ess else f"cachegrind.out.{BASELINE}"
+        )
         by_fn = stage_by_function(os.path.join(workdir, f"cachegrind.out.{m}"), before)
-        rows[m] = dict(samples=stats["samples"], Ir=d["Ir"], D1_misses=d["D1mr"] + d["D1mw"],
-                       LL_misses=total, LL_misses_ess=ess_ll, LL_misses_render=march,
-                       LL_render_per_sample=march / max(stats["samples"], 1),
-                       LL_per_pixel=total / pixels, render_by_function=by_fn, raw=counts,
-                       render_stats=counts_only)
+        rows[m] = dict(
+            samples=stats["samples"],
+            Ir=d["Ir"],
+            D1_misses=d["D1mr"] + d["D1mw"],
+            LL_misses=total,
+            LL_misses_ess=ess_ll,
+            LL_misses_render=march,
+            LL_render_per_sample=march / max(stats["samples"], 1),
+            LL_per_pixel=total / pixels,
+            render_by_function=by_fn,
+            raw=counts,
+            render_stats=counts_only,
+        )
     ref = rows.get("bricked")
     for r in rows.values():
         r["LL_vs_bricked"] = r["LL_misses"] / max(ref["LL_misses"], 1) if ref else None
-        r["LL_render_vs_bricked"] = r["LL_misses_render"] / max(ref["LL_misses_render"], 1) if ref else None
+        r["LL_render_vs_bricked"] = (
+            r["LL_misses_render"] / max(ref["LL_misses_render"], 1) if ref else None
+        )
 
-    print(f"supernova {args.size}^3 t={args.time} float32, {args.views[0]}x{args.views[1]} views, "
-          f"{args.total[0]}x{args.total[1]} total, brick {args.brick_size}, 1 thread, "
-          f"simulated D1 48 KiB / LL 2 MiB (baseline subtracted)")
-    print(f"{'renderer':13} {'samples':>10} {'Ir (M)':>8} {'LL miss':>9} {'ESS':>8} {'render':>9} "
-          f"{'render/smp':>10} {'LL/pixel':>8} {'total/brk':>9} {'render/brk':>10}")
+    print(
+        f"supernova {args.size}^3 t={args.time} float32, {args.views[0]}x{args.views[1]} views, "
+        f"{args.total[0]}x{args.total[1]} total, brick {args.brick_size}, 1 thread, "
+        f"simulated D1 48 KiB / LL 2 MiB (baseline subtracted)"
+    )
+    print(
+        f"{'renderer':13} {'samples':>10} {'Ir (M)':>8} {'LL miss':>9} {'ESS':>8} {'render':>9} "
+        f"{'render/smp':>10} {'LL/pixel':>8} {'total/brk':>9} {'render/brk':>10}"
+    )
     for m, r in rows.items():
-        print(f"{m:13} {r['samples']:>10} {r['Ir'] / 1e6:>8.1f} {r['LL_misses']:>9} "
-              f"{r['LL_misses_ess']:>8} {r['LL_misses_render']:>9} "
-              f"{r['LL_render_per_sample']:>10.4f} {r['LL_per_pixel']:>8.2f} "
-              f"{_ratio(r['LL_vs_bricked']):>9} {_ratio(r['LL_render_vs_bricked']):>10}")
+        print(
+            f"{m:13} {r['samples']:>10} {r['Ir'] / 1e6:>8.1f} {r['LL_misses']:>9} "
+            f"{r['LL_misses_ess']:>8} {r['LL_misses_render']:>9} "
+            f"{r['LL_render_per_sample']:>10.4f} {r['LL_per_pixel']:>8.2f} "
+            f"{_ratio(r['LL_vs_bricked']):>9} {_ratio(r['LL_render_vs_bricked']):>10}"
+        )
     for m, r in rows.items():
         parts = ", ".join(f"{fn[:40]} {n}" for fn, n in r["render_by_function"].items() if n > 0)
         print(f"{m} render stage by function: {parts}")
-    print(f"baseline (no render): Ir {base['Ir'] / 1e6:.1f} M, "
-          f"LL misses {base['DLmr'] + base['DLmw']}")
-    result = dict(config=dict(scene="supernova", size=args.size, t=args.time, views=args.views,
-                              total=args.total, brick_size=args.brick_size, threads=1,
-                              cache=CACHE_ARGS, valgrind=_valgrind_version(),
-                              source=git_commit() or "unknown"),
-                  baseline=base, ess=ess, renderers=rows)
+    print(
+        f"baseline (no render): Ir {base['Ir'] / 1e6:.1f} M, "
+        f"LL misses {base['DLmr'] + base['DLmw']}"
+    )
+    result = dict(
+        config=dict(
+            scene="supernova",
+            size=args.size,
+            t=args.time,
+            views=args.views,
+            total=args.total,
+            brick_size=args.brick_size,
+            threads=1,
+            cache=CACHE_ARGS,
+            valgrind=_valgrind_version(),
+            source=git_commit() or "unknown",
+        ),
+        baseline=base,
+        ess=ess,
+        renderers=rows,
+    )
     path = os.path.join(workdir, "results.json")
     with open(path, "w") as f:
         json.dump(result, f, indent=1)

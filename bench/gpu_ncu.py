@@ -45,8 +45,19 @@ W_L2 = "lts__t_sectors.sum"
 W_L1 = "l1tex__t_sectors.sum"
 METRICS = (HIT_L2, HIT_L1, DRAM, W_L2, W_L1)
 REQUIRED = (HIT_L2, HIT_L1, DRAM)
-UNITS = {"byte": 1, "kbyte": 1e3, "mbyte": 1e6, "gbyte": 1e9, "tbyte": 1e12,
-         "kibyte": 1024, "mibyte": 1024**2, "gibyte": 1024**3, "%": 1, "sector": 1, "": 1}
+UNITS = {
+    "byte": 1,
+    "kbyte": 1e3,
+    "mbyte": 1e6,
+    "gbyte": 1e9,
+    "tbyte": 1e12,
+    "kibyte": 1024,
+    "mibyte": 1024**2,
+    "gibyte": 1024**3,
+    "%": 1,
+    "sector": 1,
+    "": 1,
+}
 
 
 # ------------------------------------------------------------------- child
@@ -89,7 +100,9 @@ def parse_ncu_csv(text: str) -> list[dict]:
     units row under the header) and --page details (one row per launch and
     metric: "Metric Name", "Metric Unit", "Metric Value")."""
     lines = text.splitlines()
-    start = next((i for i, ln in enumerate(lines) if '"Kernel Name"' in ln or ln.startswith("ID,")), None)
+    start = next(
+        (i for i, ln in enumerate(lines) if '"Kernel Name"' in ln or ln.startswith("ID,")), None
+    )
     if start is None:
         return []
     rows = list(csv.reader(io.StringIO("\n".join(lines[start:]))))
@@ -103,7 +116,9 @@ def parse_ncu_csv(text: str) -> list[dict]:
             rec = launches.setdefault(r[col["ID"]], {"kernel": r[col["Kernel Name"]]})
             v = _number(r[col["Metric Value"]])
             if v is not None:
-                rec[r[col["Metric Name"]]] = v * UNITS.get(r[col.get("Metric Unit", -1)].strip().lower(), 1)
+                rec[r[col["Metric Name"]]] = v * UNITS.get(
+                    r[col.get("Metric Unit", -1)].strip().lower(), 1
+                )
         return list(launches.values())
     # The units row has an empty ID; launches have numeric IDs (0 included).
     units = rows[1] if len(rows) > 1 and _number(rows[1][col.get("ID", 0)]) is None else None
@@ -125,6 +140,7 @@ def parse_ncu_csv(text: str) -> list[dict]:
 
 def aggregate(launches: list[dict]) -> dict:
     """Sector-weighted hit rates (plain means where the weights are missing), summed DRAM bytes."""
+
     def rate(key, weight):
         pairs = [(r[key], r.get(weight)) for r in launches if key in r]
         if not pairs:
@@ -133,20 +149,53 @@ def aggregate(launches: list[dict]) -> dict:
             return sum(v * w for v, w in pairs) / sum(w for _, w in pairs)
         return sum(v for v, _ in pairs) / len(pairs)
 
-    return {"launches": len(launches), "l2_hit_pct": rate(HIT_L2, W_L2), "l1_hit_pct": rate(HIT_L1, W_L1),
-            "dram_read_bytes": sum(r.get(DRAM, 0.0) for r in launches),
-            "weighted": all(W_L2 in r and W_L1 in r for r in launches)}
+    return {
+        "launches": len(launches),
+        "l2_hit_pct": rate(HIT_L2, W_L2),
+        "l1_hit_pct": rate(HIT_L1, W_L1),
+        "dram_read_bytes": sum(r.get(DRAM, 0.0) for r in launches),
+        "weighted": all(W_L2 in r and W_L1 in r for r in launches),
+    }
 
 
 def ncu_command(ncu: str, metrics, log: Path, args, renderer: str, with_units: bool) -> list[str]:
-    cmd = [ncu, "--csv", "--page", "raw", "--metrics", ",".join(metrics), "--kernel-name", "regex:^lfdvr_",
-           "--profile-from-start", "off", "--target-processes", "all", "--cache-control", args.cache_control,
-           "--launch-count", str(args.max_launches), "--log-file", str(log)]
+    cmd = [
+        ncu,
+        "--csv",
+        "--page",
+        "raw",
+        "--metrics",
+        ",".join(metrics),
+        "--kernel-name",
+        "regex:^lfdvr_",
+        "--profile-from-start",
+        "off",
+        "--target-processes",
+        "all",
+        "--cache-control",
+        args.cache_control,
+        "--launch-count",
+        str(args.max_launches),
+        "--log-file",
+        str(log),
+    ]
     if with_units:
         cmd += ["--print-units", "base"]
-    cmd += [sys.executable, str(Path(__file__).resolve()), "--child", "--renderer", renderer,
-            "--volume", args.volume, "--total", str(args.total), "--views", str(args.views),
-            "--brick-size", str(args.brick_size)]
+    cmd += [
+        sys.executable,
+        str(Path(__file__).resolve()),
+        "--child",
+        "--renderer",
+        renderer,
+        "--volume",
+        args.volume,
+        "--total",
+        str(args.total),
+        "--views",
+        str(args.views),
+        "--brick-size",
+        str(args.brick_size),
+    ]
     if args.sampling:
         cmd += ["--sampling", args.sampling]
     return cmd
@@ -162,30 +211,52 @@ def profile(ncu: str, renderer: str, args, workdir: Path) -> dict:
         cmd = ncu_command(ncu, metrics, log, args, renderer, units)
         t0 = time.perf_counter()
         # A session of its own, so a timeout ends ncu and the profiled python together.
-        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                start_new_session=True)
+        proc = subprocess.Popen(
+            cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True
+        )
         try:
             stdout, stderr = proc.communicate(timeout=args.timeout)
         except subprocess.TimeoutExpired:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.communicate()
-            return {"renderer": renderer, "error": f"ncu timed out after {args.timeout} s", "notes": notes}
+            return {
+                "renderer": renderer,
+                "error": f"ncu timed out after {args.timeout} s",
+                "notes": notes,
+            }
         res = subprocess.CompletedProcess(cmd, proc.returncode, stdout, stderr)
         text = log.read_text(errors="replace") if log.is_file() else ""
         launches = parse_ncu_csv(text)
-        stats_line = next((ln for ln in res.stdout.splitlines() if ln.startswith("LFDVR_STATS ")), None)
+        stats_line = next(
+            (ln for ln in res.stdout.splitlines() if ln.startswith("LFDVR_STATS ")), None
+        )
         if res.returncode == 0 and launches and all(m in launches[0] for m in REQUIRED):
-            render = [r for r in launches if r["kernel"].startswith("lfdvr_") and "composite" not in r["kernel"]]
+            render = [
+                r
+                for r in launches
+                if r["kernel"].startswith("lfdvr_") and "composite" not in r["kernel"]
+            ]
             comp = [r for r in launches if "composite" in r["kernel"]]
-            out = {"renderer": renderer, "seconds": time.perf_counter() - t0, "metrics": list(metrics),
-                   "all": aggregate(launches), "render": aggregate(render), "notes": notes,
-                   "truncated": len(launches) >= args.max_launches, "csv": text[-200000:],
-                   "render_stats": json.loads(stats_line[len("LFDVR_STATS "):]) if stats_line else None}
+            out = {
+                "renderer": renderer,
+                "seconds": time.perf_counter() - t0,
+                "metrics": list(metrics),
+                "all": aggregate(launches),
+                "render": aggregate(render),
+                "notes": notes,
+                "truncated": len(launches) >= args.max_launches,
+                "csv": text[-200000:],
+                "render_stats": json.loads(stats_line[len("LFDVR_STATS ") :])
+                if stats_line
+                else None,
+            }
             if comp:
                 out["composite"] = aggregate(comp)
             return out
-        notes.append(f"ncu rc={res.returncode} with metrics={len(metrics)} units={units}: "
-                     + (res.stderr or res.stdout)[-600:])
+        notes.append(
+            f"ncu rc={res.returncode} with metrics={len(metrics)} units={units}: "
+            + (res.stderr or res.stdout)[-600:]
+        )
     return {"renderer": renderer, "error": "ncu gave no usable metrics", "notes": notes}
 
 
@@ -201,8 +272,11 @@ def table(rows: list[dict]) -> str:
             lines.append(f"{r['renderer']:13} ERROR {r['error']}")
             continue
         a = r["all"]
-        lines.append(f"{r['renderer']:13} {a['launches']:>8} {_pct(a['l2_hit_pct'])} {_pct(a['l1_hit_pct'])} "
-                     f"{a['dram_read_bytes'] / 1e6:13.1f}" + ("  (first launches only)" if r["truncated"] else ""))
+        lines.append(
+            f"{r['renderer']:13} {a['launches']:>8} {_pct(a['l2_hit_pct'])} {_pct(a['l1_hit_pct'])} "
+            f"{a['dram_read_bytes'] / 1e6:13.1f}"
+            + ("  (first launches only)" if r["truncated"] else "")
+        )
     return "\n".join(lines)
 
 
@@ -214,9 +288,15 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--views", type=int, default=32, help="views per axis (32)")
     p.add_argument("--brick-size", type=int, default=64)
     p.add_argument("--sampling", default=None, choices=["software", "hardware"])
-    p.add_argument("--cache-control", default="all", choices=["all", "none"],
-                   help="ncu's cache flush before each profiled launch (default all)")
-    p.add_argument("--max-launches", type=int, default=1000, help="profile at most this many launches")
+    p.add_argument(
+        "--cache-control",
+        default="all",
+        choices=["all", "none"],
+        help="ncu's cache flush before each profiled launch (default all)",
+    )
+    p.add_argument(
+        "--max-launches", type=int, default=1000, help="profile at most this many launches"
+    )
     p.add_argument("--timeout", type=float, default=150.0, help="seconds per renderer")
     p.add_argument("--ncu", default=shutil.which("ncu") or "ncu")
     p.add_argument("--out", default=None, help="JSON results file")
@@ -246,7 +326,9 @@ def main(argv=None) -> int:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     rows = []
     with tempfile.TemporaryDirectory(prefix="lfdvr-ncu-") as workdir:
-        args.volume = save_volume(VolumeSource(size=args.size).get(), os.path.join(workdir, "volume.npz"))
+        args.volume = save_volume(
+            VolumeSource(size=args.size).get(), os.path.join(workdir, "volume.npz")
+        )
         for renderer in args.renderers:
             print(f"  ncu {renderer} ...", flush=True)
             rows.append(profile(args.ncu, renderer, args, Path(workdir)))

@@ -26,8 +26,15 @@ import time
 import lfdvr
 from lfdvr.viewer import Steps
 
-FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-         "--disable-component-update", "--disable-sync", "--no-first-run"]
+FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
 
 
 def pair(text):
@@ -61,7 +68,9 @@ def main(argv=None) -> int:
             page = browser.new_page(viewport={"width": 1200, "height": 800})
             page.goto(handle.url)
             page.wait_for_function("window.lfv && lfv.frames >= 3", timeout=120_000)
-            page.evaluate("lfv.latencies.length = 0; window.benchStart = [lfv.frames, performance.now()]")
+            page.evaluate(
+                "lfv.latencies.length = 0; window.benchStart = [lfv.frames, performance.now()]"
+            )
             headers = []
             t_end = time.monotonic() + args.seconds
             last = None
@@ -73,7 +82,8 @@ def main(argv=None) -> int:
                 page.wait_for_timeout(50)
             frames, elapsed, latencies, dropped = page.evaluate(
                 "[lfv.frames - benchStart[0], performance.now() - benchStart[1], lfv.latencies,"
-                " lfv.clientDropped]")
+                " lfv.clientDropped]"
+            )
             page.click("#play")  # pause: the view switches below then race no frames
             page.wait_for_function("lfv.state.playing === false")
             box = page.locator("#view").bounding_box()
@@ -81,8 +91,10 @@ def main(argv=None) -> int:
             switches = []
             for k in range(args.switches):
                 i, j = k % nu, (k // nu) % nv
-                page.mouse.move(box["x"] + (i + 0.5) * box["width"] / nu,
-                                box["y"] + (j + 0.5) * box["height"] / nv)
+                page.mouse.move(
+                    box["x"] + (i + 0.5) * box["width"] / nu,
+                    box["y"] + (j + 0.5) * box["height"] / nv,
+                )
                 ms = page.evaluate("lfv.switchMs")
                 if ms is not None:
                     switches.append(ms)
@@ -96,24 +108,31 @@ def main(argv=None) -> int:
 
     result = {
         "date": time.strftime("%Y-%m-%d"),
-        "command": "python bench/viewer_bench.py " + " ".join(sys.argv[1:] if argv is None else argv),
+        "command": "python bench/viewer_bench.py "
+        + " ".join(sys.argv[1:] if argv is None else argv),
         "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
-        "backend": args.backend, "size": args.size, "views": list(args.views),
+        "backend": args.backend,
+        "size": args.size,
+        "views": list(args.views),
         "view_size": list(args.view_size),
         "light_fields_per_s": round(1000 * frames / elapsed, 2),
         "latency_ms_median": round(statistics.median(latencies), 1) if latencies else None,
         "latency_ms_p90": round(sorted(latencies)[int(0.9 * (len(latencies) - 1))], 1)
-        if latencies else None,
+        if latencies
+        else None,
         "view_switch_ms_median": round(statistics.median(switches), 2) if switches else None,
         "view_switch_ms_max": round(max(switches), 2) if switches else None,
         "stages_ms_median": {k: median(k) for k in ("ingest", "prepare", "render", "encode")},
-        "frames": frames, "client_dropped_frames": dropped,
+        "frames": frames,
+        "client_dropped_frames": dropped,
         "pipeline_dropped_steps": headers[-1]["dropped"] if headers else None,
     }
     print(json.dumps(result, indent=2))
-    goals = [("light fields/s >= 4", result["light_fields_per_s"] >= 4),
-             ("latency <= 100 ms", (result["latency_ms_median"] or 1e9) <= 100),
-             ("view switch <= 16 ms", (result["view_switch_ms_median"] or 1e9) <= 16)]
+    goals = [
+        ("light fields/s >= 4", result["light_fields_per_s"] >= 4),
+        ("latency <= 100 ms", (result["latency_ms_median"] or 1e9) <= 100),
+        ("view switch <= 16 ms", (result["view_switch_ms_median"] or 1e9) <= 16),
+    ]
     for name, ok in goals:
         print(f"  {'met' if ok else 'NOT met'}: {name}")
     if args.out:

@@ -42,9 +42,10 @@ class HeatSlab:
     def heat(self):
         n, c = self.n, self.n / 2
         a = 0.1 * self.t
-        z, y, x = np.mgrid[self.lo:self.hi, 0:n, 0:n].astype(np.float32)
-        for k, (px, py, pz) in enumerate([(c + 0.25 * n * np.cos(a), c + 0.25 * n * np.sin(a), c),
-                                          (c, c, 0.3 * n)]):
+        z, y, x = np.mgrid[self.lo : self.hi, 0:n, 0:n].astype(np.float32)
+        for k, (px, py, pz) in enumerate(
+            [(c + 0.25 * n * np.cos(a), c + 0.25 * n * np.sin(a), c), (c, c, 0.3 * n)]
+        ):
             r2 = (x - px) ** 2 + (y - py) ** 2 + (z - pz) ** 2
             self.u += 0.5 * np.exp(-r2 / (0.004 * n * n)).astype(np.float32)
 
@@ -53,9 +54,15 @@ class HeatSlab:
             self.heat()
             u = self.u
             lap = np.zeros_like(u)
-            lap[1:-1, 1:-1, 1:-1] = (u[2:, 1:-1, 1:-1] + u[:-2, 1:-1, 1:-1] + u[1:-1, 2:, 1:-1]
-                                     + u[1:-1, :-2, 1:-1] + u[1:-1, 1:-1, 2:] + u[1:-1, 1:-1, :-2]
-                                     - 6 * u[1:-1, 1:-1, 1:-1])
+            lap[1:-1, 1:-1, 1:-1] = (
+                u[2:, 1:-1, 1:-1]
+                + u[:-2, 1:-1, 1:-1]
+                + u[1:-1, 2:, 1:-1]
+                + u[1:-1, :-2, 1:-1]
+                + u[1:-1, 1:-1, 2:]
+                + u[1:-1, 1:-1, :-2]
+                - 6 * u[1:-1, 1:-1, 1:-1]
+            )
             u += k * lap
             np.clip(u, 0.0, 1.0, out=u)
             u[:, 0], u[:, -1], u[:, :, 0], u[:, :, -1] = 0, 0, 0, 0
@@ -70,11 +77,11 @@ class HeatSlab:
         """The ghost rows from the neighbours' owned rows."""
         rank, size = self.comm.Get_rank(), self.comm.Get_size()
         g_lo, g_hi = self.z0 - self.lo, self.hi - self.z1  # ghost rows below and above
-        own = self.u[g_lo:self.u.shape[0] - g_hi]
+        own = self.u[g_lo : self.u.shape[0] - g_hi]
         if rank + 1 < size:  # my top rows up, their bottom rows down
             recv = np.empty((g_hi, self.n, self.n), np.float32)
             self.comm.Sendrecv(np.ascontiguousarray(own[-GHOST:]), rank + 1, 0, recv, rank + 1, 1)
-            self.u[self.u.shape[0] - g_hi:] = recv
+            self.u[self.u.shape[0] - g_hi :] = recv
         if rank > 0:
             recv = np.empty((g_lo, self.n, self.n), np.float32)
             self.comm.Sendrecv(np.ascontiguousarray(own[:GHOST]), rank - 1, 1, recv, rank - 1, 0)
@@ -85,7 +92,7 @@ class HeatSlab:
         lo, hi = max(self.z0 - 1, 0), min(self.z1 + 1, self.n)
         if self.z1 < self.n:
             hi = min(self.z1 + 2, self.n)
-        return self.u[lo - self.lo:hi - self.lo], (0, 0, lo)
+        return self.u[lo - self.lo : hi - self.lo], (0, 0, lo)
 
 
 def main():
@@ -100,8 +107,14 @@ def main():
     sim = HeatSlab(comm, n, z0, z1)
     grid = GlobalGrid.make((n, n, n))
     c = (n - 1) / 2
-    cam = lfdvr.LightFieldCamera(center=(c, c - 0.8 * n, c + 1.6 * n), look_at=(c, c, c), up=(0, 0, 1),
-                                 views=(8, 1), view_size=(96, 128), baseline=(0.06 * n, 0.0))
+    cam = lfdvr.LightFieldCamera(
+        center=(c, c - 0.8 * n, c + 1.6 * n),
+        look_at=(c, c, c),
+        up=(0, 0, 1),
+        views=(8, 1),
+        view_size=(96, 128),
+        baseline=(0.06 * n, 0.0),
+    )
     tf = lfdvr.TransferFunction.preset("fire", (0.02, 0.6))
     adapter = InSitu(cam, tf, grid, output=args.out, shading=True, brick_size=brick)
     cells = ((0, n - 1), (0, n - 1), (z0, z1))
@@ -113,9 +126,12 @@ def main():
         lf = adapter.execute(step, block, lo, cells)
         if lf is not None:
             s = lf.stats
-            print(f"step {step}: simulate {t1 - t0:.3f} s, render {s['t_render']:.3f} s, exchange "
-                  f"{s['t_exchange']:.3f} s, composite {s['t_composite']:.3f} s, "
-                  f"{s['bytes_sent'] / 1e6:.2f} MB sent -> {adapter.written[-1]}", flush=True)
+            print(
+                f"step {step}: simulate {t1 - t0:.3f} s, render {s['t_render']:.3f} s, exchange "
+                f"{s['t_exchange']:.3f} s, composite {s['t_composite']:.3f} s, "
+                f"{s['bytes_sent'] / 1e6:.2f} MB sent -> {adapter.written[-1]}",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

@@ -21,11 +21,21 @@ import atheris
 with atheris.instrument_imports():
     import numpy as np
 
+    from lfdvr.io import ReadError, read_volume
+
     # Every reader module inside the instrumented block: they are imported lazily
     # by format otherwise, and their branches would not guide the fuzzer.
     from lfdvr.io.readers import (  # noqa: F401
-        _common, dicom, hdf5, metaimage, nifti, npy, nrrd, tiff, vti)
-    from lfdvr.io import ReadError, read_volume
+        _common,
+        dicom,
+        hdf5,
+        metaimage,
+        nifti,
+        npy,
+        nrrd,
+        tiff,
+        vti,
+    )
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, "..", "tests", "io"))
@@ -46,7 +56,9 @@ def seed_corpus(folder: str) -> None:
     for name, path in seeds.items():
         if not os.path.isfile(path):
             continue
-        suffix = next((s for s in sorted(SUFFIXES, key=len, reverse=True) if path.endswith(s)), None)
+        suffix = next(
+            (s for s in sorted(SUFFIXES, key=len, reverse=True) if path.endswith(s)), None
+        )
         if suffix is None:
             continue
         with open(path, "rb") as f:
@@ -72,7 +84,11 @@ def one_input(data: bytes) -> None:
         return  # a reader whose library is not installed
     # A clean read must be a valid volume: finite geometry, the data it declares.
     assert vol.data.ndim == 3 and min(vol.data.shape) >= 2
-    assert np.all(np.isfinite(vol.spacing)) and np.all(vol.spacing > 0) and np.all(np.isfinite(vol.origin))
+    assert (
+        np.all(np.isfinite(vol.spacing))
+        and np.all(vol.spacing > 0)
+        and np.all(np.isfinite(vol.origin))
+    )
 
 
 def main(argv) -> None:

@@ -19,8 +19,31 @@ with atheris.instrument_imports():
 
     import lfdvr
 
-DTYPES = [np.uint8, np.uint16, np.int8, np.int16, np.float16, np.float32, np.float64, np.int32, np.bool_]
-SPECIAL = [0.0, -0.0, 1.0, -1.0, 1e-300, 1e-30, 1e30, 1e300, float("nan"), float("inf"), -float("inf"), 0.5]
+DTYPES = [
+    np.uint8,
+    np.uint16,
+    np.int8,
+    np.int16,
+    np.float16,
+    np.float32,
+    np.float64,
+    np.int32,
+    np.bool_,
+]
+SPECIAL = [
+    0.0,
+    -0.0,
+    1.0,
+    -1.0,
+    1e-300,
+    1e-30,
+    1e30,
+    1e300,
+    float("nan"),
+    float("inf"),
+    -float("inf"),
+    0.5,
+]
 
 
 def _float(fdp) -> float:
@@ -49,15 +72,34 @@ def one_input(data: bytes) -> None:
         views = (fdp.ConsumeIntInRange(-1, 4), fdp.ConsumeIntInRange(-1, 4))
         size = (fdp.ConsumeIntInRange(-1, 6), fdp.ConsumeIntInRange(-1, 6))
         if fdp.ConsumeBool():
-            cam = lfdvr.LightFieldCamera.orbit(vol, step=fdp.ConsumeIntInRange(-3, 60), views=views,
-                                               view_size=size, elevation=_float(fdp))
+            cam = lfdvr.LightFieldCamera.orbit(
+                vol,
+                step=fdp.ConsumeIntInRange(-3, 60),
+                views=views,
+                view_size=size,
+                elevation=_float(fdp),
+            )
         else:
-            cam = lfdvr.LightFieldCamera(_vec(fdp, 3), _vec(fdp, 3), up=_vec(fdp, 3), views=views,
-                                         view_size=size, fov_y=_float(fdp), baseline=_vec(fdp, 2))
+            cam = lfdvr.LightFieldCamera(
+                _vec(fdp, 3),
+                _vec(fdp, 3),
+                up=_vec(fdp, 3),
+                views=views,
+                view_size=size,
+                fov_y=_float(fdp),
+                baseline=_vec(fdp, 2),
+            )
         method = ["naive", "octree", "bricked"][fdp.ConsumeIntInRange(0, 2)]
-        lf = lfdvr.render(vol, cam, tf, method=method, brick_size=fdp.ConsumeIntInRange(1, 12),
-                          shading=fdp.ConsumeBool() or None, ert=fdp.ConsumeFloatInRange(0.01, 1.0),
-                          jitter=fdp.ConsumeBool())
+        lf = lfdvr.render(
+            vol,
+            cam,
+            tf,
+            method=method,
+            brick_size=fdp.ConsumeIntInRange(1, 12),
+            shading=fdp.ConsumeBool() or None,
+            ert=fdp.ConsumeFloatInRange(0.01, 1.0),
+            jitter=fdp.ConsumeBool(),
+        )
     except (TypeError, ValueError, MemoryError):
         return
     img = lf.images

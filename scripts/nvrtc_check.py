@@ -37,8 +37,12 @@ def _load_cuda_compile():
 
 cc = _load_cuda_compile()
 
-SHORT = {"lfdvr_naive": "naive", "lfdvr_octree": "octree", "lfdvr_bricked": "bricked",
-         "lfdvr_composite": "composite"}
+SHORT = {
+    "lfdvr_naive": "naive",
+    "lfdvr_octree": "octree",
+    "lfdvr_bricked": "bricked",
+    "lfdvr_composite": "composite",
+}
 
 
 def compile_one(nvrtc, dtype, shading, texture, arch, cubin):
@@ -49,10 +53,19 @@ def compile_one(nvrtc, dtype, shading, texture, arch, cubin):
         error = None
     except cc.NvrtcError as exc:
         binary, log, error = b"", exc.log, str(exc).splitlines()[0]
-    row = {"dtype": dtype, "shading": shading, "sampling": "texture" if texture else "software",
-           "arch": arch, "output": "cubin" if cubin else "ptx", "seconds": time.perf_counter() - t0,
-           "bytes": len(binary), "ok": error is None, "error": error, "log": log,
-           "kernels": cc.parse_resources(log)}
+    row = {
+        "dtype": dtype,
+        "shading": shading,
+        "sampling": "texture" if texture else "software",
+        "arch": arch,
+        "output": "cubin" if cubin else "ptx",
+        "seconds": time.perf_counter() - t0,
+        "bytes": len(binary),
+        "ok": error is None,
+        "error": error,
+        "log": log,
+        "kernels": cc.parse_resources(log),
+    }
     warnings = [ln for ln in log.splitlines() if "warning" in ln.lower()]
     row["warnings"] = warnings
     return row
@@ -61,8 +74,12 @@ def compile_one(nvrtc, dtype, shading, texture, arch, cubin):
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--arch", action="append", help="sm_XX (repeatable; default sm_80 and sm_90)")
-    p.add_argument("--ptx", action="store_true", help="PTX only (faster; no ptxas, no register report)")
-    p.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), help="parallel compiles")
+    p.add_argument(
+        "--ptx", action="store_true", help="PTX only (faster; no ptxas, no register report)"
+    )
+    p.add_argument(
+        "--jobs", type=int, default=min(2, os.cpu_count() or 1), help="parallel compiles"
+    )
     p.add_argument("--json", help="write every result (logs included) to this file")
     args = p.parse_args(argv)
     archs = args.arch or ["sm_80", "sm_90"]
@@ -75,7 +92,9 @@ def main(argv=None) -> int:
     supported = nvrtc.supported_archs()
     for a in archs:
         if int(a.split("_")[-1]) not in supported:
-            print(f"nvrtc_check: this NVRTC cannot target {a} (supports {supported})", file=sys.stderr)
+            print(
+                f"nvrtc_check: this NVRTC cannot target {a} (supports {supported})", file=sys.stderr
+            )
             return 2
     jobs = [(d, s, t, a, not args.ptx) for a in archs for (d, s, t) in cc.all_variants()]
     t0 = time.perf_counter()
@@ -96,25 +115,42 @@ def main(argv=None) -> int:
                 cells.append(f"{'ok':>13}")
             else:
                 spill = res["spill_stores"] + res["spill_loads"]
-                cells.append(f"{res['registers']:>4} reg {('spill ' + str(spill)) if spill else '':>5}")
-        print(f"{r['arch']:6} {r['dtype']:8} {'on' if r['shading'] else 'off':5} {r['sampling']:8} "
-              f"{r['seconds']:5.2f}  " + "  ".join(cells))
+                cells.append(
+                    f"{res['registers']:>4} reg {('spill ' + str(spill)) if spill else '':>5}"
+                )
+        print(
+            f"{r['arch']:6} {r['dtype']:8} {'on' if r['shading'] else 'off':5} {r['sampling']:8} "
+            f"{r['seconds']:5.2f}  " + "  ".join(cells)
+        )
     failed = [r for r in rows if not r["ok"]]
-    missing = [r for r in rows if r["ok"] and r["output"] == "cubin" and set(r["kernels"]) != set(cc.KERNELS)]
+    missing = [
+        r
+        for r in rows
+        if r["ok"] and r["output"] == "cubin" and set(r["kernels"]) != set(cc.KERNELS)
+    ]
     warned = [r for r in rows if r["warnings"]]
     for r in failed:
-        print(f"\nFAILED {r['arch']} {r['dtype']} shading={r['shading']} {r['sampling']}: {r['error']}\n{r['log']}",
-              file=sys.stderr)
+        print(
+            f"\nFAILED {r['arch']} {r['dtype']} shading={r['shading']} {r['sampling']}: {r['error']}\n{r['log']}",
+            file=sys.stderr,
+        )
     for r in missing:
-        print(f"\nMISSING KERNELS {r['arch']} {r['dtype']} {r['sampling']}: got {sorted(r['kernels'])}",
-              file=sys.stderr)
+        print(
+            f"\nMISSING KERNELS {r['arch']} {r['dtype']} {r['sampling']}: got {sorted(r['kernels'])}",
+            file=sys.stderr,
+        )
     for r in warned[:3]:
-        print(f"\nwarnings ({r['arch']} {r['dtype']} {r['sampling']}):\n" + "\n".join(r["warnings"]))
+        print(
+            f"\nwarnings ({r['arch']} {r['dtype']} {r['sampling']}):\n" + "\n".join(r["warnings"])
+        )
     if args.json:
-        Path(args.json).write_text(json.dumps({"nvrtc": nvrtc.version(), "wall_seconds": wall, "results": rows},
-                                              indent=1))
-    print(f"\n{len(rows) - len(failed)}/{len(rows)} compiled in {wall:.1f} s "
-          f"({args.jobs} job{'s' if args.jobs > 1 else ''}); {len(warned)} with warnings")
+        Path(args.json).write_text(
+            json.dumps({"nvrtc": nvrtc.version(), "wall_seconds": wall, "results": rows}, indent=1)
+        )
+    print(
+        f"\n{len(rows) - len(failed)}/{len(rows)} compiled in {wall:.1f} s "
+        f"({args.jobs} job{'s' if args.jobs > 1 else ''}); {len(warned)} with warnings"
+    )
     return 1 if failed or missing else 0
 
 

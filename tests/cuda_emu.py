@@ -29,8 +29,22 @@ def build(out_dir: Path, dtype, shading: bool) -> ctypes.CDLL:
     """The emulator of one variant: the NVRTC build's -D defines, texture off."""
     defines = list(cc.variant_defines(dtype, shading, False))
     so = Path(out_dir) / f"emu_{np.dtype(dtype).name}_{int(shading)}.so"
-    cmd = [compiler(), "-std=c++17", "-O1", "-ffp-contract=off", "-fno-math-errno", "-fPIC", "-shared",
-           "-Wall", "-Werror", f"-I{cc.KERNEL_DIR}", *defines, str(HERE / "cuda_emulator.cpp"), "-o", str(so)]
+    cmd = [
+        compiler(),
+        "-std=c++17",
+        "-O1",
+        "-ffp-contract=off",
+        "-fno-math-errno",
+        "-fPIC",
+        "-shared",
+        "-Wall",
+        "-Werror",
+        f"-I{cc.KERNEL_DIR}",
+        *defines,
+        str(HERE / "cuda_emulator.cpp"),
+        "-o",
+        str(so),
+    ]
     res = subprocess.run(cmd, capture_output=True, text=True)
     if res.returncode != 0:
         raise RuntimeError(f"emulator build failed: {' '.join(cmd)}\n{res.stderr}")
@@ -54,11 +68,17 @@ def _arg(a):
     """A kernel argument as ctypes passes it: arrays by address, scalars by their numpy type."""
     if isinstance(a, np.ndarray):
         return ctypes.c_void_p(a.ctypes.data)
-    for t, c in ((np.uint64, ctypes.c_ulonglong), (np.int64, ctypes.c_longlong), (np.int32, ctypes.c_int),
-                 (np.float32, ctypes.c_float)):
+    for t, c in (
+        (np.uint64, ctypes.c_ulonglong),
+        (np.int64, ctypes.c_longlong),
+        (np.int32, ctypes.c_int),
+        (np.float32, ctypes.c_float),
+    ):
         if isinstance(a, t):
             return c(a.item())
-    raise TypeError(f"kernel argument of type {type(a).__name__}: launches pass numpy arrays or scalars")
+    raise TypeError(
+        f"kernel argument of type {type(a).__name__}: launches pass numpy arrays or scalars"
+    )
 
 
 class EmuDevice:
@@ -94,7 +114,7 @@ class EmuDevice:
         grid = tuple(grid) + (1,) * (3 - len(grid))
         block = tuple(block) + (1,) * (3 - len(block))
         self.launches.append((name, grid, block))
-        fn = getattr(self.lib, "emu_" + name[len("lfdvr_"):])
+        fn = getattr(self.lib, "emu_" + name[len("lfdvr_") :])
         fn(*(ctypes.c_uint(int(v)) for v in grid + block), *(_arg(a) for a in args))
 
     def mark(self, name):

@@ -12,10 +12,10 @@ from __future__ import annotations
 import pathlib
 
 import numpy as np
+from strategies import RENDERERS as STRATEGY_RENDERERS
 
 import lfdvr
 from lfdvr import scenes
-from strategies import RENDERERS as STRATEGY_RENDERERS
 
 PATH = pathlib.Path(__file__).parent / "data" / "golden.npz"
 
@@ -46,8 +46,11 @@ def cases():
         for shading in (False, True):
             for ert in (1.0, 0.9):
                 for name, kw in RENDERERS.items():
-                    yield f"{dtype}-{'shaded' if shading else 'flat'}-ert{ert}-{name}", dtype, dict(
-                        kw, shading=shading or None, ert=ert)
+                    yield (
+                        f"{dtype}-{'shaded' if shading else 'flat'}-ert{ert}-{name}",
+                        dtype,
+                        dict(kw, shading=shading or None, ert=ert),
+                    )
 
 
 def render_case(dtype: str, kwargs: dict):
@@ -55,11 +58,25 @@ def render_case(dtype: str, kwargs: dict):
     scale = {"uint8": 255, "uint16": 4000}.get(dtype, 1.0)
     # Spelled out rather than from presets and orbit(), whose defaults may change.
     u = np.linspace(0.0, 1.0, 64)
-    table = np.stack([np.clip(3 * u, 0, 1), np.clip(3 * u - 1, 0, 1), np.clip(3 * u - 2, 0, 1),
-                      np.clip((u - 0.15) / 0.85, 0, 1) ** 1.5 * 0.6], 1)
+    table = np.stack(
+        [
+            np.clip(3 * u, 0, 1),
+            np.clip(3 * u - 1, 0, 1),
+            np.clip(3 * u - 2, 0, 1),
+            np.clip((u - 0.15) / 0.85, 0, 1) ** 1.5 * 0.6,
+        ],
+        1,
+    )
     tf = lfdvr.TransferFunction(table, value_range=(0.05 * scale, 0.9 * scale))
-    cam = lfdvr.LightFieldCamera(center=(30.0, 12.0, 25.0), look_at=(0.5, -0.5, -0.3), up=(0, 1, 0),
-                                 views=(3, 2), view_size=(13, 11), fov_y=35.0, baseline=(2.5, 1.5))
+    cam = lfdvr.LightFieldCamera(
+        center=(30.0, 12.0, 25.0),
+        look_at=(0.5, -0.5, -0.3),
+        up=(0, 1, 0),
+        views=(3, 2),
+        view_size=(13, 11),
+        fov_y=35.0,
+        baseline=(2.5, 1.5),
+    )
     lf = lfdvr.render(vol, cam, tf, **kwargs)
     return lf.images, int(lf.stats["samples"])
 

@@ -15,9 +15,14 @@ def rays(cam):
     w, h = cam.half_window
     f, r, u = cam.forward, cam.right, cam.true_up
     bx, by = cam.baseline
-    j, i, y, x = np.meshgrid(np.arange(nv), np.arange(nu), np.arange(H), np.arange(W), indexing="ij")
-    c = (cam.center + ((i - (nu - 1) / 2) * bx)[..., None] * r
-         - ((j - (nv - 1) / 2) * by)[..., None] * u)
+    j, i, y, x = np.meshgrid(
+        np.arange(nv), np.arange(nu), np.arange(H), np.arange(W), indexing="ij"
+    )
+    c = (
+        cam.center
+        + ((i - (nu - 1) / 2) * bx)[..., None] * r
+        - ((j - (nv - 1) / 2) * by)[..., None] * u
+    )
     a = (2 * (x + 0.5) / W - 1) * w
     b = (1 - 2 * (y + 0.5) / H) * h
     target = cam.center + cam.focus * f + a[..., None] * r + b[..., None] * u
@@ -35,8 +40,11 @@ def trilinear(data, q):
     for dz in (0, 1):
         for dy in (0, 1):
             for dx in (0, 1):
-                wgt = ((f[..., 0] if dx else 1 - f[..., 0]) * (f[..., 1] if dy else 1 - f[..., 1])
-                       * (f[..., 2] if dz else 1 - f[..., 2]))
+                wgt = (
+                    (f[..., 0] if dx else 1 - f[..., 0])
+                    * (f[..., 1] if dy else 1 - f[..., 1])
+                    * (f[..., 2] if dz else 1 - f[..., 2])
+                )
                 out = out + wgt * data[cell[..., 2] + dz, cell[..., 1] + dy, cell[..., 0] + dx]
     return out
 
@@ -60,8 +68,15 @@ def render(volume, cam, tf, step=None, ref_step=None, ert=1.0, shading=None):
     n = np.array(volume.dims)
     o, d = rays(cam)
     acc = np.zeros(o.shape[:-1] + (4,))
-    kmax = int(np.ceil((np.linalg.norm(o - volume.center, axis=-1).max()
-                        + np.linalg.norm(volume.extent)) / step)) + 2
+    kmax = (
+        int(
+            np.ceil(
+                (np.linalg.norm(o - volume.center, axis=-1).max() + np.linalg.norm(volume.extent))
+                / step
+            )
+        )
+        + 2
+    )
     for k in range(kmax):
         q = (o + (k * step) * d - origin) / spacing
         inside = np.all((q >= 0) & (q <= n - 1), axis=-1) & (acc[..., 3] < ert)

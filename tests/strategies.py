@@ -24,7 +24,7 @@ def volumes(draw, max_side=20):
         for _ in range(draw(st.integers(1, 3))):
             lo = [rng.integers(0, s) for s in shape]
             hi = [min(s, l + rng.integers(1, max(2, s // 2) + 1)) for l, s in zip(lo, shape)]
-            mask[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]] = True
+            mask[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]] = True
         field = np.where(mask, field, 0.0)
     # Signed types span negative values too (CT's Hounsfield units are int16).
     scale = {np.uint8: 255, np.uint16: 4000, np.int8: 120, np.int16: 3000}.get(dtype, 1.0)
@@ -92,7 +92,9 @@ def rigs(draw, volume, max_views=16, max_pixels=700):
         # The camera exactly on a voxel plane, looking along it.
         axis = int(rng.integers(3))
         center = c.copy()
-        center[axis] = volume.origin[axis] + volume.spacing[axis] * int(rng.integers(volume.dims[axis]))
+        center[axis] = volume.origin[axis] + volume.spacing[axis] * int(
+            rng.integers(volume.dims[axis])
+        )
         other = (axis + 2) % 3
         center[other] = lo[other] - 0.7 * radius
         look_at = center.copy()
@@ -108,11 +110,22 @@ def rigs(draw, volume, max_views=16, max_pixels=700):
     W = draw(st.integers(1, max(1, min(12, budget))))
     H = draw(st.integers(1, max(1, min(12, budget // W))))
     baseline = (draw(st.floats(0.0, 0.6)) * radius, draw(st.floats(0.0, 0.6)) * radius)
-    return lfdvr.LightFieldCamera(center, look_at, up=up, views=(nu, nv), view_size=(W, H),
-                                  fov_y=draw(st.floats(10.0, 120.0)), baseline=baseline)
+    return lfdvr.LightFieldCamera(
+        center,
+        look_at,
+        up=up,
+        views=(nu, nv),
+        view_size=(W, H),
+        fov_y=draw(st.floats(10.0, 120.0)),
+        baseline=baseline,
+    )
 
 
 #: The renderers every comparison covers, as lfdvr.render keywords: "bricked"
 #: skips the empty leaves inside bricks; "bricked-paper" samples whole bricks.
-RENDERERS = {"naive": dict(method="naive"), "octree": dict(method="octree"),
-             "bricked": dict(method="bricked"), "bricked-paper": dict(method="bricked", leaf_skip=False)}
+RENDERERS = {
+    "naive": dict(method="naive"),
+    "octree": dict(method="octree"),
+    "bricked": dict(method="bricked"),
+    "bricked-paper": dict(method="bricked", leaf_skip=False),
+}

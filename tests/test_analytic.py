@@ -4,10 +4,10 @@ import math
 
 import numpy as np
 import pytest
-
-import lfdvr
 from reference import render as reference_render
 from tolerances import PARITY, REFERENCE, ert_bound
+
+import lfdvr
 
 METHODS = ["naive", "octree", "bricked"]
 
@@ -66,9 +66,13 @@ def test_ert_stops_once_alpha_reaches_threshold(method):
     # alpha 0.6 per sample: A = 1 - 0.4^n reaches 0.9 at the third sample.
     vol = lfdvr.Volume(np.full((8, 8, 8), 0.5, np.float32))
     tf = constant_tf(alpha=0.6)
-    cam = lfdvr.LightFieldCamera((3.5, 3.5, -5), (3.5, 3.5, 3), views=(1, 1), view_size=(1, 1), fov_y=10)
+    cam = lfdvr.LightFieldCamera(
+        (3.5, 3.5, -5), (3.5, 3.5, 3), views=(1, 1), view_size=(1, 1), fov_y=10
+    )
     full = lfdvr.render(vol, cam, tf, method=method, step=1.0, ref_step=1.0, brick_size=4)
-    stopped = lfdvr.render(vol, cam, tf, method=method, step=1.0, ref_step=1.0, ert=0.9, brick_size=4)
+    stopped = lfdvr.render(
+        vol, cam, tf, method=method, step=1.0, ref_step=1.0, ert=0.9, brick_size=4
+    )
     assert stopped.stats["samples"] == 3
     assert full.stats["samples"] == 8
     assert stopped.images[0, 0, 0, 0, 3] == pytest.approx(1 - 0.4**3, rel=1e-6)
@@ -79,8 +83,9 @@ def test_ert_stops_once_alpha_reaches_threshold(method):
 def test_single_view_equals_centre_of_odd_rig(method, rng):
     vol = lfdvr.Volume(rng.random((13, 11, 9), dtype=np.float32), spacing=(1.0, 1.2, 0.9))
     tf = lfdvr.TransferFunction.ramp(opacity=0.3, threshold=0.3)
-    common = dict(center=(20.0, 7.0, 25.0), look_at=vol.center, up=(0, 1, 0), view_size=(12, 10),
-                  fov_y=35.0)
+    common = dict(
+        center=(20.0, 7.0, 25.0), look_at=vol.center, up=(0, 1, 0), view_size=(12, 10), fov_y=35.0
+    )
     single = lfdvr.LightFieldCamera(**common, views=(1, 1))
     rig = lfdvr.LightFieldCamera(**common, views=(5, 3), baseline=(1.5, 2.5))
     a = lfdvr.render(vol, single, tf, method=method, brick_size=4).images[0, 0]
@@ -95,10 +100,13 @@ def test_views_are_sheared_not_rotated():
     data[10, 10, 10] = 1.0
     vol = lfdvr.Volume(data, origin=(-10, -10, -10))
     tf = lfdvr.TransferFunction.ramp(opacity=1.0, threshold=0.2)
-    cam = lfdvr.LightFieldCamera((0, 0, -30), (0, 0, 0), views=(5, 5), view_size=(21, 21),
-                                 fov_y=20, baseline=(1.0, 1.0))
+    cam = lfdvr.LightFieldCamera(
+        (0, 0, -30), (0, 0, 0), views=(5, 5), view_size=(21, 21), fov_y=20, baseline=(1.0, 1.0)
+    )
     img = lfdvr.render(vol, cam, tf, method="naive").images[..., 3]
-    peaks = {np.unravel_index(np.argmax(img[j, i]), img[j, i].shape) for j in range(5) for i in range(5)}
+    peaks = {
+        np.unravel_index(np.argmax(img[j, i]), img[j, i].shape) for j in range(5) for i in range(5)
+    }
     assert peaks == {(10, 10)}
     # ...while a voxel in front of the focal plane shifts against the camera offset.
     data[10, 10, 10] = 0.0
@@ -114,8 +122,16 @@ def test_views_are_sheared_not_rotated():
 
 # Shininess from below 1 to far above the default: the specular power is lfdvr's own
 # series (unit_pow), checked here against numpy's float64 power.
-@pytest.mark.parametrize("shading", [None, (0.25, 0.65, 0.35, 24.0), (0.1, 0.3, 0.9, 0.6),
-                                     (0.1, 0.3, 0.9, 3.7), (0.0, 0.2, 1.0, 300.0)])
+@pytest.mark.parametrize(
+    "shading",
+    [
+        None,
+        (0.25, 0.65, 0.35, 24.0),
+        (0.1, 0.3, 0.9, 0.6),
+        (0.1, 0.3, 0.9, 3.7),
+        (0.0, 0.2, 1.0, 300.0),
+    ],
+)
 def test_naive_matches_float64_reference(rng, shading):
     data = rng.random((9, 8, 10), dtype=np.float32)
     data[2:5, 3:6, 1:4] += 1.0
@@ -123,8 +139,14 @@ def test_naive_matches_float64_reference(rng, shading):
     table = rng.random((7, 4))
     table[:2, 3] = 0.0
     tf = lfdvr.TransferFunction(table, (0.2, 1.8))
-    cam = lfdvr.LightFieldCamera((-6.0, 9.0, -8.0), vol.center + 0.3, views=(3, 2), view_size=(9, 7),
-                                 fov_y=40.0, baseline=(0.7, 0.4))
+    cam = lfdvr.LightFieldCamera(
+        (-6.0, 9.0, -8.0),
+        vol.center + 0.3,
+        views=(3, 2),
+        view_size=(9, 7),
+        fov_y=40.0,
+        baseline=(0.7, 0.4),
+    )
     coefficients = None if shading is None else lfdvr.Shading(*shading)
     ours = lfdvr.render(vol, cam, tf, method="naive", step=0.41, shading=coefficients).images
     ref = reference_render(vol, cam, tf, step=0.41, shading=shading)
@@ -140,12 +162,23 @@ def test_jitter_moves_each_rays_samples_by_less_than_a_step():
     data = np.tile(np.linspace(0.0, 1.0, n, dtype=np.float32)[:, None, None], (1, n, n))
     vol = lfdvr.Volume(data)
     tf = lfdvr.TransferFunction(np.array([[1, 1, 1, 0.0], [1, 1, 1, 0.2]]), (0.0, 1.0))
-    cam = lfdvr.LightFieldCamera((11.5, 11.5, -40), (11.5, 11.5, 11.5), views=(2, 2), view_size=(16, 16),
-                                 baseline=(1.0, 1.0), fov_y=20)
+    cam = lfdvr.LightFieldCamera(
+        (11.5, 11.5, -40),
+        (11.5, 11.5, 11.5),
+        views=(2, 2),
+        view_size=(16, 16),
+        baseline=(1.0, 1.0),
+        fov_y=20,
+    )
     plain = lfdvr.render(vol, cam, tf, method="naive").images
-    jit = {m: lfdvr.render(vol, cam, tf, method=m, jitter=True).images for m in ("naive", "octree", "bricked")}
+    jit = {
+        m: lfdvr.render(vol, cam, tf, method=m, jitter=True).images
+        for m in ("naive", "octree", "bricked")
+    }
     diff = np.abs(jit["naive"] - plain)[..., 3]
     assert 0 < diff.max() < 0.05 and np.unique(np.round(diff, 6)).size > 20  # per-ray offsets
     for m in ("octree", "bricked"):
         np.testing.assert_allclose(jit[m], jit["naive"], atol=1e-4)
-    np.testing.assert_array_equal(lfdvr.render(vol, cam, tf, method="naive", jitter=False).images, plain)
+    np.testing.assert_array_equal(
+        lfdvr.render(vol, cam, tf, method="naive", jitter=False).images, plain
+    )

@@ -44,17 +44,45 @@ def test_presets_are_valid_and_reproduce_the_paper_grid():
 
 
 def test_renderer_runs_interleave_every_brick_size():
-    s = Study("x", size=8, views=((2, 2),), totals=(16,), bricks=(8, "auto"),
-              renderers=("naive", "bricked", "bricked-paper"), paper_bricks=(4,))
-    assert s.renderer_runs() == [("naive", None), ("bricked", 8), ("bricked", "auto"), ("bricked-paper", 4)]
+    s = Study(
+        "x",
+        size=8,
+        views=((2, 2),),
+        totals=(16,),
+        bricks=(8, "auto"),
+        renderers=("naive", "bricked", "bricked-paper"),
+        paper_bricks=(4,),
+    )
+    assert s.renderer_runs() == [
+        ("naive", None),
+        ("bricked", 8),
+        ("bricked", "auto"),
+        ("bricked-paper", 4),
+    ]
     with pytest.raises(ValueError, match="unknown renderer"):
         Study("x", 8, ((1, 1),), (8,), (8,), renderers=("fast",)).renderer_runs()
 
 
 def _row(renderer, t, brick=None, rep=0, **kw):
-    r = dict(study="s", dims="8x8x8", dtype="float32", views="2x2", view_count=4, total=64, view_size="32x32",
-             shading=False, renderer=renderer, brick_request=brick, brick=brick, rep=rep, t_total=t,
-             samples=100, samples_per_s=100 / t, samples_per_voxel=0.2, pixels=4096)
+    r = dict(
+        study="s",
+        dims="8x8x8",
+        dtype="float32",
+        views="2x2",
+        view_count=4,
+        total=64,
+        view_size="32x32",
+        shading=False,
+        renderer=renderer,
+        brick_request=brick,
+        brick=brick,
+        rep=rep,
+        t_total=t,
+        samples=100,
+        samples_per_s=100 / t,
+        samples_per_voxel=0.2,
+        pixels=4096,
+    )
     for k in ("t_ess", "t_order", "t_lists", "t_minimise", "t_transfer", "t_render", "t_composite"):
         r[k] = t / 7
     for k in ("bricks", "nonempty_bricks", "sub_buffers", "sub_buffer_bytes", "pool_bytes"):
@@ -84,21 +112,35 @@ def test_summary_takes_medians_and_speedups_at_the_same_configuration():
 
 
 def test_shading_cost_pairs_each_shaded_run_with_its_flat_one():
-    rows = [_row("bricked", 1.0, brick=8), _row("bricked", 2.5, brick=8, shading=True),
-            _row("bricked", 1.0, brick=16, shading=True),  # no flat run at this brick
-            _row("octree", 4.0), _row("octree", 6.0, shading=True)]
+    rows = [
+        _row("bricked", 1.0, brick=8),
+        _row("bricked", 2.5, brick=8, shading=True),
+        _row("bricked", 1.0, brick=16, shading=True),  # no flat run at this brick
+        _row("octree", 4.0),
+        _row("octree", 6.0, shading=True),
+    ]
     cost = {(c["renderer"], c["brick"]): c for c in report.shading_cost(report.summarise(rows))}
     assert set(cost) == {("bricked", 8), ("octree", None)}
     assert cost[("bricked", 8)]["shaded_over_flat"] == pytest.approx(2.5)
     assert cost[("octree", None)]["shaded_over_flat"] == pytest.approx(1.5)
     doc = report.document({"omp_threads": 2}, "quick", [], rows, report.summarise(rows))
-    assert any(line.startswith("shading cost s 8x8x8 2x2 views 64²: bricked (brick 8)") and line.endswith("2.50x")
-               for line in report.text(doc))
+    assert any(
+        line.startswith("shading cost s 8x8x8 2x2 views 64²: bricked (brick 8)")
+        and line.endswith("2.50x")
+        for line in report.text(doc)
+    )
 
 
 def test_a_tiny_run_writes_consistent_results(tmp_path):
-    study = Study("tiny", size=20, views=((2, 2),), totals=(32,), bricks=(8, "auto"),
-                  renderers=("naive", "octree", "bricked", "bricked-paper"), steps=2)
+    study = Study(
+        "tiny",
+        size=20,
+        views=((2, 2),),
+        totals=(32,),
+        bricks=(8, "auto"),
+        renderers=("naive", "octree", "bricked", "bricked-paper"),
+        steps=2,
+    )
     rows = run_studies([study], VolumeSource("supernova"), progress=False, log=lambda m: None)
     assert len(rows) == study.run_count() == 2 * 6  # naive, octree, 2 bricked, 2 bricked-paper
     assert not report.errors(rows)
@@ -129,8 +171,22 @@ def test_a_tiny_run_writes_consistent_results(tmp_path):
 
 
 def test_cli_bench_quick_subset(tmp_path, capsys):
-    rc = main(["bench", "--preset", "quick", "--studies", "headline", "--size", "24", "--no-peer",
-               "--no-stream", "--no-plots", "--out", str(tmp_path)])
+    rc = main(
+        [
+            "bench",
+            "--preset",
+            "quick",
+            "--studies",
+            "headline",
+            "--size",
+            "24",
+            "--no-peer",
+            "--no-stream",
+            "--no-plots",
+            "--out",
+            str(tmp_path),
+        ]
+    )
     assert rc == 0
     out = capsys.readouterr().out
     assert "speedup_vs_octree" in out and "headline" in out and "core-ns/sample" in out
@@ -145,14 +201,27 @@ def test_gpu_preset_runs_its_protocol_on_the_cpu(tmp_path):
     """The GPU protocol's code path without a GPU: the same studies, renderers and report,
     at a tiny volume and resolution."""
     lines = []
-    result = run_bench("gpu", out=str(tmp_path), backend="cpu", size=16, views=(2, 2), totals=(32,),
-                       repeats=1, stream=False, plots=False, progress=False, log=lines.append)
+    result = run_bench(
+        "gpu",
+        out=str(tmp_path),
+        backend="cpu",
+        size=16,
+        views=(2, 2),
+        totals=(32,),
+        repeats=1,
+        stream=False,
+        plots=False,
+        progress=False,
+        log=lines.append,
+    )
     assert not result["failed"] and result["peer"] is None  # the GPU preset has no CPU peer
     gpu = PRESETS["gpu"]
     assert {r["study"] for r in result["rows"]} == {s.name for s in gpu}
     assert {r["renderer"] for r in result["rows"]} == set(RENDERERS)
     assert len(result["rows"]) == sum(len(s.renderer_runs()) for s in gpu)
-    assert all(s.bricks == (64,) and s.totals == (1024, 4096) and s.views == ((32, 32),) for s in gpu)
+    assert all(
+        s.bricks == (64,) and s.totals == (1024, 4096) and s.views == ((32, 32),) for s in gpu
+    )
     samples = {r["samples"] for r in result["rows"] if r["renderer"] != "naive"}
     assert len(samples) == 1  # octree and leaf-skipping bricks take the same samples
     text = "\n".join(lines)
@@ -169,8 +238,13 @@ def test_cuda_backend_without_a_device_is_one_clear_line(tmp_path, capsys):
 
 
 def test_bench_overrides_are_checked():
-    for kw in (dict(views=(2,)), dict(views=(0, 2)), dict(totals=(32, -1)), dict(repeats=0),
-               dict(steps=True)):
+    for kw in (
+        dict(views=(2,)),
+        dict(views=(0, 2)),
+        dict(totals=(32, -1)),
+        dict(repeats=0),
+        dict(steps=True),
+    ):
         with pytest.raises(ValueError, match="must be"):
             run_bench("quick", **kw)
 
@@ -197,8 +271,14 @@ def test_stream_overlap_measures_both_sources():
     from lfdvr.bench.stream_overlap import measure
 
     m = measure(size=20, steps=3, views=(2, 2), total=32, repeats=1)
-    for k in ("cpu_sequential_seconds", "cpu_pipelined_seconds", "wait_sequential_seconds",
-              "wait_pipelined_seconds", "source_seconds", "render_seconds"):
+    for k in (
+        "cpu_sequential_seconds",
+        "cpu_pipelined_seconds",
+        "wait_sequential_seconds",
+        "wait_pipelined_seconds",
+        "source_seconds",
+        "render_seconds",
+    ):
         assert m[k] > 0, k
     # The waiting race sleeps the source's own cost per step, so it cannot beat it.
     assert m["wait_sequential_seconds"] >= m["source_seconds"]
@@ -213,8 +293,12 @@ def test_renderer_names_are_the_same_everywhere():
     docs = (ROOT / "docs" / "benchmarks.md").read_text()
     listed = re.findall(r"^- `([a-z-]+)` —", docs, re.M)
     assert sorted(listed) == sorted(RENDERERS)
-    for path in [ROOT / "docs" / "benchmarks.md", ROOT / "docs" / "cuda.md", ROOT / "scripts" / "gpu-check.sh",
-                 *sorted((ROOT / "bench").glob("*.py"))]:
+    for path in [
+        ROOT / "docs" / "benchmarks.md",
+        ROOT / "docs" / "cuda.md",
+        ROOT / "scripts" / "gpu-check.sh",
+        *sorted((ROOT / "bench").glob("*.py")),
+    ]:
         for word in re.findall(r"\bbricked-[a-z]+", path.read_text()):
             assert word in RENDERERS, (path.name, word)
 
@@ -222,7 +306,11 @@ def test_renderer_names_are_the_same_everywhere():
 def test_cachegrind_arguments(tmp_path, monkeypatch, capsys):
     cg = _driver("cachegrind")
     args = cg.parser().parse_args([])
-    assert (args.views, args.total, args.renderers) == ((8, 8), (256, 256), ["naive", "octree", "bricked"])
+    assert (args.views, args.total, args.renderers) == (
+        (8, 8),
+        (256, 256),
+        ["naive", "octree", "bricked"],
+    )
     assert cg.parser().parse_args(["--views", "4", "--total", "64x32"]).total == (64, 32)
     for bad in (["--views", "8x"], ["--renderers", "fast"], ["--total", "axb"]):
         with pytest.raises(SystemExit) as e:
@@ -240,11 +328,34 @@ def test_cachegrind_child_runs_every_renderer_from_the_handed_volume(tmp_path):
     cg = _driver("cachegrind")
     volume = save_volume(VolumeSource(size=16).get(), str(tmp_path / "v.npz"))
     samples = {}
-    for renderer, stage in [(cg.BASELINE, "all"), *((r, "all") for r in RENDERERS), ("octree", "ess"),
-                            ("bricked-paper", "ess")]:
+    for renderer, stage in [
+        (cg.BASELINE, "all"),
+        *((r, "all") for r in RENDERERS),
+        ("octree", "ess"),
+        ("bricked-paper", "ess"),
+    ]:
         stats = tmp_path / f"{renderer}-{stage}.json"
-        assert cg.main(["--child", renderer, "--stage", stage, "--volume", volume, "--views", "2x2",
-                        "--total", "16x16", "--brick-size", "8", "--stats", str(stats)]) == 0
+        assert (
+            cg.main(
+                [
+                    "--child",
+                    renderer,
+                    "--stage",
+                    stage,
+                    "--volume",
+                    volume,
+                    "--views",
+                    "2x2",
+                    "--total",
+                    "16x16",
+                    "--brick-size",
+                    "8",
+                    "--stats",
+                    str(stats),
+                ]
+            )
+            == 0
+        )
         samples[renderer, stage] = json.loads(stats.read_text()).get("samples")
     assert samples[cg.BASELINE, "all"] is None and samples["octree", "ess"] is None
     assert samples["octree", "all"] == samples["bricked", "all"] <= samples["naive", "all"]
@@ -258,9 +369,14 @@ def test_ncu_arguments(tmp_path, capsys):
     assert ncu.main(["--ncu", str(tmp_path / "no-ncu")]) == 2
     assert "ncu not found" in capsys.readouterr().err
     assert ncu.main(["--ncu", str(tmp_path / "no-ncu"), "--views", "0"]) == 2
-    rows = [{"renderer": "octree", "truncated": False,
-             "all": {"launches": 1, "l2_hit_pct": 80.0, "l1_hit_pct": None, "dram_read_bytes": 2e6}},
-            {"renderer": "naive", "error": "ncu timed out after 1 s"}]
+    rows = [
+        {
+            "renderer": "octree",
+            "truncated": False,
+            "all": {"launches": 1, "l2_hit_pct": 80.0, "l1_hit_pct": None, "dram_read_bytes": 2e6},
+        },
+        {"renderer": "naive", "error": "ncu timed out after 1 s"},
+    ]
     (tmp_path / "ncu.json").write_text(json.dumps({"args": {}, "rows": rows}))
     assert ncu.main(["--show", str(tmp_path / "ncu.json")]) == 0
     out = capsys.readouterr().out
@@ -269,32 +385,44 @@ def test_ncu_arguments(tmp_path, capsys):
 
 def test_ncu_csv_is_read_in_both_layouts():
     ncu = _driver("gpu_ncu")
-    raw = "\n".join([
-        "==PROF== Connected to process 123",
-        '"ID","Process ID","Process Name","Host Name","Kernel Name","Context","Stream","Block Size",'
-        '"Grid Size","Device","CC","dram__bytes_read.sum","l1tex__t_sector_hit_rate.pct",'
-        '"l1tex__t_sectors.sum","lts__t_sector_hit_rate.pct","lts__t_sectors.sum"',
-        '"","","","","","","","","","","","Mbyte","%","sector","%","sector"',
-        '"0","1","python3","h","lfdvr_bricked","1","7","(256, 1, 1)","(40, 1, 1)","0","9.0",'
-        '"2.5","50","1,000","90","3,000"',
-        '"1","1","python3","h","lfdvr_bricked","1","7","(256, 1, 1)","(40, 1, 1)","0","9.0",'
-        '"1.5","80","3,000","60","1,000"',
-        '"2","1","python3","h","lfdvr_composite","1","7","(16, 16, 1)","(4, 4, 1024)","0","9.0",'
-        '"0.5","10","1,000","20","1,000"'])
+    raw = "\n".join(
+        [
+            "==PROF== Connected to process 123",
+            '"ID","Process ID","Process Name","Host Name","Kernel Name","Context","Stream","Block Size",'
+            '"Grid Size","Device","CC","dram__bytes_read.sum","l1tex__t_sector_hit_rate.pct",'
+            '"l1tex__t_sectors.sum","lts__t_sector_hit_rate.pct","lts__t_sectors.sum"',
+            '"","","","","","","","","","","","Mbyte","%","sector","%","sector"',
+            '"0","1","python3","h","lfdvr_bricked","1","7","(256, 1, 1)","(40, 1, 1)","0","9.0",'
+            '"2.5","50","1,000","90","3,000"',
+            '"1","1","python3","h","lfdvr_bricked","1","7","(256, 1, 1)","(40, 1, 1)","0","9.0",'
+            '"1.5","80","3,000","60","1,000"',
+            '"2","1","python3","h","lfdvr_composite","1","7","(16, 16, 1)","(4, 4, 1024)","0","9.0",'
+            '"0.5","10","1,000","20","1,000"',
+        ]
+    )
     launches = ncu.parse_ncu_csv(raw)
     assert [r["kernel"] for r in launches] == ["lfdvr_bricked", "lfdvr_bricked", "lfdvr_composite"]
-    assert launches[0]["dram__bytes_read.sum"] == 2.5e6 and launches[1]["lts__t_sectors.sum"] == 1000
+    assert (
+        launches[0]["dram__bytes_read.sum"] == 2.5e6 and launches[1]["lts__t_sectors.sum"] == 1000
+    )
     agg = ncu.aggregate(launches[:2])
     assert agg["l2_hit_pct"] == pytest.approx((90 * 3000 + 60 * 1000) / 4000)
     assert agg["l1_hit_pct"] == pytest.approx((50 * 1000 + 80 * 3000) / 4000)
     assert agg["dram_read_bytes"] == pytest.approx(4e6) and agg["weighted"]
-    details = "\n".join([
-        '"ID","Process ID","Process Name","Host Name","Kernel Name","Context","Stream","Block Size",'
-        '"Grid Size","Device","CC","Section Name","Metric Name","Metric Unit","Metric Value"',
-        '"0","1","p","h","lfdvr_naive","1","7","(16, 16, 1)","(8, 8, 1024)","0","9.0","Command line profiler '
-        'metrics","dram__bytes_read.sum","Gbyte","1.25"',
-        '"0","1","p","h","lfdvr_naive","1","7","(16, 16, 1)","(8, 8, 1024)","0","9.0","Command line profiler '
-        'metrics","lts__t_sector_hit_rate.pct","%","71.5"'])
+    details = "\n".join(
+        [
+            '"ID","Process ID","Process Name","Host Name","Kernel Name","Context","Stream","Block Size",'
+            '"Grid Size","Device","CC","Section Name","Metric Name","Metric Unit","Metric Value"',
+            '"0","1","p","h","lfdvr_naive","1","7","(16, 16, 1)","(8, 8, 1024)","0","9.0","Command line profiler '
+            'metrics","dram__bytes_read.sum","Gbyte","1.25"',
+            '"0","1","p","h","lfdvr_naive","1","7","(16, 16, 1)","(8, 8, 1024)","0","9.0","Command line profiler '
+            'metrics","lts__t_sector_hit_rate.pct","%","71.5"',
+        ]
+    )
     (rec,) = ncu.parse_ncu_csv(details)
-    assert rec == {"kernel": "lfdvr_naive", "dram__bytes_read.sum": 1.25e9, "lts__t_sector_hit_rate.pct": 71.5}
+    assert rec == {
+        "kernel": "lfdvr_naive",
+        "dram__bytes_read.sum": 1.25e9,
+        "lts__t_sector_hit_rate.pct": 71.5,
+    }
     assert ncu.aggregate([rec])["l2_hit_pct"] == 71.5 and not ncu.aggregate([rec])["weighted"]

@@ -9,8 +9,12 @@ import pytest
 import lfdvr
 from lfdvr import scenes
 
-METHODS = [dict(method="naive"), dict(method="octree"), dict(method="bricked", brick_size=8),
-           dict(method="bricked", brick_size=8, leaf_skip=False)]
+METHODS = [
+    dict(method="naive"),
+    dict(method="octree"),
+    dict(method="bricked", brick_size=8),
+    dict(method="bricked", brick_size=8, leaf_skip=False),
+]
 
 
 def _camera(vol):

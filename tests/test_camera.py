@@ -23,6 +23,7 @@ def coverage(volume, cam):
 
 class Oriented(lfdvr.Volume):
     """A stand-in for a volume read with an orientation (world space RAS)."""
+
     oriented = True
 
 
@@ -30,8 +31,9 @@ RIGS = [((12, 1), (12, 16)), ((4, 3), (16, 12)), ((1, 1), (20, 10))]
 
 
 @pytest.mark.parametrize("views, size", RIGS)
-@pytest.mark.parametrize("volume", [cube(), cube((8, 20, 12), (1.0, 0.5, 2.0))],
-                         ids=["cube", "anisotropic"])
+@pytest.mark.parametrize(
+    "volume", [cube(), cube((8, 20, 12), (1.0, 0.5, 2.0))], ids=["cube", "anisotropic"]
+)
 def test_default_framing_keeps_border_pixels_clear_at_every_orbit_position(views, size, volume):
     for step in range(50):
         cam = lfdvr.LightFieldCamera.orbit(volume, step=step, views=views, view_size=size)
@@ -40,10 +42,19 @@ def test_default_framing_keeps_border_pixels_clear_at_every_orbit_position(views
         assert least_peak == 1.0  # and every view sees the volume
 
 
-@pytest.mark.parametrize("kw", [dict(distance=60.0), dict(fov_y=12.0), dict(elevation=70.0),
-                                dict(up=(1.0, 1.0, 0.0)), dict(view_cone=90.0),
-                                dict(baseline=(3.0, 0.0)), dict(focus=70.0),
-                                dict(distance=50.0, focus=40.0)])
+@pytest.mark.parametrize(
+    "kw",
+    [
+        dict(distance=60.0),
+        dict(fov_y=12.0),
+        dict(elevation=70.0),
+        dict(up=(1.0, 1.0, 0.0)),
+        dict(view_cone=90.0),
+        dict(baseline=(3.0, 0.0)),
+        dict(focus=70.0),
+        dict(distance=50.0, focus=40.0),
+    ],
+)
 def test_framing_holds_for_each_option(kw):
     vol = cube()
     for step in range(0, 50, 7):
@@ -57,7 +68,8 @@ def test_zoom_magnifies_and_the_border_check_can_fail():
     assert coverage(vol, cam)[0] > 0.0
     base = lfdvr.LightFieldCamera.orbit(vol, views=(6, 1), view_size=(12, 16))
     assert math.tan(math.radians(cam.fov_y) / 2) == pytest.approx(
-        math.tan(math.radians(base.fov_y) / 2) / 1.6)
+        math.tan(math.radians(base.fov_y) / 2) / 1.6
+    )
 
 
 def test_view_cone_defaults_suit_the_rig():
@@ -66,8 +78,9 @@ def test_view_cone_defaults_suit_the_rig():
     grid = lfdvr.LightFieldCamera.orbit(vol, views=(5, 5), view_size=(16, 16))
     assert quilt.view_cone == pytest.approx((40.0, 0.0))
     assert grid.view_cone == pytest.approx((20.0, 20.0))
-    assert lfdvr.LightFieldCamera.orbit(vol, views=(8, 1), view_cone=35.0).view_cone[0] == \
-        pytest.approx(35.0)
+    assert lfdvr.LightFieldCamera.orbit(vol, views=(8, 1), view_cone=35.0).view_cone[
+        0
+    ] == pytest.approx(35.0)
     with pytest.raises(ValueError, match="baseline or view_cone"):
         lfdvr.LightFieldCamera.orbit(vol, baseline=(1, 1), view_cone=30)
 
@@ -110,15 +123,18 @@ def test_orbit_takes_an_array_and_says_what_to_pass_otherwise():
         lfdvr.LightFieldCamera.orbit(np.zeros((4, 4)))
 
 
-@pytest.mark.parametrize("kw, words", [
-    (dict(distance=5.0), "inside the volume's bounding sphere"),
-    (dict(elevation=90.0), "elevation"),
-    (dict(steps=0), "steps"),
-    (dict(zoom=0.0), "zoom"),
-    (dict(view_cone=175.0), "view_cone"),
-    (dict(distance=1e9, fov_y=30.0), "sample steps"),
-    (dict(distance=1e9), "float32"),
-])
+@pytest.mark.parametrize(
+    "kw, words",
+    [
+        (dict(distance=5.0), "inside the volume's bounding sphere"),
+        (dict(elevation=90.0), "elevation"),
+        (dict(steps=0), "steps"),
+        (dict(zoom=0.0), "zoom"),
+        (dict(view_cone=175.0), "view_cone"),
+        (dict(distance=1e9, fov_y=30.0), "sample steps"),
+        (dict(distance=1e9), "float32"),
+    ],
+)
 def test_orbit_refuses_what_it_cannot_frame(kw, words):
     with pytest.raises(ValueError, match=words):
         lfdvr.LightFieldCamera.orbit(cube(), **kw)
@@ -139,15 +155,18 @@ def test_camera_is_immutable_and_replace_revalidates():
         cam.replace(colour="red")
 
 
-@pytest.mark.parametrize("kw, words", [
-    (dict(focus=1e-300), "pixel spans"),
-    (dict(baseline=(1e30, 0.0)), "lower the baseline"),
-    (dict(baseline=(0.0, 1e30)), "lower the baseline"),
-    (dict(baseline=(1e12, 0.0)), "baseline"),
-    (dict(center=(0.0, 0.0, 1e9), fov_y=1e-6), "float32"),
-    (dict(center=(0.0, 0.0, 1e20)), "float32"),
-    (dict(fov_y=1e-30), "pixel spans"),
-])
+@pytest.mark.parametrize(
+    "kw, words",
+    [
+        (dict(focus=1e-300), "pixel spans"),
+        (dict(baseline=(1e30, 0.0)), "lower the baseline"),
+        (dict(baseline=(0.0, 1e30)), "lower the baseline"),
+        (dict(baseline=(1e12, 0.0)), "baseline"),
+        (dict(center=(0.0, 0.0, 1e9), fov_y=1e-6), "float32"),
+        (dict(center=(0.0, 0.0, 1e20)), "float32"),
+        (dict(fov_y=1e-30), "pixel spans"),
+    ],
+)
 def test_extreme_geometries_are_refused(kw, words):
     args = dict(center=(0.0, 0.0, 100.0), look_at=(0.0, 0.0, 0.0), views=(4, 3))
     args.update(kw)

@@ -7,11 +7,30 @@ from lfdvr.cli import main
 
 
 def test_render_scene_writes_grid_and_quilt(tmp_path, capsys):
-    rc = main(["render", "--scene", "supernova", "--size", "24", "--views", "4x1", "--view-size", "24x32",
-               "--formats", "grid,quilt,npy", "--out", str(tmp_path), "--name", "sn"])
+    rc = main(
+        [
+            "render",
+            "--scene",
+            "supernova",
+            "--size",
+            "24",
+            "--views",
+            "4x1",
+            "--view-size",
+            "24x32",
+            "--formats",
+            "grid,quilt,npy",
+            "--out",
+            str(tmp_path),
+            "--name",
+            "sn",
+        ]
+    )
     assert rc == 0
     files = sorted(p.name for p in tmp_path.iterdir())
-    assert any(f.endswith(".npy") for f in files) and any("_qs2x2a0.75" in f for f in files), files  # 4 views: a 2x2 quilt
+    assert any(f.endswith(".npy") for f in files) and any("_qs2x2a0.75" in f for f in files), (
+        files
+    )  # 4 views: a 2x2 quilt
     lf = np.load(next(tmp_path.glob("*.npy")))
     assert lf.shape == (1, 4, 32, 24, 4) and lf[..., 3].max() > 0
     assert "rendered 1 step(s)" in capsys.readouterr().out
@@ -20,18 +39,51 @@ def test_render_scene_writes_grid_and_quilt(tmp_path, capsys):
 def test_render_4d_file_renders_every_step(tmp_path, capsys):
     path = tmp_path / "seq.npy"
     np.save(path, np.random.default_rng(0).random((3, 12, 12, 12), dtype=np.float32))
-    assert main(["render", str(path), "--views", "2x2", "--view-size", "8x8", "--formats", "npy",
-                 "--out", str(tmp_path / "out")]) == 0
+    assert (
+        main(
+            [
+                "render",
+                str(path),
+                "--views",
+                "2x2",
+                "--view-size",
+                "8x8",
+                "--formats",
+                "npy",
+                "--out",
+                str(tmp_path / "out"),
+            ]
+        )
+        == 0
+    )
     assert len(list((tmp_path / "out").glob("*.npy"))) == 3
 
 
-@pytest.mark.parametrize("argv, words", [
-    (["render"], "INPUT"),
-    (["render", "--scene", "supernova", "--size", "16", "--sampling", "hardware", "--backend", "cpu"],
-     "needs backend='cuda'"),
-    (["render", "--scene", "supernova", "--size", "16", "--formats", "gif"], "unknown output formats"),
-    (["render", "/no/such/file.nii.gz"], "file.nii.gz"),
-])
+@pytest.mark.parametrize(
+    "argv, words",
+    [
+        (["render"], "INPUT"),
+        (
+            [
+                "render",
+                "--scene",
+                "supernova",
+                "--size",
+                "16",
+                "--sampling",
+                "hardware",
+                "--backend",
+                "cpu",
+            ],
+            "needs backend='cuda'",
+        ),
+        (
+            ["render", "--scene", "supernova", "--size", "16", "--formats", "gif"],
+            "unknown output formats",
+        ),
+        (["render", "/no/such/file.nii.gz"], "file.nii.gz"),
+    ],
+)
 def test_user_mistakes_are_one_line_and_exit_2(argv, words, tmp_path, capsys):
     assert main(argv + ["--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip()
@@ -49,39 +101,42 @@ def test_info_names_backends_and_brick_size(capsys):
 SCENE = ["render", "--scene", "heart", "--size", "16"]
 
 
-@pytest.mark.parametrize("argv, words", [
-    (SCENE + ["--frames", "0"], "--frames"),
-    (SCENE + ["--frames", "-2"], "--frames"),
-    (SCENE + ["--fps", "-3", "--quilt", "2x1", "--formats", "mp4"], "--fps"),
-    (SCENE + ["--fps", "0", "--quilt", "2x1", "--formats", "mp4"], "--fps"),
-    (SCENE + ["--fps", "-5"], "--fps"),
-    (["render", "--scene", "heart", "--size", "100000"], "GiB"),
-    (["render", "--scene", "heart", "--size", "0"], "--size"),
-    (["bench", "--size", "0"], "--size"),
-    (["bench", "--steps", "-1"], "--steps"),
-    (SCENE + ["--quilt", "8"], "8x6"),
-    (SCENE + ["--quilt", "0x6"], "positive"),
-    (SCENE + ["--device", "nosuch"], "portrait"),
-    (SCENE + ["--device", "go", "--quilt", "8x6"], "not allowed"),
-    (SCENE + ["--frames", "20", "--formats", "mp4"], "horizontal-only"),
-    (SCENE + ["--views", "8x6", "--formats", "quilt,grid"], "--quilt 8x6"),
-    (SCENE + ["--quilt", "2x1", "--formats", "mp4", "--background", "none"], "transparent"),
-    (SCENE + ["--tf", "nosuch"], "--tf"),
-    (SCENE + ["--tf", "missing.json"], "does not exist"),
-    (SCENE + ["--range", "1", "1"], "LO < HI"),
-    (SCENE + ["--background", "purpleish"], "colour"),
-    (SCENE + ["--view-cone", "200"], "--view-cone"),
-    (SCENE + ["--view-cone", "30", "--baseline", "1"], "not both"),
-    (SCENE + ["--elevation", "95"], "-90 and 90"),
-    (SCENE + ["--fov", "0"], "--fov"),
-    (SCENE + ["--up", "0,0,0"], "up"),
-    (SCENE + ["--views", "100x100", "--view-size", "4000x4000"], "GiB"),
-    (SCENE + ["--ert", "2"], "--ert"),
-    (SCENE + ["--total", "100x100", "--views", "3x3"], "divisible"),
-    (["render", "--scene", "nosuch"], "heart"),
-    (["render", "frames/*.nrrd"], "no file matches"),
-    (["render", "x.nii.gz", "--size", "16"], "--scene only"),
-])
+@pytest.mark.parametrize(
+    "argv, words",
+    [
+        (SCENE + ["--frames", "0"], "--frames"),
+        (SCENE + ["--frames", "-2"], "--frames"),
+        (SCENE + ["--fps", "-3", "--quilt", "2x1", "--formats", "mp4"], "--fps"),
+        (SCENE + ["--fps", "0", "--quilt", "2x1", "--formats", "mp4"], "--fps"),
+        (SCENE + ["--fps", "-5"], "--fps"),
+        (["render", "--scene", "heart", "--size", "100000"], "GiB"),
+        (["render", "--scene", "heart", "--size", "0"], "--size"),
+        (["bench", "--size", "0"], "--size"),
+        (["bench", "--steps", "-1"], "--steps"),
+        (SCENE + ["--quilt", "8"], "8x6"),
+        (SCENE + ["--quilt", "0x6"], "positive"),
+        (SCENE + ["--device", "nosuch"], "portrait"),
+        (SCENE + ["--device", "go", "--quilt", "8x6"], "not allowed"),
+        (SCENE + ["--frames", "20", "--formats", "mp4"], "horizontal-only"),
+        (SCENE + ["--views", "8x6", "--formats", "quilt,grid"], "--quilt 8x6"),
+        (SCENE + ["--quilt", "2x1", "--formats", "mp4", "--background", "none"], "transparent"),
+        (SCENE + ["--tf", "nosuch"], "--tf"),
+        (SCENE + ["--tf", "missing.json"], "does not exist"),
+        (SCENE + ["--range", "1", "1"], "LO < HI"),
+        (SCENE + ["--background", "purpleish"], "colour"),
+        (SCENE + ["--view-cone", "200"], "--view-cone"),
+        (SCENE + ["--view-cone", "30", "--baseline", "1"], "not both"),
+        (SCENE + ["--elevation", "95"], "-90 and 90"),
+        (SCENE + ["--fov", "0"], "--fov"),
+        (SCENE + ["--up", "0,0,0"], "up"),
+        (SCENE + ["--views", "100x100", "--view-size", "4000x4000"], "GiB"),
+        (SCENE + ["--ert", "2"], "--ert"),
+        (SCENE + ["--total", "100x100", "--views", "3x3"], "divisible"),
+        (["render", "--scene", "nosuch"], "heart"),
+        (["render", "frames/*.nrrd"], "no file matches"),
+        (["render", "x.nii.gz", "--size", "16"], "--scene only"),
+    ],
+)
 def test_cli_mistakes_are_refused_before_any_work(argv, words, tmp_path, capsys, monkeypatch):
     import lfdvr.render_cli
 
@@ -113,12 +168,15 @@ import lfdvr  # noqa: E402
 from lfdvr.io import read_quilt_metadata  # noqa: E402
 
 
-@pytest.mark.parametrize("argv, name, views", [
-    (["--quilt", "4x3", "--view-size", "12x16"], "_qs4x3a0.75.png", 12),
-    (["--device", "portrait", "--preview"], "_qs8x6a0.75.png", 48),
-    (["--device", "16", "--preview"], "_qs5x9a1.7778.png", 45),
-    (["--views", "6x1", "--view-size", "12x16"], "_qs3x2a0.75.png", 6),
-])
+@pytest.mark.parametrize(
+    "argv, name, views",
+    [
+        (["--quilt", "4x3", "--view-size", "12x16"], "_qs4x3a0.75.png", 12),
+        (["--device", "portrait", "--preview"], "_qs8x6a0.75.png", 48),
+        (["--device", "16", "--preview"], "_qs5x9a1.7778.png", 45),
+        (["--views", "6x1", "--view-size", "12x16"], "_qs3x2a0.75.png", 6),
+    ],
+)
 def test_quilt_stills_from_quilt_and_device(argv, name, views, tmp_path):
     assert main(SCENE + argv + ["--formats", "quilt", "--out", str(tmp_path)]) == 0
     [path] = tmp_path.glob("*_qs*.png")
@@ -158,8 +216,26 @@ def _video_info(path):
 
 
 def test_quilt_video_is_named_like_a_still_and_streams_every_step(tmp_path, capsys):
-    assert main(SCENE + ["--frames", "3", "--quilt", "3x2", "--view-size", "12x16", "--fps", "5",
-                         "--formats", "mp4", "--out", str(tmp_path)]) == 0
+    assert (
+        main(
+            SCENE
+            + [
+                "--frames",
+                "3",
+                "--quilt",
+                "3x2",
+                "--view-size",
+                "12x16",
+                "--fps",
+                "5",
+                "--formats",
+                "mp4",
+                "--out",
+                str(tmp_path),
+            ]
+        )
+        == 0
+    )
     [video] = tmp_path.glob("*.mp4")
     assert video.name == "lightfield_qs3x2a0.75.mp4"
     meta, frames = _video_info(video)
@@ -184,14 +260,30 @@ def test_video_fps_comes_from_the_data_unless_given(tmp_path, monkeypatch):
 
 # --- inputs, transfer functions, backgrounds --------------------------------------------------
 
+
 def test_glob_and_printf_patterns_render_every_file(tmp_path):
     rng = np.random.default_rng(0)
     for i in range(3):
         np.save(tmp_path / f"step_{i:03d}.npy", rng.random((8, 8, 8), dtype=np.float32))
     for pattern in ("step_*.npy", "step_%03d.npy"):
         out = tmp_path / pattern.replace("*", "glob").replace("%", "p")
-        assert main(["render", str(tmp_path / pattern), "--views", "2x1", "--view-size", "8x8",
-                     "--formats", "npy", "--out", str(out)]) == 0
+        assert (
+            main(
+                [
+                    "render",
+                    str(tmp_path / pattern),
+                    "--views",
+                    "2x1",
+                    "--view-size",
+                    "8x8",
+                    "--formats",
+                    "npy",
+                    "--out",
+                    str(out),
+                ]
+            )
+            == 0
+        )
         assert len(list(out.glob("*.npy"))) == 3
 
 
@@ -211,19 +303,65 @@ def test_json_range_is_respected(tmp_path):
 def test_every_kind_of_tf_name_renders(tf, tmp_path):
     if tf == "viridis":
         pytest.importorskip("matplotlib")
-    assert main(SCENE + ["--tf", tf, "--views", "2x1", "--view-size", "8x8", "--formats", "npy",
-                         "--out", str(tmp_path)]) == 0
+    assert (
+        main(
+            SCENE
+            + [
+                "--tf",
+                tf,
+                "--views",
+                "2x1",
+                "--view-size",
+                "8x8",
+                "--formats",
+                "npy",
+                "--out",
+                str(tmp_path),
+            ]
+        )
+        == 0
+    )
 
 
 def test_background_composites_grids(tmp_path):
     from PIL import Image
 
-    assert main(SCENE + ["--views", "2x2", "--view-size", "12x12", "--background", "white",
-                         "--formats", "grid", "--out", str(tmp_path)]) == 0
+    assert (
+        main(
+            SCENE
+            + [
+                "--views",
+                "2x2",
+                "--view-size",
+                "12x12",
+                "--background",
+                "white",
+                "--formats",
+                "grid",
+                "--out",
+                str(tmp_path),
+            ]
+        )
+        == 0
+    )
     with Image.open(next(tmp_path.glob("*_grid.png"))) as img:
         assert img.mode == "RGB" and img.getpixel((0, 0)) == (255, 255, 255)
-    assert main(SCENE + ["--views", "2x2", "--view-size", "12x12", "--formats", "grid",
-                         "--out", str(tmp_path / "alpha")]) == 0
+    assert (
+        main(
+            SCENE
+            + [
+                "--views",
+                "2x2",
+                "--view-size",
+                "12x12",
+                "--formats",
+                "grid",
+                "--out",
+                str(tmp_path / "alpha"),
+            ]
+        )
+        == 0
+    )
     with Image.open(next((tmp_path / "alpha").glob("*_grid.png"))) as img:
         assert img.mode == "RGBA" and img.getpixel((0, 0))[3] == 0  # transparent by default
 
@@ -242,6 +380,9 @@ def test_a_module_can_register_a_subcommand(monkeypatch, capsys):
 
     mod.add_parser = add_parser
     monkeypatch.setitem(sys.modules, mod.__name__, mod)
-    monkeypatch.setattr(lfdvr.cli, "SUBCOMMAND_MODULES",
-                        lfdvr.cli.SUBCOMMAND_MODULES + (mod.__name__, "lfdvr_no_such_module"))
+    monkeypatch.setattr(
+        lfdvr.cli,
+        "SUBCOMMAND_MODULES",
+        lfdvr.cli.SUBCOMMAND_MODULES + (mod.__name__, "lfdvr_no_such_module"),
+    )
     assert main(["hello"]) == 0 and capsys.readouterr().out.strip() == "hello"

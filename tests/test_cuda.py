@@ -5,17 +5,19 @@ device works, never failed), hardware sampling to a bound derived from the
 texture unit's 1/256 weight step (docs/cuda.md), the device memory check and
 streaming."""
 
+import backends
 import numpy as np
 import pytest
+from tolerances import PARITY, ert_bound
 
-import backends
 import lfdvr
 from lfdvr import scenes
 from lfdvr._render import make_job
 from lfdvr.backends import cuda
-from tolerances import PARITY, ert_bound
 
-needs_gpu = pytest.mark.skipif(not cuda.available(), reason=f"no CUDA device: {cuda.unavailable_reason() or '?'}")
+needs_gpu = pytest.mark.skipif(
+    not cuda.available(), reason=f"no CUDA device: {cuda.unavailable_reason() or '?'}"
+)
 
 METHODS = ("naive", "octree", "bricked")
 
@@ -56,7 +58,10 @@ def test_launches_are_the_kernels_of_each_method(device):
         out, _ = against_cpu(device, vol, cam, tf, method, brick_size=4)
         names = [name for name, *_ in device.emulator.last_device.launches]
         if method == "bricked":
-            assert names[-1] == "lfdvr_composite" and names.count("lfdvr_bricked") == out.stats["launches"] > 1
+            assert (
+                names[-1] == "lfdvr_composite"
+                and names.count("lfdvr_bricked") == out.stats["launches"] > 1
+            )
         else:
             assert names == [f"lfdvr_{method}"]
 
@@ -95,7 +100,9 @@ def test_leaf_skipping_takes_the_cpus_samples(device):
     vol = scenes.supernova(33, t=0.0)
     cam = lfdvr.LightFieldCamera.orbit(vol, step=7, views=(3, 2), view_size=(9, 7))
     tf = lfdvr.TransferFunction.preset("fire")
-    skip, ref = against_cpu(device, vol, cam, tf, "bricked", brick_size=16)  # leaves of 8 cells inside
+    skip, ref = against_cpu(
+        device, vol, cam, tf, "bricked", brick_size=16
+    )  # leaves of 8 cells inside
     full = lfdvr.render(vol, cam, tf, brick_size=16, leaf_skip=False)
     assert skip.stats["leaf_skip_device"] and ref.stats["leaf_skip"]
     assert skip.stats["samples"] == ref.stats["samples"] < full.stats["samples"]
@@ -155,7 +162,9 @@ def smooth_volume(dtype, shape=(20, 18, 16)):
 def test_hardware_sampling_within_its_bound(dtype, method, record_property):
     vol = smooth_volume(dtype)
     scale = np.iinfo(dtype).max if np.dtype(dtype).kind == "u" else 1.0
-    table = np.array([[0.9, 0.2, 0.1, 0.0], [0.8, 0.6, 0.2, 0.15], [0.3, 0.7, 0.9, 0.3], [1.0, 1.0, 1.0, 0.45]])
+    table = np.array(
+        [[0.9, 0.2, 0.1, 0.0], [0.8, 0.6, 0.2, 0.15], [0.3, 0.7, 0.9, 0.3], [1.0, 1.0, 1.0, 0.45]]
+    )
     tf = lfdvr.TransferFunction(table, (0.1 * scale, 0.9 * scale))
     cam = lfdvr.LightFieldCamera.orbit(vol, step=13, views=(4, 3), view_size=(16, 12))
     kw = dict(method=method, brick_size=5)
@@ -176,8 +185,9 @@ def test_hardware_sampling_with_shading_is_a_valid_image(method):
     vol = scenes.supernova(40, t=0.5, dtype=np.uint8)
     cam = lfdvr.LightFieldCamera.orbit(vol, step=3, views=(4, 4), view_size=(16, 16))
     tf = lfdvr.TransferFunction.preset("fire", (0, 255))
-    img = lfdvr.render(vol, cam, tf, method=method, backend="cuda", sampling="hardware", shading=True,
-                       brick_size=8).images
+    img = lfdvr.render(
+        vol, cam, tf, method=method, backend="cuda", sampling="hardware", shading=True, brick_size=8
+    ).images
     a = img[..., 3]
     assert np.isfinite(img).all() and a.min() >= 0 and a.max() <= 1 + 1e-5
     assert (img[..., :3] <= a[..., None] + 1e-5).all()  # premultiplied

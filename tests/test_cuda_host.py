@@ -38,7 +38,9 @@ def launch_of(vol, cam, tf, brick, apron=0):
 
 
 def pool_of(vol, cam, tf, brick, apron=0):
-    return _core.pack_pool(*volume_args(vol), prepared_of(vol, cam, tf, brick), apron).view(vol.data.dtype)
+    return _core.pack_pool(*volume_args(vol), prepared_of(vol, cam, tf, brick), apron).view(
+        vol.data.dtype
+    )
 
 
 # ------------------------------------------------------------------ records
@@ -48,15 +50,21 @@ def test_record_dtypes_are_the_compilers_layout():
     for name, dt in cm.RECORDS.items():
         size, fields = _core.record_layouts()[name]
         assert dt.itemsize == size, name
-        spans = sorted((off, off + dt.fields[f][0].itemsize) for f, (_, off) in
-                       ((f, dt.fields[f][:2]) for f in dt.names))
+        spans = sorted(
+            (off, off + dt.fields[f][0].itemsize)
+            for f, (_, off) in ((f, dt.fields[f][:2]) for f in dt.names)
+        )
         assert all(a[1] <= b[0] for a, b in zip(spans, spans[1:])), name
         assert spans[-1][1] <= size, name
 
 
 def test_launch_params_are_the_cpus_parameters():
-    vol = lfdvr.Volume(np.zeros((3, 4, 5), np.float32), spacing=(0.3, 0.7, 1.1), origin=(1.5, -2, 0.25))
-    cam = lfdvr.LightFieldCamera((1, 2, 30), (0, 0, 0), views=(4, 3), view_size=(7, 5), baseline=(0.1, 0.2))
+    vol = lfdvr.Volume(
+        np.zeros((3, 4, 5), np.float32), spacing=(0.3, 0.7, 1.1), origin=(1.5, -2, 0.25)
+    )
+    cam = lfdvr.LightFieldCamera(
+        (1, 2, 30), (0, 0, 0), views=(4, 3), view_size=(7, 5), baseline=(0.1, 0.2)
+    )
     march = march_params(vol, 0.37, None, 0.9, True)
     table = np.zeros((11, 4), np.float32)
     raw = _core.launch_params(*volume_args(vol), table, -0.5, 2.0, camera_params(cam), march)
@@ -66,9 +74,15 @@ def test_launch_params_are_the_cpus_parameters():
     assert p["inv_spacing_y"] == np.float32(1) / np.float32(0.7)
     assert p["step"] == np.float32(0.37) and p["ert"] == np.float32(0.9) and p["shading"] == 1
     assert p["ka"] == np.float32(0.25) and p["shininess"] == np.float32(24)
-    assert p["tf_n"] == 11 and p["tf_lo"] == np.float32(-0.5) and p["tf_inv_range"] == np.float32(1 / 2.5)
+    assert (
+        p["tf_n"] == 11
+        and p["tf_lo"] == np.float32(-0.5)
+        and p["tf_inv_range"] == np.float32(1 / 2.5)
+    )
     assert p["center_z"] == np.float32(30) and p["forward_z"] == np.float32(cam.forward[2])
-    assert p["right_x"] == np.float32(cam.right[0]) and p["half_h"] == np.float32(cam.half_window[1])
+    assert p["right_x"] == np.float32(cam.right[0]) and p["half_h"] == np.float32(
+        cam.half_window[1]
+    )
 
 
 def test_octree_record_carries_the_octree():
@@ -88,7 +102,9 @@ def test_launch_arrays_follow_the_plan(brick, apron):
     assert len(L.bricks) == len(order)
     # Pool blocks back to back, in render order; each the brick's voxels plus apron, clamped.
     sizes = L.bricks["sx"].astype(np.int64) * L.bricks["sy"] * L.bricks["sz"]
-    np.testing.assert_array_equal(L.bricks["pool_offset"], np.concatenate([[0], np.cumsum(sizes)[:-1]]))
+    np.testing.assert_array_equal(
+        L.bricks["pool_offset"], np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    )
     assert L.pool_voxels == sizes.sum()
     nb = plan.brick_grid
     for k, bid in enumerate(order):
@@ -97,7 +113,10 @@ def test_launch_arrays_follow_the_plan(brick, apron):
         assert (b["bx"], b["by"], b["bz"]) == c
         for a, (o, s, n) in enumerate(zip(("x0", "y0", "z0"), ("sx", "sy", "sz"), vol.dims)):
             end = n - 1 if c[a] == nb[a] - 1 else (c[a] + 1) * brick  # last voxel its samples read
-            assert (b[o], b[o] + b[s] - 1) == (max(c[a] * brick - apron, 0), min(end + apron, n - 1))
+            assert (b[o], b[o] + b[s] - 1) == (
+                max(c[a] * brick - apron, 0),
+                min(end + apron, n - 1),
+            )
     # Every plan entry once, grouped by render position, plan order kept within a brick.
     assert sorted(L.entry_index.tolist()) == list(range(len(plan.entries)))
     assert np.all(np.diff(L.entries["render_pos"]) >= 0)
@@ -108,13 +127,17 @@ def test_launch_arrays_follow_the_plan(brick, apron):
     areas = (ent[:, 5] - ent[:, 3]) * (ent[:, 6] - ent[:, 4])
     np.testing.assert_array_equal(np.diff(L.pixel_start), areas)
     for k in range(len(order)):
-        assert np.all(L.entries["render_pos"][L.brick_entry_offset[k]:L.brick_entry_offset[k + 1]] == k)
+        assert np.all(
+            L.entries["render_pos"][L.brick_entry_offset[k] : L.brick_entry_offset[k + 1]] == k
+        )
     # Sub-buffers: disjoint slices of one pool, views' ranges in order.
     buf = np.asarray(plan.buffers)
     floats = 4 * (buf[:, 3] - buf[:, 1]) * (buf[:, 4] - buf[:, 2])
-    np.testing.assert_array_equal(np.diff(np.append(L.buffers["offset"], L.sub_buffer_floats)), floats)
+    np.testing.assert_array_equal(
+        np.diff(np.append(L.buffers["offset"], L.sub_buffer_floats)), floats
+    )
     for v in range(cam.views[0] * cam.views[1]):
-        assert np.all(buf[L.view_buffer_offset[v]:L.view_buffer_offset[v + 1], 0] == v)
+        assert np.all(buf[L.view_buffer_offset[v] : L.view_buffer_offset[v + 1], 0] == v)
 
 
 def test_pool_is_the_cpu_backends_working_set():
@@ -122,13 +145,21 @@ def test_pool_is_the_cpu_backends_working_set():
     for shading, apron in ((None, 0), (True, 1)):
         _, L = launch_of(vol, cam, tf, 4, apron)
         pool = pool_of(vol, cam, tf, 4, apron)
-        cpu = lfdvr.render(vol, cam, tf, method="bricked", brick_size=4, shading=shading, leaf_skip=False)
+        cpu = lfdvr.render(
+            vol, cam, tf, method="bricked", brick_size=4, shading=shading, leaf_skip=False
+        )
         assert pool.nbytes == cpu.stats["pool_bytes"]
         b = L.bricks[len(L.bricks) // 2]
         o = int(b["pool_offset"])
-        block = pool[o:o + b["sx"] * b["sy"] * b["sz"]].reshape(b["sz"], b["sy"], b["sx"])
-        np.testing.assert_array_equal(block, vol.data[b["z0"]:b["z0"] + b["sz"], b["y0"]:b["y0"] + b["sy"],
-                                                      b["x0"]:b["x0"] + b["sx"]])
+        block = pool[o : o + b["sx"] * b["sy"] * b["sz"]].reshape(b["sz"], b["sy"], b["sx"])
+        np.testing.assert_array_equal(
+            block,
+            vol.data[
+                b["z0"] : b["z0"] + b["sz"],
+                b["y0"] : b["y0"] + b["sy"],
+                b["x0"] : b["x0"] + b["sx"],
+            ],
+        )
 
 
 def test_empty_plan_gives_valid_launch_arrays():
@@ -155,7 +186,11 @@ def test_waves_have_no_conflicts_and_keep_render_order(step, brick):
         covered = [e for e0, e1, _ in ws for e in range(e0, e1)]
         assert covered == sorted(covered) and sum(n for *_, n in ws) == L.pixels
         assert all(n == L.pixel_start[e1] - L.pixel_start[e0] for e0, e1, n in ws)
-    assert len(waves) <= len(per_brick) == np.count_nonzero(np.diff(L.pixel_start[L.brick_entry_offset]))
+    assert (
+        len(waves)
+        <= len(per_brick)
+        == np.count_nonzero(np.diff(L.pixel_start[L.brick_entry_offset]))
+    )
 
 
 def test_wave_checker_finds_overlaps():
@@ -176,12 +211,12 @@ def test_atlas_places_blocks_apart_with_a_guard_voxel():
     for b in L.bricks:
         z0, y0, x0, sz, sy, sx = (int(b[n]) for n in ("z0", "y0", "x0", "sz", "sy", "sx"))
         az, ay, ax = int(b["az"]), int(b["ay"]), int(b["ax"])
-        occupied[az:az + sz + 1, ay:ay + sy + 1, ax:ax + sx + 1] += 1
-        block = vol.data[z0:z0 + sz, y0:y0 + sy, x0:x0 + sx]
-        np.testing.assert_array_equal(atlas[az:az + sz, ay:ay + sy, ax:ax + sx], block)
+        occupied[az : az + sz + 1, ay : ay + sy + 1, ax : ax + sx + 1] += 1
+        block = vol.data[z0 : z0 + sz, y0 : y0 + sy, x0 : x0 + sx]
+        np.testing.assert_array_equal(atlas[az : az + sz, ay : ay + sy, ax : ax + sx], block)
         # The guard layer repeats the block's last voxels (weight-0 texels stay in the block).
-        np.testing.assert_array_equal(atlas[az + sz, ay:ay + sy, ax:ax + sx], block[-1])
-        np.testing.assert_array_equal(atlas[az:az + sz, ay:ay + sy, ax + sx], block[:, :, -1])
+        np.testing.assert_array_equal(atlas[az + sz, ay : ay + sy, ax : ax + sx], block[-1])
+        np.testing.assert_array_equal(atlas[az : az + sz, ay : ay + sy, ax + sx], block[:, :, -1])
     assert occupied.max() == 1
     assert cm.texture_dtype(np.float16) == np.float32 and cm.texture_dtype(np.uint16) == np.uint16
     with pytest.raises(MemoryError, match="texture atlas"):
@@ -196,7 +231,9 @@ def test_memory_needs_count_every_allocation():
     n = cm.memory_needs("naive", vol.dims, np.uint16, 6, 9, 7, "software", tf_entries=5)
     assert n == {"images": 6 * 9 * 7 * 16, "transfer function": 80, "volume": nx * ny * nz * 2}
     n = cm.memory_needs("octree", vol.dims, np.float16, 6, 9, 7, "hardware", octree_nodes=99)
-    assert n["volume texture"] == nx * ny * nz * 4 and n["octree flags"] == 99  # float16 -> float32 texels
+    assert (
+        n["volume texture"] == nx * ny * nz * 4 and n["octree flags"] == 99
+    )  # float16 -> float32 texels
     n = cm.memory_needs("bricked", vol.dims, np.float32, 6, 9, 7, "software", L, leaf_flags=17)
     assert n["brick pool"] == L.pool_voxels * 4 and n["sub-buffers"] == L.sub_buffer_floats * 4
     assert n["leaf flags"] == 17 and n["launch records"] > 0
@@ -237,9 +274,24 @@ def test_host_stats_have_the_cpu_backends_keys(method):
     job = make_job(vol, cam, tf, method=method, brick_size=4)
     work = cuda.host_work(job)
     cpu = lfdvr.render(vol, cam, tf, method=method, brick_size=4).stats
-    own = {"t_total", "method", "backend", "brick_size", "leaf_skip", "leaf_size", "sampling"}  # added by run_job
+    own = {
+        "t_total",
+        "method",
+        "backend",
+        "brick_size",
+        "leaf_skip",
+        "leaf_size",
+        "sampling",
+    }  # added by run_job
     assert set(cpu) - own <= set(work.stats)
-    for key in ("bricks", "nonempty_bricks", "sub_buffers", "sub_buffer_bytes", "octree_nodes", "empty_nodes"):
+    for key in (
+        "bricks",
+        "nonempty_bricks",
+        "sub_buffers",
+        "sub_buffer_bytes",
+        "octree_nodes",
+        "empty_nodes",
+    ):
         assert work.stats[key] == cpu[key], key
     if method == "bricked":
         assert work.stats["launches"] == len(work.waves) and work.stats["t_lists"] > 0
@@ -272,11 +324,15 @@ def test_cache_key_changes_with_defines_arch_source_and_compiler():
     d = cc.variant_defines("float32", False, False)
     key = cc.cache_key(d, "sm_90", "abc", (12, 9))
     assert key == cc.cache_key(tuple(d), "sm_90", "abc", (12, 9))
-    others = [cc.cache_key(cc.variant_defines("float32", True, False), "sm_90", "abc", (12, 9)),
-              cc.cache_key(cc.variant_defines("uint8", False, False), "sm_90", "abc", (12, 9)),
-              cc.cache_key(cc.variant_defines("float32", False, True), "sm_90", "abc", (12, 9)),
-              cc.cache_key(d, "sm_80", "abc", (12, 9)), cc.cache_key(d, "compute_90", "abc", (12, 9)),
-              cc.cache_key(d, "sm_90", "abd", (12, 9)), cc.cache_key(d, "sm_90", "abc", (13, 0))]
+    others = [
+        cc.cache_key(cc.variant_defines("float32", True, False), "sm_90", "abc", (12, 9)),
+        cc.cache_key(cc.variant_defines("uint8", False, False), "sm_90", "abc", (12, 9)),
+        cc.cache_key(cc.variant_defines("float32", False, True), "sm_90", "abc", (12, 9)),
+        cc.cache_key(d, "sm_80", "abc", (12, 9)),
+        cc.cache_key(d, "compute_90", "abc", (12, 9)),
+        cc.cache_key(d, "sm_90", "abd", (12, 9)),
+        cc.cache_key(d, "sm_90", "abc", (13, 0)),
+    ]
     assert len({key, *others}) == 1 + len(others)
 
 
@@ -287,17 +343,22 @@ def test_source_hash_covers_every_kernel_file(tmp_path):
     shutil.copytree(cc.KERNEL_DIR, kdir)
     base = cc.source_hash(cc.kernel_sources(kdir))
     assert base == cc.source_hash()
-    assert {"cuda_entry.cu", "cuda_launch.h", "sample.h", "device.h"} <= set(cc.kernel_sources(kdir))
+    assert {"cuda_entry.cu", "cuda_launch.h", "sample.h", "device.h"} <= set(
+        cc.kernel_sources(kdir)
+    )
     (kdir / "device.h").write_text((kdir / "device.h").read_text() + "\n// edit\n")
     assert cc.source_hash(cc.kernel_sources(kdir)) != base
 
 
-@pytest.mark.parametrize("cc_, supported, target", [
-    (90, [80, 86, 90], ("sm_90", True)),
-    (91, [80, 86, 90], ("sm_90", True)),       # same major: SASS of the older minor runs
-    (89, [80, 86, 90], ("sm_86", True)),
-    (100, [80, 86, 90], ("compute_90", False)),  # newer major: PTX, compiled by the driver
-])
+@pytest.mark.parametrize(
+    "cc_, supported, target",
+    [
+        (90, [80, 86, 90], ("sm_90", True)),
+        (91, [80, 86, 90], ("sm_90", True)),  # same major: SASS of the older minor runs
+        (89, [80, 86, 90], ("sm_86", True)),
+        (100, [80, 86, 90], ("compute_90", False)),  # newer major: PTX, compiled by the driver
+    ],
+)
 def test_compile_target(cc_, supported, target):
     assert cc.target_for(cc_, supported) == target
 
@@ -353,7 +414,9 @@ def test_cpu_backend_samples_in_software_only():
     with pytest.raises(ValueError, match="needs backend='cuda'"):
         lfdvr.Renderer(cam, tf, sampling="hardware")
     r = lfdvr.Renderer(cam, tf, method="bricked", brick_size=4, sampling="software")
-    np.testing.assert_array_equal(r.render(vol).images, lfdvr.render(vol, cam, tf, brick_size=4).images)
+    np.testing.assert_array_equal(
+        r.render(vol).images, lfdvr.render(vol, cam, tf, brick_size=4).images
+    )
 
 
 @no_gpu

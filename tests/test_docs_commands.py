@@ -29,8 +29,19 @@ INLINE = re.compile(r"(?<!`)`(lfdvr [^`]+)`")
 SMALL = {
     "render": ["--preview"],
     "demo": ["--size", "16", "--steps", "2"],
-    "bench": ["--size", "16", "--steps", "1", "--repeats", "1", "--no-peer", "--no-stream",
-              "--no-plots", "--out", "bench-out"],
+    "bench": [
+        "--size",
+        "16",
+        "--steps",
+        "1",
+        "--repeats",
+        "1",
+        "--no-peer",
+        "--no-stream",
+        "--no-plots",
+        "--out",
+        "bench-out",
+    ],
 }
 
 
@@ -60,15 +71,19 @@ def _commands():
                 expected = None
                 if prompt:
                     expected = []
-                    for out in lines[k + 1:]:
+                    for out in lines[k + 1 :]:
                         if out.startswith("$ "):
                             break
                         expected.append(out)
                 yield doc.name, line + k + 1, cmd, expected
         prose = FENCE.sub("", text)
         for m in INLINE.finditer(prose):
-            yield doc.name, text[: text.find(m.group(0))].count("\n") + 1, \
-                " ".join(m.group(1).split()), None
+            yield (
+                doc.name,
+                text[: text.find(m.group(0))].count("\n") + 1,
+                " ".join(m.group(1).split()),
+                None,
+            )
 
 
 def _python_blocks():
@@ -79,6 +94,7 @@ def _python_blocks():
 
 
 # --- the files that commands name -------------------------------------------------------------
+
 
 def _nifti(path, shape=(20, 16, 12), frames=None):
     nib = pytest.importorskip("nibabel")
@@ -106,8 +122,19 @@ def _example4d(path):
 
 def _calibration(path):
     # A Looking Glass Portrait-like calibration, each value wrapped as the display's own file.
-    values = dict(pitch=52.58, slope=-7.2, center=0.56, DPI=324.0, screenW=1536.0, screenH=2048.0,
-                  flipImageX=0.0, flipImageY=0.0, invView=1.0, viewCone=40.0, verticalAngle=0.0)
+    values = dict(
+        pitch=52.58,
+        slope=-7.2,
+        center=0.56,
+        DPI=324.0,
+        screenW=1536.0,
+        screenH=2048.0,
+        flipImageX=0.0,
+        flipImageY=0.0,
+        invView=1.0,
+        viewCone=40.0,
+        verticalAngle=0.0,
+    )
     path.write_text(json.dumps({k: {"value": v} for k, v in values.items()}))
 
 
@@ -124,7 +151,8 @@ FIXTURES = {
     "visual.json": lambda d: _calibration(d / "visual.json"),
 }
 FILE_LIKE = re.compile(
-    r"\.(nii|nii\.gz|nrrd|nhdr|mha|mhd|h5|hdf5|zarr|tiff?|vti|npy|npz|dcm|json|csv)$")
+    r"\.(nii|nii\.gz|nrrd|nhdr|mha|mhd|h5|hdf5|zarr|tiff?|vti|npy|npz|dcm|json|csv)$"
+)
 
 
 def _prepare(cmd, folder):
@@ -142,15 +170,21 @@ def _needs_gpu(words):
 
 
 def _run(args, folder, timeout=600):
-    return subprocess.run([sys.executable, "-m", "lfdvr.cli", *args], cwd=folder,
-                          capture_output=True, text=True, timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "lfdvr.cli", *args],
+        cwd=folder,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
 
 
 def _unique(commands):
     seen = {}
     for doc, line, cmd, expected in commands:  # the same command shown twice runs once
-        key = cmd + (" --preset quick" if cmd.startswith("lfdvr bench") and "--preset" not in cmd
-                     else "")
+        key = cmd + (
+            " --preset quick" if cmd.startswith("lfdvr bench") and "--preset" not in cmd else ""
+        )
         seen.setdefault((key, expected is None), (doc, line, cmd, expected))
     return list(seen.values())
 
@@ -164,8 +198,9 @@ def test_the_docs_show_commands_and_python():
     assert any("--device portrait" in c for c in shown) and any("--quilt" in c for c in shown)
 
 
-@pytest.mark.parametrize("doc, line, cmd, expected", COMMANDS,
-                         ids=[f"{d}:{n}:{c[:60]}" for d, n, c, _ in COMMANDS])
+@pytest.mark.parametrize(
+    "doc, line, cmd, expected", COMMANDS, ids=[f"{d}:{n}:{c[:60]}" for d, n, c, _ in COMMANDS]
+)
 def test_documented_command_runs(doc, line, cmd, expected, tmp_path):
     words = _prepare(cmd, tmp_path)
     if _needs_gpu(words):
@@ -200,8 +235,13 @@ def _serves(args, folder, what):
 
     log = folder / "view.log"
     with open(log, "w") as out:
-        proc = subprocess.Popen([sys.executable, "-m", "lfdvr.cli", *args], cwd=folder, stdout=out,
-                                stderr=subprocess.STDOUT, text=True)
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "lfdvr.cli", *args],
+            cwd=folder,
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
     try:
         deadline = time.monotonic() + 120
         url = None
@@ -229,6 +269,7 @@ def test_documented_python_runs(doc, line, code, tmp_path):
             FIXTURES[name](tmp_path)
     script = tmp_path / "snippet.py"
     script.write_text(code)
-    done = subprocess.run([sys.executable, str(script)], cwd=tmp_path,
-                          capture_output=True, text=True, timeout=600)
+    done = subprocess.run(
+        [sys.executable, str(script)], cwd=tmp_path, capture_output=True, text=True, timeout=600
+    )
     assert done.returncode == 0, f"{doc}:{line}\n{done.stdout}\n{done.stderr}"

@@ -1,10 +1,9 @@
 """Images and sample counts bitwise equal to the renders stored in tests/data/golden.npz,
 with every SIMD instruction set of this CPU."""
 
+import golden
 import numpy as np
 import pytest
-
-import golden
 
 STORED = np.load(golden.PATH)
 CASES = list(golden.cases())

@@ -55,7 +55,9 @@ def test_absurd_brick_sizes():
         lfdvr.render(vol, rig(vol), tf, brick_size=2**31)
     # One brick bigger than the volume: the memory estimate is the volume's, not 3.7e19 GiB.
     one = lfdvr.render(vol, rig(vol), tf, brick_size=2**31 - 1)
-    np.testing.assert_allclose(one.images, lfdvr.render(vol, rig(vol), tf, method="naive").images, atol=1e-4)
+    np.testing.assert_allclose(
+        one.images, lfdvr.render(vol, rig(vol), tf, method="naive").images, atol=1e-4
+    )
 
 
 def test_a_step_far_below_the_voxel_is_refused():
@@ -70,7 +72,9 @@ def test_concurrent_renders_count_each_others_memory(monkeypatch):
     tf = lfdvr.TransferFunction.preset("fire")
     monkeypatch.setattr(_memory, "available", lambda: 2 * 1024**2)
     lfdvr.render(vol, cam, tf)  # alone it fits
-    with _memory.reserve({"another render": 3 * 1024**2 // 2}, "a test", "-"):  # held by another thread
+    with _memory.reserve(
+        {"another render": 3 * 1024**2 // 2}, "a test", "-"
+    ):  # held by another thread
         with pytest.raises(MemoryError, match="held by other renders"):
             lfdvr.render(vol, cam, tf)
     lfdvr.render(vol, cam, tf)  # released
@@ -111,10 +115,13 @@ def test_an_address_space_limit_is_a_memory_error_not_a_crash():
     """)
     # A limit just above the process's size: read it first, then allow 128 MiB more.
     code = code.replace("(1 << 30,", "(_size() + (128 << 20),").replace(
-        "import resource\n", "import resource\n"
+        "import resource\n",
+        "import resource\n"
         "def _size():\n"
         "    with open('/proc/self/status') as f:\n"
-        "        return next(int(l.split()[1]) * 1024 for l in f if l.startswith('VmSize:'))\n", 1)
+        "        return next(int(l.split()[1]) * 1024 for l in f if l.startswith('VmSize:'))\n",
+        1,
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert "refused: the CPU naive render needs" in out.stdout and "light field" in out.stdout
@@ -126,7 +133,9 @@ def test_framing_never_loops_on_degenerate_geometry():
     with pytest.raises(ValueError, match="beyond float range"):
         lfdvr.Volume(np.zeros((4, 4, 4), np.float32), spacing=(1e308, 1.0, 1.0))
     vol = lfdvr.Volume(np.zeros((4, 4, 4), np.float32), spacing=(1e300, 1e300, 1e300))
-    with pytest.raises(ValueError, match="cannot frame a volume whose bounding sphere has radius inf"):
+    with pytest.raises(
+        ValueError, match="cannot frame a volume whose bounding sphere has radius inf"
+    ):
         lfdvr.LightFieldCamera.orbit(vol, views=(2, 1), view_size=(4, 4))  # its diagonal overflows
 
 

@@ -2,9 +2,9 @@
 
 import numpy as np
 import pytest
+from tolerances import PARITY
 
 import lfdvr
-from tolerances import PARITY
 
 METHODS = ["naive", "octree", "bricked"]
 
@@ -12,8 +12,14 @@ METHODS = ["naive", "octree", "bricked"]
 def scene(data):
     vol = lfdvr.Volume(data)
     tf = lfdvr.TransferFunction.ramp(opacity=0.4, threshold=0.1)
-    cam = lfdvr.LightFieldCamera((6.0, 6.0, -20.0), (6.0, 6.0, 6.0), views=(3, 3), view_size=(13, 13),
-                                 fov_y=40, baseline=(0.5, 0.5))
+    cam = lfdvr.LightFieldCamera(
+        (6.0, 6.0, -20.0),
+        (6.0, 6.0, 6.0),
+        views=(3, 3),
+        view_size=(13, 13),
+        fov_y=40,
+        baseline=(0.5, 0.5),
+    )
     return vol, cam, tf
 
 

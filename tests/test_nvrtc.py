@@ -20,7 +20,9 @@ except OSError as exc:  # pragma: no cover - CI has the wheel
 
 def test_every_variant_compiles():
     def ptx(variant):
-        binary, _ = cc.compile_variant(NVRTC, cc.variant_defines(*variant), "compute_90", cubin=False)
+        binary, _ = cc.compile_variant(
+            NVRTC, cc.variant_defines(*variant), "compute_90", cubin=False
+        )
         return binary
 
     variants = cc.all_variants()
@@ -35,8 +37,9 @@ def test_every_variant_compiles():
 
 
 def test_cubins_report_resources():
-    _, log = cc.compile_variant(NVRTC, cc.variant_defines("uint8", True, False), "sm_80", cubin=True,
-                                verbose=True)
+    _, log = cc.compile_variant(
+        NVRTC, cc.variant_defines("uint8", True, False), "sm_80", cubin=True, verbose=True
+    )
     res = cc.parse_resources(log)
     assert set(res) == set(cc.KERNELS)
     assert all(r["registers"] > 0 for r in res.values())
@@ -51,14 +54,23 @@ def broken_copy(tmp_path, name, old, new):
     return kdir
 
 
-@pytest.mark.parametrize("name, old, new, texture, message", [
-    # A type error in a shared header (the CPU build compiles it too, but NVRTC must say so here).
-    ("sample.h", "float fx = q.x - (float)i", "float fx = q - (float)i", False, "sample.h"),
-    # A syntax error in the CUDA entry file.
-    ("cuda_entry.cu", "int taken = 0;", "int taken = 0", False, "cuda_entry.cu"),
-    # An undeclared name in a texture-only branch (compiled only with -DLFDVR_TEXTURE=1).
-    ("cuda_entry.cu", "b.scale = TexScale<Voxel>::value;", "b.scale = TexScale<Voxel>::valeu;", True, "valeu"),
-])
+@pytest.mark.parametrize(
+    "name, old, new, texture, message",
+    [
+        # A type error in a shared header (the CPU build compiles it too, but NVRTC must say so here).
+        ("sample.h", "float fx = q.x - (float)i", "float fx = q - (float)i", False, "sample.h"),
+        # A syntax error in the CUDA entry file.
+        ("cuda_entry.cu", "int taken = 0;", "int taken = 0", False, "cuda_entry.cu"),
+        # An undeclared name in a texture-only branch (compiled only with -DLFDVR_TEXTURE=1).
+        (
+            "cuda_entry.cu",
+            "b.scale = TexScale<Voxel>::value;",
+            "b.scale = TexScale<Voxel>::valeu;",
+            True,
+            "valeu",
+        ),
+    ],
+)
 def test_a_broken_kernel_is_rejected_with_the_log(tmp_path, name, old, new, texture, message):
     kdir = broken_copy(tmp_path, name, old, new)
     opts = cc.compile_options(cc.variant_defines("float32", False, texture), kernel_dir=kdir)
@@ -71,22 +83,32 @@ def test_modules_are_cached_on_disk_by_key(tmp_path):
     defines = cc.variant_defines("float32", False, False)
     path, info = cc.cached_binary(NVRTC, defines, 90, directory=tmp_path)
     assert not info["cached"] and info["arch"] == "sm_90" and info["cubin"]
-    assert path.parent == tmp_path and path.name == info["key"] + ".cubin" and path.stat().st_size > 1000
+    assert (
+        path.parent == tmp_path
+        and path.name == info["key"] + ".cubin"
+        and path.stat().st_size > 1000
+    )
     again, info2 = cc.cached_binary(NVRTC, defines, 90, directory=tmp_path)
     assert again == path and info2["cached"]
     # A 9.x device this NVRTC does not know runs the sm_90 cubin: the same file.
     assert 91 not in NVRTC.supported_archs()
     assert cc.cached_binary(NVRTC, defines, 91, directory=tmp_path)[0] == path
-    other, info3 = cc.cached_binary(NVRTC, cc.variant_defines("float32", True, False), 90, directory=tmp_path)
+    other, info3 = cc.cached_binary(
+        NVRTC, cc.variant_defines("float32", True, False), 90, directory=tmp_path
+    )
     assert other != path and not info3["cached"]
-    assert sorted(p.suffix for p in tmp_path.iterdir()) == [".cubin", ".cubin"]  # no temporary files left
+    assert sorted(p.suffix for p in tmp_path.iterdir()) == [
+        ".cubin",
+        ".cubin",
+    ]  # no temporary files left
 
 
 def test_an_unwritable_cache_falls_back_to_a_temporary_directory(tmp_path):
     blocked = tmp_path / "file"
     blocked.write_text("not a directory")
-    path, _ = cc.cached_binary(NVRTC, cc.variant_defines("uint16", False, False), 80,
-                               directory=blocked / "cache")
+    path, _ = cc.cached_binary(
+        NVRTC, cc.variant_defines("uint16", False, False), 80, directory=blocked / "cache"
+    )
     assert path.is_file() and blocked not in path.parents
 
 
@@ -109,8 +131,10 @@ def probed_offsets(ptx: str) -> dict[str, list[int]]:
     """{record: offsets of its probe's stores, in order} from the PTX."""
     out = {}
     for name, body in re.findall(r"\.entry probe_(\w+)\((.*?)\n}", ptx, re.S):
-        out[name] = [int(o or 0) for o in re.findall(r"st\.volatile\.global\.\w+\s+\[%rd\d+(?:\+(\d+))?\]",
-                                                      body)]
+        out[name] = [
+            int(o or 0)
+            for o in re.findall(r"st\.volatile\.global\.\w+\s+\[%rd\d+(?:\+(\d+))?\]", body)
+        ]
     return out
 
 
@@ -120,8 +144,11 @@ def test_launch_records_have_the_host_layout_on_the_device():
     from lfdvr import _core
 
     records = _core.record_layouts()
-    ptx, _ = NVRTC.compile(layout_probe(records), cc.compile_options(cc.variant_defines("float32", False, False)),
-                           name="layout_probe.cu")
+    ptx, _ = NVRTC.compile(
+        layout_probe(records),
+        cc.compile_options(cc.variant_defines("float32", False, False)),
+        name="layout_probe.cu",
+    )
     found = probed_offsets(ptx.decode())
     assert set(found) == set(records)
     for name, (_, fields) in records.items():
@@ -130,5 +157,8 @@ def test_launch_records_have_the_host_layout_on_the_device():
     # A record of another size on the device is rejected.
     wrong = {"LaunchParams": (records["LaunchParams"][0] + 4, records["LaunchParams"][1])}
     with pytest.raises(cc.NvrtcError, match="LaunchParams size"):
-        NVRTC.compile(layout_probe(wrong), cc.compile_options(cc.variant_defines("float32", False, False)),
-                      name="layout_probe.cu")
+        NVRTC.compile(
+            layout_probe(wrong),
+            cc.compile_options(cc.variant_defines("float32", False, False)),
+            name="layout_probe.cu",
+        )

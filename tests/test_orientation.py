@@ -4,10 +4,10 @@ renders the same picture from the same world camera (docs/conventions.md)."""
 
 import numpy as np
 import pytest
+from strategies import RENDERERS
 
 import lfdvr
 from lfdvr import scenes
-from strategies import RENDERERS
 
 # Mirrored or permuted storage puts the same field at the same world points, but
 # index-space positions are rounded differently: float32 noise, and a sample
@@ -20,21 +20,30 @@ def asymmetric(n=(18, 15, 12)):
     vol = scenes.supernova(n, t=0.5)
     z, y, x = np.meshgrid(*(np.arange(s) for s in vol.shape), indexing="ij")
     blob = np.exp(-((x - 0.8 * n[0]) ** 2 + (y - 0.7 * n[1]) ** 2 + (z - 0.75 * n[2]) ** 2) / 6.0)
-    return lfdvr.Volume((vol.data + 0.8 * blob).astype(np.float32), spacing=(1.0, 1.2, 0.9),
-                        origin=(-5.0, 3.0, 2.0))
+    return lfdvr.Volume(
+        (vol.data + 0.8 * blob).astype(np.float32), spacing=(1.0, 1.2, 0.9), origin=(-5.0, 3.0, 2.0)
+    )
 
 
 def world_camera(vol, **kw):
-    return lfdvr.LightFieldCamera(vol.center + np.array([9.0, -14.0, 30.0]), vol.center + [0.5, 0.2, -0.3],
-                                  up=(0, 1, 0), views=(3, 2), view_size=(20, 16), baseline=(1.5, 1.0), **kw)
+    return lfdvr.LightFieldCamera(
+        vol.center + np.array([9.0, -14.0, 30.0]),
+        vol.center + [0.5, 0.2, -0.3],
+        up=(0, 1, 0),
+        views=(3, 2),
+        view_size=(20, 16),
+        baseline=(1.5, 1.0),
+        **kw,
+    )
 
 
 def mirrored_x(vol):
     """The same image stored LAS-like: i runs towards -x, voxel 0 is the old last column."""
     d = np.diag([-1.0, 1.0, 1.0])
     origin = vol.origin + np.array([(vol.dims[0] - 1) * vol.spacing[0], 0.0, 0.0])
-    return lfdvr.Volume(np.ascontiguousarray(vol.data[:, :, ::-1]), spacing=vol.spacing, origin=origin,
-                        direction=d)
+    return lfdvr.Volume(
+        np.ascontiguousarray(vol.data[:, :, ::-1]), spacing=vol.spacing, origin=origin, direction=d
+    )
 
 
 def transposed(vol):
@@ -73,11 +82,21 @@ def test_an_oblique_volume_seen_by_a_camera_turned_with_it():
     oblique = lfdvr.Volume(vol.data, spacing=vol.spacing, origin=vol.origin, direction=rot)
     cam = world_camera(vol)
     o = vol.origin
-    turned = lfdvr.LightFieldCamera(o + rot @ (cam.center - o), o + rot @ (cam.look_at - o), up=rot @ cam.up,
-                                    views=cam.views, view_size=cam.view_size, baseline=cam.baseline,
-                                    fov_y=cam.fov_y)
+    turned = lfdvr.LightFieldCamera(
+        o + rot @ (cam.center - o),
+        o + rot @ (cam.look_at - o),
+        up=rot @ cam.up,
+        views=cam.views,
+        view_size=cam.view_size,
+        baseline=cam.baseline,
+        fov_y=cam.fov_y,
+    )
     tf = lfdvr.TransferFunction.preset("fire", (0.05, 1.2))
     for name, kw in RENDERERS.items():
         ref = lfdvr.render(vol, cam, tf, brick_size=4, **kw).images
-        np.testing.assert_allclose(lfdvr.render(oblique, turned, tf, brick_size=4, **kw).images, ref,
-                                   atol=SAME_PICTURE, err_msg=name)
+        np.testing.assert_allclose(
+            lfdvr.render(oblique, turned, tf, brick_size=4, **kw).images,
+            ref,
+            atol=SAME_PICTURE,
+            err_msg=name,
+        )

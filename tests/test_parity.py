@@ -4,11 +4,11 @@ adversarial inputs (property-based); the plans they use pass the exact checker."
 import numpy as np
 from hypothesis import given, note
 from hypothesis import strategies as st
+from strategies import BRICK_SIZES, RENDERERS, rigs, transfer_functions, volumes
+from tolerances import PARITY, ert_bound
 
 import lfdvr
 from lfdvr.plan import check_plan, make_plan
-from strategies import BRICK_SIZES, RENDERERS, rigs, transfer_functions, volumes
-from tolerances import PARITY, ert_bound
 
 
 @st.composite
@@ -17,23 +17,35 @@ def scenes(draw):
     tf = draw(transfer_functions(scale))
     cam = draw(rigs(vol))
     brick = draw(st.sampled_from(BRICK_SIZES))
-    shading = draw(st.sampled_from([None, True, lfdvr.Shading(ka=0.1, kd=0.9, ks=0.6, shininess=3.0)]))
+    shading = draw(
+        st.sampled_from([None, True, lfdvr.Shading(ka=0.1, kd=0.9, ks=0.6, shininess=3.0)])
+    )
     step = draw(st.sampled_from([None, 0.37, 0.8]))
     jitter = draw(st.booleans())
     return vol, tf, cam, brick, shading, step, jitter
 
 
-
-
 def render_all(backend, vol, tf, cam, brick, shading, step, jitter, ert=1.0):
-    return {name: backend.render(vol, cam, tf, brick_size=brick, shading=shading, step=step, ert=ert,
-                                 jitter=jitter, **kw)
-            for name, kw in RENDERERS.items()}
+    return {
+        name: backend.render(
+            vol, cam, tf, brick_size=brick, shading=shading, step=step, ert=ert, jitter=jitter, **kw
+        )
+        for name, kw in RENDERERS.items()
+    }
 
 
 def cpu_render(name, vol, tf, cam, brick, shading, step, jitter, ert=1.0):
-    return lfdvr.render(vol, cam, tf, brick_size=brick, shading=shading, step=step, ert=ert, jitter=jitter,
-                        **RENDERERS[name])
+    return lfdvr.render(
+        vol,
+        cam,
+        tf,
+        brick_size=brick,
+        shading=shading,
+        step=step,
+        ert=ert,
+        jitter=jitter,
+        **RENDERERS[name],
+    )
 
 
 def unsaturated(lf) -> bool:
@@ -65,7 +77,9 @@ def test_renderers_agree_without_ert(backend, scene):
 def test_renderers_agree_with_ert(backend, scene, ert):
     ref = cpu_render("naive", *scene, ert=ert)
     for name, out in render_all(backend, *scene, ert=ert).items():
-        np.testing.assert_allclose(out.images, ref.images, atol=ert_bound(ert), rtol=0, err_msg=name)
+        np.testing.assert_allclose(
+            out.images, ref.images, atol=ert_bound(ert), rtol=0, err_msg=name
+        )
 
 
 @given(scenes())

@@ -13,10 +13,15 @@ FULL = [0, 0, 1, 1]
 
 
 def plan(order, entries, buffers):
-    return Plan(brick_size=4, brick_grid=(3, 1, 1), render_order=np.array(order, np.int32),
-                entries=np.array(entries, np.int32).reshape(-1, 7),
-                buffers=np.array(buffers, np.int32).reshape(-1, 5),
-                brick_empty=np.zeros(3, np.uint8), sub_buffer_bytes=0)
+    return Plan(
+        brick_size=4,
+        brick_grid=(3, 1, 1),
+        render_order=np.array(order, np.int32),
+        entries=np.array(entries, np.int32).reshape(-1, 7),
+        buffers=np.array(buffers, np.int32).reshape(-1, 5),
+        brick_empty=np.zeros(3, np.uint8),
+        sub_buffer_bytes=0,
+    )
 
 
 def test_accepts_one_buffer_in_ray_order():
@@ -85,8 +90,15 @@ def test_adversarial_wide_rigs_pass(seed):
     rng = np.random.default_rng(seed)
     vol = lfdvr.Volume(rng.random((17, 19, 23), dtype=np.float32), spacing=(1.0, 0.8, 1.3))
     tf = lfdvr.TransferFunction.ramp(opacity=0.2, threshold=0.2)
-    cam = lfdvr.LightFieldCamera.orbit(vol, step=seed * 7, steps=50, distance=25.0, views=(9, 5),
-                                       view_size=(12, 9), baseline=(6.0, 6.0))
+    cam = lfdvr.LightFieldCamera.orbit(
+        vol,
+        step=seed * 7,
+        steps=50,
+        distance=25.0,
+        views=(9, 5),
+        view_size=(12, 9),
+        baseline=(6.0, 6.0),
+    )
     p = make_plan(vol, cam, tf, 3)
     assert len(p.buffers) > 45  # the rig really forces splits
     assert check_plan(vol, cam, p) == (0, [])

@@ -13,16 +13,15 @@ import numpy as np
 import pytest
 from hypothesis import given, note
 from hypothesis import strategies as st
+from strategies import BRICK_SIZES, RENDERERS, rigs, transfer_functions, volumes
+from tolerances import PARITY
 
 import lfdvr
 from lfdvr import _core, scenes
-from strategies import BRICK_SIZES, RENDERERS, rigs, transfer_functions, volumes
-from tolerances import PARITY
 
 # Each instruction set this CPU has, against the scalar loops ("none").
 ISAS = [isa for isa in _core.simd_isas() if isa != "none"]
 pytestmark = pytest.mark.skipif(not ISAS, reason="this CPU has no AVX2: only the scalar path runs")
-
 
 
 def render_with(isa, *args, **kw):
@@ -52,7 +51,9 @@ def test_simd_choice():
 @st.composite
 def float_scenes(draw):
     vol, scale = draw(volumes())
-    vol = lfdvr.Volume(np.asarray(vol.data, dtype=np.float32), spacing=vol.spacing, origin=vol.origin)
+    vol = lfdvr.Volume(
+        np.asarray(vol.data, dtype=np.float32), spacing=vol.spacing, origin=vol.origin
+    )
     tf = draw(transfer_functions(scale))
     cam = draw(rigs(vol))
     brick = draw(st.sampled_from(BRICK_SIZES))
@@ -62,19 +63,37 @@ def float_scenes(draw):
     renderer = draw(st.sampled_from(sorted(RENDERERS)))
     jitter = draw(st.booleans())
     # Shading off, the defaults, or coefficients of their own (shininess 0 and 1 included).
-    shading = draw(st.sampled_from([None, True, lfdvr.Shading(0.1, 0.8, 0.6, 1.0), lfdvr.Shading(0.3, 0.5, 1.0, 0.0),
-                                    lfdvr.Shading(0.0, 1.0, 0.2, 7.5)]))
+    shading = draw(
+        st.sampled_from(
+            [
+                None,
+                True,
+                lfdvr.Shading(0.1, 0.8, 0.6, 1.0),
+                lfdvr.Shading(0.3, 0.5, 1.0, 0.0),
+                lfdvr.Shading(0.0, 1.0, 0.2, 7.5),
+            ]
+        )
+    )
     return vol, tf, cam, brick, same_ref, ert, renderer, jitter, shading
 
 
 @given(float_scenes())
 def test_simd_is_bitwise_scalar(scene):
     vol, tf, cam, brick, same_ref, ert, renderer, jitter, shading = scene
-    note(f"{vol!r} {tf!r} {cam!r} brick={brick} same_ref={same_ref} ert={ert} {renderer} jitter={jitter} "
-         f"shading={shading}")
+    note(
+        f"{vol!r} {tf!r} {cam!r} brick={brick} same_ref={same_ref} ert={ert} {renderer} jitter={jitter} "
+        f"shading={shading}"
+    )
     step = float(min(vol.spacing)) * 0.5
-    kw = dict(step=step, ref_step=step if same_ref else None, ert=ert, brick_size=brick, jitter=jitter,
-              shading=shading, **RENDERERS[renderer])
+    kw = dict(
+        step=step,
+        ref_step=step if same_ref else None,
+        ert=ert,
+        brick_size=brick,
+        jitter=jitter,
+        shading=shading,
+        **RENDERERS[renderer],
+    )
     assert_simd_is_scalar(vol, cam, tf, **kw)
 
 
@@ -91,8 +110,9 @@ def test_simd_on_a_shell_with_nan_voxels(renderer):
     cam = lfdvr.LightFieldCamera.orbit(vol, step=3, views=(3, 2), view_size=(37, 29))
     for ert in (1.0, 0.95):
         for shading in (None, True):  # shaded: NaN/Inf voxels in the gradient stencils too
-            scalar = assert_simd_is_scalar(vol, cam, tf, ert=ert, brick_size=16, shading=shading,
-                                           **RENDERERS[renderer])
+            scalar = assert_simd_is_scalar(
+                vol, cam, tf, ert=ert, brick_size=16, shading=shading, **RENDERERS[renderer]
+            )
             assert scalar.stats["samples"] > 10_000
 
 
@@ -122,8 +142,9 @@ def test_simd_takes_any_step(renderer, step):
     tf = lfdvr.TransferFunction.preset("fire", (0.1, 0.9))
     cam = lfdvr.LightFieldCamera.orbit(vol, step=2, views=(3, 2), view_size=(10, 8))
     for shading in (None, True):
-        scalar = assert_simd_is_scalar(vol, cam, tf, step=step * 0.9, brick_size=5, shading=shading,
-                                       **RENDERERS[renderer])
+        scalar = assert_simd_is_scalar(
+            vol, cam, tf, step=step * 0.9, brick_size=5, shading=shading, **RENDERERS[renderer]
+        )
         assert scalar.images[..., 3].max() > 0.3
 
 
@@ -136,13 +157,17 @@ def test_simd_leaf_tests_in_a_register_and_from_the_flags(brick):
     n = 140
     z, y, x = np.mgrid[:n, :n, :n].astype(np.float32) / (n - 1) - 0.5
     r = np.sqrt(x * x + y * y + z * z)
-    data = np.where(np.abs(r - 0.3) < 0.06, rng.random((n, n, n), dtype=np.float32), 0.0).astype(np.float32)
+    data = np.where(np.abs(r - 0.3) < 0.06, rng.random((n, n, n), dtype=np.float32), 0.0).astype(
+        np.float32
+    )
     vol = lfdvr.Volume(data)
     tf = lfdvr.TransferFunction.preset("fire", (0.0, 1.0))
     cam = lfdvr.LightFieldCamera.orbit(vol, step=3, views=(3, 2), view_size=(24, 20))
     scalar = assert_simd_is_scalar(vol, cam, tf, brick_size=brick)
     paper = lfdvr.render(vol, cam, tf, brick_size=brick, leaf_skip=False)
-    assert 0 < scalar.stats["samples"] < 0.8 * paper.stats["samples"]  # the empty leaves were skipped
+    assert (
+        0 < scalar.stats["samples"] < 0.8 * paper.stats["samples"]
+    )  # the empty leaves were skipped
 
 
 def test_simd_rays_longer_than_a_packet_list():
@@ -168,7 +193,9 @@ def test_simd_from_the_environment():
     assert out.returncode == 0 and out.stdout.strip() == "none", out.stderr
     env["LFDVR_SIMD"] = "sse9"
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
-    assert out.returncode != 0 and "LFDVR_SIMD='sse9'" in out.stderr and "not available" in out.stderr
+    assert (
+        out.returncode != 0 and "LFDVR_SIMD='sse9'" in out.stderr and "not available" in out.stderr
+    )
 
 
 def test_changing_the_set_during_renders_changes_no_image():
@@ -194,8 +221,9 @@ def test_changing_the_set_during_renders_changes_no_image():
     try:
         for _ in range(3):
             for m, kw in RENDERERS.items():
-                np.testing.assert_array_equal(lfdvr.render(vol, cam, tf, brick_size=8, **kw).images, refs[m],
-                                              err_msg=m)
+                np.testing.assert_array_equal(
+                    lfdvr.render(vol, cam, tf, brick_size=8, **kw).images, refs[m], err_msg=m
+                )
     finally:
         stop.set()
         t.join()

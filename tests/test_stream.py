@@ -56,7 +56,9 @@ def test_changes_apply_from_the_next_step():
             r.tf = other_tf
             r.camera = other_cam
             gate.set()
-    np.testing.assert_array_equal(frames[0].images, lfdvr.render(vols[0], cam, tf, brick_size=8).images)
+    np.testing.assert_array_equal(
+        frames[0].images, lfdvr.render(vols[0], cam, tf, brick_size=8).images
+    )
     for k in (1, 2):
         expect = lfdvr.render(vols[k], other_cam, other_tf, brick_size=8).images
         np.testing.assert_array_equal(frames[k].images, expect)

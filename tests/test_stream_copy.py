@@ -90,8 +90,9 @@ def test_copy_takes_a_private_buffer_only_when_one_is_shared():
 
 
 def test_copy_volume_keeps_the_geometry():
-    vol = lfdvr.Volume(np.arange(120, dtype=np.uint16).reshape(SHAPE), spacing=(0.5, 2, 3),
-                       origin=(-1, 0, 4))
+    vol = lfdvr.Volume(
+        np.arange(120, dtype=np.uint16).reshape(SHAPE), spacing=(0.5, 2, 3), origin=(-1, 0, 4)
+    )
     c = copy_volume(vol)
     assert not np.shares_memory(c.data, vol.data)
     np.testing.assert_array_equal(c.data, vol.data)

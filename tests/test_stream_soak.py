@@ -22,8 +22,9 @@ SAMPLE_EVERY = 100
 RSS_GROWTH_MB = 30.0
 RSS_GROWTH_PER_STEP_KB = 2.0
 
-pytestmark = pytest.mark.skipif(not os.path.exists("/proc/self/status"),
-                                reason="reads VmRSS and Threads from /proc/self/status")
+pytestmark = pytest.mark.skipif(
+    not os.path.exists("/proc/self/status"), reason="reads VmRSS and Threads from /proc/self/status"
+)
 
 
 def proc_status(field: str) -> int:
@@ -72,10 +73,12 @@ def test_a_long_stream_of_tiny_steps_keeps_memory_and_threads_flat(mode):
     if mode == "latest" and len(samples) < 2:
         pytest.skip("the source outran the display: too few frames delivered to sample")
     growth = max(s[1] for s in samples) - samples[0][1]
-    print(f"\nsoak {mode}: {STEPS} steps, {delivered} delivered, {dropped} dropped, "
-          f"RSS {samples[0][1]:.1f} -> {samples[-1][1]:.1f} MB (max growth {growth:.1f} MB), "
-          f"OS threads {sorted({s[2] for s in samples})}, "
-          f"Python threads {sorted({s[3] for s in samples})}")
+    print(
+        f"\nsoak {mode}: {STEPS} steps, {delivered} delivered, {dropped} dropped, "
+        f"RSS {samples[0][1]:.1f} -> {samples[-1][1]:.1f} MB (max growth {growth:.1f} MB), "
+        f"OS threads {sorted({s[2] for s in samples})}, "
+        f"Python threads {sorted({s[3] for s in samples})}"
+    )
     bound = min(RSS_GROWTH_MB, max(4.0, RSS_GROWTH_PER_STEP_KB * (STEPS - WARMUP) / 1024))
     assert growth < bound, f"RSS grew {growth:.1f} MB in {STEPS - WARMUP} steps (bound {bound:.1f})"
     # Flat: never more threads than at warm-up (fewer once the source is exhausted

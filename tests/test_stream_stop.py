@@ -37,7 +37,7 @@ KINDS = [KeyboardInterrupt, SystemExit, GeneratorExit, asyncio.CancelledError, C
 
 @pytest.fixture(scope="module")
 def scene():
-    vol = lfdvr.Volume(np.linspace(0, 1, 6 ** 3, dtype=np.float32).reshape(6, 6, 6))
+    vol = lfdvr.Volume(np.linspace(0, 1, 6**3, dtype=np.float32).reshape(6, 6, 6))
     cam = lfdvr.LightFieldCamera.orbit(vol, views=(2, 1), view_size=(4, 4))
     return vol, lfdvr.Renderer(cam, lfdvr.TransferFunction.preset("fire"))
 
@@ -109,8 +109,9 @@ def test_a_failure_at_the_first_step_ends_the_stream(scene, mode):
 
 
 @pytest.mark.parametrize("stage", ["prepare", "render"])
-@pytest.mark.parametrize("kind", [KeyboardInterrupt, SystemExit, CustomStop, ValueError],
-                         ids=lambda k: k.__name__)
+@pytest.mark.parametrize(
+    "kind", [KeyboardInterrupt, SystemExit, CustomStop, ValueError], ids=lambda k: k.__name__
+)
 def test_a_base_exception_in_a_stage_thread_reaches_the_consumer(scene, monkeypatch, stage, kind):
     vol, r = scene
     before = stream_threads()

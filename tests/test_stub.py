@@ -15,8 +15,12 @@ STUB = Path(__file__).resolve().parent.parent / "src" / "lfdvr" / "_core.pyi"
 def test_core_stub_is_current(tmp_path):
     pytest.importorskip("nanobind.stubgen")
     out = tmp_path / "_core.pyi"
-    res = subprocess.run([sys.executable, "-m", "nanobind.stubgen", "-q", "-m", "lfdvr._core", "-o", str(out)],
-                         capture_output=True, text=True)
+    res = subprocess.run(
+        [sys.executable, "-m", "nanobind.stubgen", "-q", "-m", "lfdvr._core", "-o", str(out)],
+        capture_output=True,
+        text=True,
+    )
     assert res.returncode == 0, res.stderr
     assert out.read_text() == STUB.read_text(), (
-        "the core's Python surface changed: regenerate src/lfdvr/_core.pyi (see this module's docstring)")
+        "the core's Python surface changed: regenerate src/lfdvr/_core.pyi (see this module's docstring)"
+    )

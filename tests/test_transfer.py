@@ -13,11 +13,14 @@ def _old_formulas():
     # The four built-in tables as they were first defined: they must not change by a bit.
     u = np.linspace(0.0, 1.0, 256)
     tables = {
-        "fire": (np.stack([np.clip(3 * u, 0, 1), np.clip(3 * u - 1, 0, 1),
-                           np.clip(3 * u - 2, 0, 1)], 1),
-                 np.clip((u - 0.15) / 0.85, 0, 1) ** 1.5 * 0.3),
-        "bone": (np.stack([0.9 * u + 0.1, 0.85 * u + 0.1, 0.75 * u + 0.1], 1),
-                 np.clip((u - 0.3) / 0.7, 0, 1) * 0.5),
+        "fire": (
+            np.stack([np.clip(3 * u, 0, 1), np.clip(3 * u - 1, 0, 1), np.clip(3 * u - 2, 0, 1)], 1),
+            np.clip((u - 0.15) / 0.85, 0, 1) ** 1.5 * 0.3,
+        ),
+        "bone": (
+            np.stack([0.9 * u + 0.1, 0.85 * u + 0.1, 0.75 * u + 0.1], 1),
+            np.clip((u - 0.3) / 0.7, 0, 1) * 0.5,
+        ),
         "cool": (np.stack([u, 1 - u, np.ones_like(u)], 1), np.clip((u - 0.1) / 0.9, 0, 1) * 0.4),
         "grey": (np.stack([u, u, u], 1), u * 0.3),
     }
@@ -32,8 +35,10 @@ def test_builtin_presets_are_bitwise_unchanged(name):
 
 
 def test_gray_is_grey():
-    assert lfdvr.TransferFunction.preset("gray").table.tobytes() == \
-        lfdvr.TransferFunction.preset("grey").table.tobytes()
+    assert (
+        lfdvr.TransferFunction.preset("gray").table.tobytes()
+        == lfdvr.TransferFunction.preset("grey").table.tobytes()
+    )
 
 
 def test_every_matplotlib_colormap_name_works():

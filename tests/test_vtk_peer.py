@@ -17,8 +17,7 @@ import lfdvr
 from lfdvr import scenes
 from lfdvr.bench import vtk_peer
 
-pytestmark = pytest.mark.skipif(vtk_peer.available() is not None,
-                                reason=str(vtk_peer.available()))
+pytestmark = pytest.mark.skipif(vtk_peer.available() is not None, reason=str(vtk_peer.available()))
 
 # Observed (VTK 9.7.2): alpha correlation 0.993-0.996 per view, mean |alpha
 # difference| 0.005-0.006, centroid offsets <= 0.13 px for the centred
@@ -47,8 +46,15 @@ def rig(vol):
     # Focus in front of the volume's centre, so the views differ by a parallax
     # shift (about 9 px between neighbours) and not only by the window shift.
     c = vol.center
-    return lfdvr.LightFieldCamera(c + np.array([0.0, 0.0, 4.0]), c, views=(3, 1),
-                                  view_size=(64, 48), fov_y=35.0, baseline=(0.8, 0.0), focus=2.5)
+    return lfdvr.LightFieldCamera(
+        c + np.array([0.0, 0.0, 4.0]),
+        c,
+        views=(3, 1),
+        view_size=(64, 48),
+        fov_y=35.0,
+        baseline=(0.8, 0.0),
+        focus=2.5,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -97,7 +103,6 @@ def test_checks_catch_a_wrong_view(pair):
     assert cmp["alpha_correlation"] < MIN_ALPHA_CORRELATION
 
 
-
 def test_no_vertical_parallax():
     """A small blob near the camera, up and right: toe-in would move it vertically between views."""
     n = 40
@@ -120,8 +125,15 @@ def test_vertical_rig():
     vol = scenes.supernova(32, t=0.5)
     tf = lfdvr.TransferFunction.preset("fire", (0.0, 1.0))
     c = vol.center
-    cam = lfdvr.LightFieldCamera(c + np.array([0.0, 0.0, 4.0]), c, views=(1, 3),
-                                 view_size=(48, 48), fov_y=35.0, baseline=(0.0, 0.8), focus=2.5)
+    cam = lfdvr.LightFieldCamera(
+        c + np.array([0.0, 0.0, 4.0]),
+        c,
+        views=(1, 3),
+        view_size=(48, 48),
+        fov_y=35.0,
+        baseline=(0.0, 0.8),
+        focus=2.5,
+    )
     vtk_images, _ = vtk_peer.render_views_vtk(vol, tf, cam)
     ref = lfdvr.render(vol, cam, tf, method="naive", ert=vtk_peer.VTK_ERT).images
     c_vtk, c_ref = centroid(vtk_images)[:, 0], centroid(ref)[:, 0]

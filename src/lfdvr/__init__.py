@@ -10,9 +10,26 @@ from ._stream import Frame, Renderer, StepError, Stream
 from ._transfer import TransferFunction, load_transfer_function, percentile_range, preset_names
 from ._volume import Volume
 
-__all__ = ["Frame", "LightField", "LightFieldCamera", "Renderer", "Shading", "StepError", "Stream",
-           "TransferFunction", "Volume", "io", "iter_volumes", "load_transfer_function",
-           "percentile_range", "preset_names", "render", "set_simd", "simd_isa", "view"]
+__all__ = [
+    "Frame",
+    "LightField",
+    "LightFieldCamera",
+    "Renderer",
+    "Shading",
+    "StepError",
+    "Stream",
+    "TransferFunction",
+    "Volume",
+    "io",
+    "iter_volumes",
+    "load_transfer_function",
+    "percentile_range",
+    "preset_names",
+    "render",
+    "set_simd",
+    "simd_isa",
+    "view",
+]
 __version__ = "0.1.0"
 
 

@@ -37,8 +37,17 @@ class LightFieldCamera:
     its pixels are below float32 resolution) are refused.
     """
 
-    def __init__(self, center, look_at, up=(0.0, 1.0, 0.0), views=(1, 1), view_size=(256, 256),
-                 fov_y=30.0, baseline=(0.0, 0.0), focus=None):
+    def __init__(
+        self,
+        center,
+        look_at,
+        up=(0.0, 1.0, 0.0),
+        views=(1, 1),
+        view_size=(256, 256),
+        fov_y=30.0,
+        baseline=(0.0, 0.0),
+        focus=None,
+    ):
         set_ = object.__setattr__
         set_(self, "center", finite_vector("center", center, 3))
         set_(self, "look_at", finite_vector("look_at", look_at, 3))
@@ -75,8 +84,9 @@ class LightFieldCamera:
 
     def __setattr__(self, name, value):
         if getattr(self, "_frozen", False):
-            raise AttributeError(f"LightFieldCamera is immutable; use camera.replace({name}=...) "
-                                 "for a changed copy")
+            raise AttributeError(
+                f"LightFieldCamera is immutable; use camera.replace({name}=...) for a changed copy"
+            )
         object.__setattr__(self, name, value)
 
     def __delattr__(self, name):
@@ -84,13 +94,21 @@ class LightFieldCamera:
 
     def replace(self, **changes) -> LightFieldCamera:
         """A copy with some constructor arguments changed (validated like a new camera)."""
-        params = dict(center=self.center, look_at=self.look_at, up=self.up, views=self.views,
-                      view_size=self.view_size, fov_y=self.fov_y, baseline=self.baseline,
-                      focus=self._focus_arg)
+        params = dict(
+            center=self.center,
+            look_at=self.look_at,
+            up=self.up,
+            views=self.views,
+            view_size=self.view_size,
+            fov_y=self.fov_y,
+            baseline=self.baseline,
+            focus=self._focus_arg,
+        )
         unknown = set(changes) - set(params)
         if unknown:
-            raise TypeError(f"replace() got unknown arguments {sorted(unknown)}; "
-                            f"choose from {sorted(params)}")
+            raise TypeError(
+                f"replace() got unknown arguments {sorted(unknown)}; choose from {sorted(params)}"
+            )
         return type(self)(**{**params, **changes})
 
     def _check_float32(self):
@@ -103,7 +121,8 @@ class LightFieldCamera:
             raise ValueError(
                 f"the rig reaches {reach:.3g} world units (center, focal plane, baseline); "
                 f"the kernels' float32 arithmetic needs less than {MAX_COORDINATE:.0e}: lower "
-                "the baseline or focus, or rescale the scene (spacing, origin)")
+                "the baseline or focus, or rescale the scene (spacing, origin)"
+            )
         w, h = self.half_window
         W, H = self.view_size
         pixel = min(2.0 * w / W, 2.0 * h / H)
@@ -112,7 +131,8 @@ class LightFieldCamera:
                 f"a pixel spans {pixel:.3g} world units on the focal plane "
                 f"(focus={self.focus:.3g}, fov_y={self.fov_y:.3g}), below what float32 rays "
                 f"resolve at coordinates of {reach:.3g}: raise focus or fov_y, or bring the cameras (center, baseline) "
-                "closer to what they look at")
+                "closer to what they look at"
+            )
 
     def check_reach(self, volume, step=None):
         """Refuse rays too long for float32 sample positions: the farthest point of `volume`
@@ -128,15 +148,18 @@ class LightFieldCamera:
             raise ValueError(
                 f"the volume lies up to {far:.3g} world units from the cameras, {far / step:.3g} "
                 f"sample steps of {step:.3g}: float32 sample positions need it within "
-                f"{MAX_RAY_STEPS * step:.3g} (2^20 steps); move the camera closer or raise step")
+                f"{MAX_RAY_STEPS * step:.3g} (2^20 steps); move the camera closer or raise step"
+            )
 
     @property
     def view_cone(self) -> tuple[float, float]:
         """(horizontal, vertical) angle in degrees between the outermost cameras, seen from the
         centre of the focal plane."""
         nu, nv = self.views
-        return tuple(math.degrees(2.0 * math.atan(0.5 * (n - 1) * float(b) / self.focus))
-                     for n, b in zip((nu, nv), self.baseline))
+        return tuple(
+            math.degrees(2.0 * math.atan(0.5 * (n - 1) * float(b) / self.focus))
+            for n, b in zip((nu, nv), self.baseline)
+        )
 
     @classmethod
     def from_total_resolution(cls, center, look_at, total=(1024, 1024), views=(32, 32), **kw):
@@ -148,9 +171,25 @@ class LightFieldCamera:
         return cls(center, look_at, views=(nu, nv), view_size=(tw // nu, th // nv), **kw)
 
     @classmethod
-    def orbit(cls, volume, step=0, steps=50, distance=None, elevation=15.0, views=(8, 8),
-              view_size=(64, 64), fov_y=None, baseline=None, up=None, total=None, *,
-              zoom=None, view_cone=None, focus=None, margin=DEFAULT_MARGIN):
+    def orbit(
+        cls,
+        volume,
+        step=0,
+        steps=50,
+        distance=None,
+        elevation=15.0,
+        views=(8, 8),
+        view_size=(64, 64),
+        fov_y=None,
+        baseline=None,
+        up=None,
+        total=None,
+        *,
+        zoom=None,
+        view_cone=None,
+        focus=None,
+        margin=DEFAULT_MARGIN,
+    ):
         """The rig on a circle about `volume`'s centre, turning about `up`: step `step` of `steps`.
 
         The paper's experiment is a full rotation in 50 steps. The rig looks at the
@@ -182,8 +221,9 @@ class LightFieldCamera:
         up = up / np.linalg.norm(up)
         elevation = finite_float("elevation", elevation)
         if abs(elevation) >= 90.0:
-            raise ValueError("elevation must lie strictly between -90 and 90 degrees, "
-                             f"got {elevation}")
+            raise ValueError(
+                f"elevation must lie strictly between -90 and 90 degrees, got {elevation}"
+            )
         nu, nv = positive_int_pair("views", views)
         if total is not None:
             tw, th = positive_int_pair("total", total)
@@ -205,8 +245,9 @@ class LightFieldCamera:
             default = QUILT_VIEW_CONE if nv == 1 else GRID_VIEW_CONE
             cone = default if view_cone is None else finite_float("view_cone", view_cone)
             if not 0.0 <= cone <= MAX_VIEW_CONE:
-                raise ValueError(f"view_cone must lie in [0, {MAX_VIEW_CONE:g}] degrees, "
-                                 f"got {cone}")
+                raise ValueError(
+                    f"view_cone must lie in [0, {MAX_VIEW_CONE:g}] degrees, got {cone}"
+                )
         focus = None if focus is None else positive_float("focus", focus)
         if distance is not None:
             distance = positive_float("distance", distance)
@@ -240,11 +281,20 @@ class LightFieldCamera:
         side = np.cross(up, front)
         angle = 2.0 * math.pi * step / steps
         el = math.radians(elevation)
-        direction = (math.cos(el) * (math.cos(angle) * front + math.sin(angle) * side)
-                     + math.sin(el) * up)
+        direction = (
+            math.cos(el) * (math.cos(angle) * front + math.sin(angle) * side) + math.sin(el) * up
+        )
         target = np.asarray(volume.center, dtype=np.float64)
-        cam = cls(target + distance * direction, target, up=up, views=(nu, nv),
-                  view_size=(W, H), fov_y=fov_y, baseline=baseline, focus=focus)
+        cam = cls(
+            target + distance * direction,
+            target,
+            up=up,
+            views=(nu, nv),
+            view_size=(W, H),
+            fov_y=fov_y,
+            baseline=baseline,
+            focus=focus,
+        )
         cam.check_reach(volume)
         return cam
 
@@ -258,21 +308,34 @@ class LightFieldCamera:
     def camera_position(self, i: int, j: int) -> np.ndarray:
         nu, nv = self.views
         bx, by = self.baseline
-        return (self.center + (i - (nu - 1) / 2.0) * bx * self.right
-                - (j - (nv - 1) / 2.0) * by * self.true_up)
+        return (
+            self.center
+            + (i - (nu - 1) / 2.0) * bx * self.right
+            - (j - (nv - 1) / 2.0) * by * self.true_up
+        )
 
     def shared(self) -> dict:
         """The plain parameters the kernels read (see kernels/shared.h: CameraParams)."""
         w, h = self.half_window
-        return dict(center=self.center.tolist(), forward=self.forward.tolist(),
-                    right=self.right.tolist(), up=self.true_up.tolist(), focus=self.focus,
-                    half_w=w, half_h=h, views=self.views, view_size=self.view_size,
-                    baseline=self.baseline.tolist())
+        return dict(
+            center=self.center.tolist(),
+            forward=self.forward.tolist(),
+            right=self.right.tolist(),
+            up=self.true_up.tolist(),
+            focus=self.focus,
+            half_w=w,
+            half_h=h,
+            views=self.views,
+            view_size=self.view_size,
+            baseline=self.baseline.tolist(),
+        )
 
     def __repr__(self) -> str:
-        return (f"LightFieldCamera(center={self.center.tolist()}, look_at={self.look_at.tolist()}, "
-                f"views={self.views}, view_size={self.view_size}, fov_y={self.fov_y}, "
-                f"baseline={self.baseline.tolist()}, focus={self.focus})")
+        return (
+            f"LightFieldCamera(center={self.center.tolist()}, look_at={self.look_at.tolist()}, "
+            f"views={self.views}, view_size={self.view_size}, fov_y={self.fov_y}, "
+            f"baseline={self.baseline.tolist()}, focus={self.focus})"
+        )
 
 
 class _Framing:
@@ -313,8 +376,13 @@ class _Framing:
         F, (X, Y) = self._geometry(d)
         h = F * tan_y
         w = h * self.aspect
-        return min(self._clearance(w * self.inner[0], X, d, F),
-                   self._clearance(h * self.inner[1], Y, d, F)) >= self.radius
+        return (
+            min(
+                self._clearance(w * self.inner[0], X, d, F),
+                self._clearance(h * self.inner[1], Y, d, F),
+            )
+            >= self.radius
+        )
 
     def fit_distance(self, fov_y) -> float:
         tan_y = math.tan(math.radians(fov_y) / 2.0)
@@ -322,8 +390,10 @@ class _Framing:
         while not self._fits(hi, tan_y):
             lo, hi = hi, 2.0 * hi
             if not hi <= 1e12 * self.radius:  # (also ends the search on a NaN)
-                raise ValueError(f"no distance frames the volume with fov_y={fov_y} and this "
-                                 "baseline or focus: widen fov_y or lower the baseline")
+                raise ValueError(
+                    f"no distance frames the volume with fov_y={fov_y} and this "
+                    "baseline or focus: widen fov_y or lower the baseline"
+                )
         for _ in range(100):
             mid = 0.5 * (lo + hi)
             lo, hi = (lo, mid) if self._fits(mid, tan_y) else (mid, hi)
@@ -332,17 +402,21 @@ class _Framing:
     def fit_fov(self, d) -> float:
         F, (X, Y) = self._geometry(d)
         if d <= self.radius * 1.0001:
-            raise ValueError(f"distance {d:.4g} puts the cameras inside the volume's bounding "
-                             f"sphere (radius {self.radius:.4g} with the margin): the volume "
-                             "cannot fit in the views; give a larger distance, or fov_y")
+            raise ValueError(
+                f"distance {d:.4g} puts the cameras inside the volume's bounding "
+                f"sphere (radius {self.radius:.4g} with the margin): the volume "
+                "cannot fit in the views; give a larger distance, or fov_y"
+            )
 
         def half_needed(offset):
             lo, hi = 0.0, F
             while not self._clearance(hi, offset, d, F) >= self.radius:
                 lo, hi = hi, 2.0 * hi
                 if not hi <= 1e12 * F:  # (also ends the search on a NaN)
-                    raise ValueError(f"no field of view frames the volume at distance {d:.4g} "
-                                     "with this baseline or focus")
+                    raise ValueError(
+                        f"no field of view frames the volume at distance {d:.4g} "
+                        "with this baseline or focus"
+                    )
             for _ in range(100):
                 mid = 0.5 * (lo + hi)
                 fits = self._clearance(mid, offset, d, F) >= self.radius
@@ -352,6 +426,8 @@ class _Framing:
         h = max(half_needed(Y) / self.inner[1], half_needed(X) / self.inner[0] / self.aspect)
         fov = math.degrees(2.0 * math.atan(h / F))
         if fov >= 179.0:
-            raise ValueError(f"framing the volume at distance {d:.4g} needs fov_y={fov:.1f} "
-                             "degrees; give a larger distance")
+            raise ValueError(
+                f"framing the volume at distance {d:.4g} needs fov_y={fov:.1f} "
+                "degrees; give a larger distance"
+            )
         return fov

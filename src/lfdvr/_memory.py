@@ -46,11 +46,17 @@ def _read_int(path: str) -> int | None:
 
 
 def _cgroup_available() -> int | None:
-    for limit, usage in (("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),
-                         ("/sys/fs/cgroup/memory/memory.limit_in_bytes",
-                          "/sys/fs/cgroup/memory/memory.usage_in_bytes")):
+    for limit, usage in (
+        ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),
+        (
+            "/sys/fs/cgroup/memory/memory.limit_in_bytes",
+            "/sys/fs/cgroup/memory/memory.usage_in_bytes",
+        ),
+    ):
         lim, use = _read_int(limit), _read_int(usage)
-        if lim is not None and use is not None and lim < 1 << 60:  # v1 says "no limit" with a huge number
+        if (
+            lim is not None and use is not None and lim < 1 << 60
+        ):  # v1 says "no limit" with a huge number
             return max(lim - use, 0)
     return None
 
@@ -69,7 +75,11 @@ def _address_space_available() -> int | None:
 
 def available() -> int | None:
     """Bytes this process may still use (before the margin and reservations), or None if unknown."""
-    known = [v for v in (_meminfo_available(), _cgroup_available(), _address_space_available()) if v is not None]
+    known = [
+        v
+        for v in (_meminfo_available(), _cgroup_available(), _address_space_available())
+        if v is not None
+    ]
     return min(known) if known else None
 
 
@@ -86,10 +96,14 @@ def reserve(needs: dict[str, int], what: str, advice: str):
     with _lock:
         free = available()
         if free is not None and total > MARGIN * free - _reserved:
-            parts = ", ".join(f"{k} {_gib(v)}" for k, v in sorted(needs.items(), key=lambda kv: -kv[1]) if v)
+            parts = ", ".join(
+                f"{k} {_gib(v)}" for k, v in sorted(needs.items(), key=lambda kv: -kv[1]) if v
+            )
             others = f" ({_gib(_reserved)} of it held by other renders)" if _reserved else ""
-            raise MemoryError(f"{what} needs {_gib(total)} ({parts}) but {_gib(int(free))} of memory is "
-                              f"available{others}; {advice}")
+            raise MemoryError(
+                f"{what} needs {_gib(total)} ({parts}) but {_gib(int(free))} of memory is "
+                f"available{others}; {advice}"
+            )
         _reserved += total
     try:
         yield

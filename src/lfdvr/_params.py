@@ -10,14 +10,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 import numbers
+import os
 
 import numpy as np
 
 from . import _core
-from ._validate import positive_float
 from ._camera import LightFieldCamera
+from ._validate import positive_float
 from ._volume import Volume
 
 #: Leaf size (cells) of the octree baseline.
@@ -50,7 +50,9 @@ def shading_values(shading) -> Shading | None:
     try:
         vals = tuple(float(getattr(shading, k)) for k in ("ka", "kd", "ks", "shininess"))
     except (AttributeError, TypeError, ValueError):
-        raise TypeError("shading must be None, True or an object with ka, kd, ks, shininess") from None
+        raise TypeError(
+            "shading must be None, True or an object with ka, kd, ks, shininess"
+        ) from None
     if not all(math.isfinite(v) and v >= 0 for v in vals):
         raise ValueError(f"shading coefficients must be finite and non-negative, got {vals}")
     return Shading(*vals)
@@ -72,7 +74,9 @@ def camera_params(cam: LightFieldCamera, volume: Volume | None = None) -> _core.
         center = origin + rot @ (center - origin)
         forward, right, up = rot @ forward, rot @ right, rot @ up
     p = _core.CameraParams()
-    p.center, p.forward, p.right, p.up = (tuple(float(v) for v in vec) for vec in (center, forward, right, up))
+    p.center, p.forward, p.right, p.up = (
+        tuple(float(v) for v in vec) for vec in (center, forward, right, up)
+    )
     p.focus = cam.focus
     p.half_w, p.half_h = cam.half_window
     p.bx, p.by = (float(b) for b in cam.baseline)
@@ -81,22 +85,31 @@ def camera_params(cam: LightFieldCamera, volume: Volume | None = None) -> _core.
     return p
 
 
-def march_params(volume: Volume, step=None, ref_step=None, ert=1.0, shading=None,
-                 jitter=False) -> _core.MarchParams:
+def march_params(
+    volume: Volume, step=None, ref_step=None, ert=1.0, shading=None, jitter=False
+) -> _core.MarchParams:
     """Step, opacity exponent, early ray termination, jitter and shading as kernels/shared.h's
     MarchParams."""
     smallest = float(volume.spacing.min())
     step = 0.5 * smallest if step is None else positive_float("step", step)
     ref_step = smallest if ref_step is None else positive_float("ref_step", ref_step)
-    if isinstance(ert, (bool, np.bool_)) or not isinstance(ert, numbers.Real) or not (0.0 < float(ert) <= 1.0):
+    if (
+        isinstance(ert, (bool, np.bool_))
+        or not isinstance(ert, numbers.Real)
+        or not (0.0 < float(ert) <= 1.0)
+    ):
         raise ValueError(f"ert must be a number in (0, 1], got {ert!r}")
     if step < MIN_STEP_FRACTION * smallest:
-        raise ValueError(f"step {step:g} is below {MIN_STEP_FRACTION:g} of the smallest voxel spacing "
-                         f"({smallest:g}): samples that close add nothing to the picture but time; "
-                         f"use a step of at least {MIN_STEP_FRACTION * smallest:g}")
+        raise ValueError(
+            f"step {step:g} is below {MIN_STEP_FRACTION:g} of the smallest voxel spacing "
+            f"({smallest:g}): samples that close add nothing to the picture but time; "
+            f"use a step of at least {MIN_STEP_FRACTION * smallest:g}"
+        )
     samples = float(np.linalg.norm(volume.extent)) / step
     if samples > MAX_SAMPLES_PER_RAY:
-        raise ValueError(f"step {step} is absurdly small for this volume ({samples:.3g} samples per ray)")
+        raise ValueError(
+            f"step {step} is absurdly small for this volume ({samples:.3g} samples per ray)"
+        )
     p = _core.MarchParams()
     if not isinstance(jitter, (bool, np.bool_)):
         raise TypeError(f"jitter must be True or False, got {jitter!r}")

@@ -10,12 +10,12 @@ from typing import Literal
 import numpy as np
 
 from . import _core
-from ._params import BRICK_LEAF, OCTREE_LEAF, camera_params, default_brick_size, march_params
-from ._validate import as_volume
-from .backends import Backend, select
 from ._camera import LightFieldCamera
+from ._params import BRICK_LEAF, OCTREE_LEAF, camera_params, default_brick_size, march_params
 from ._transfer import TransferFunction
+from ._validate import as_volume
 from ._volume import Volume
+from .backends import Backend, select
 
 Method = Literal["naive", "octree", "bricked"]
 BackendName = Literal["cpu", "cuda", "auto"]
@@ -44,8 +44,10 @@ class RenderJob:
     backend: Backend
     camera: _core.CameraParams
     march: _core.MarchParams
-    brick_size: int = 0   # bricked: cells per brick edge
-    leaf_size: int = 0    # bricked: cells per leaf of the in-brick skipping (0: none, the paper's renderer)
+    brick_size: int = 0  # bricked: cells per brick edge
+    leaf_size: int = (
+        0  # bricked: cells per leaf of the in-brick skipping (0: none, the paper's renderer)
+    )
     octree_leaf: int = OCTREE_LEAF  # octree: cells per leaf
     sampling: str = "software"  # "software" (the CPU's trilinear) or "hardware" (CUDA textures)
 
@@ -67,10 +69,21 @@ def _brick_size(value) -> int:
     return int(value)
 
 
-def make_job(volume: Volume, camera: LightFieldCamera, tf: TransferFunction,
-             method: Method = "bricked", backend: BackendName = "cpu", step=None, ref_step=None,
-             ert: float = 1.0, shading=None, brick_size: int | None = None,
-             leaf_skip: bool = True, sampling: str | None = None, jitter: bool = False) -> RenderJob:
+def make_job(
+    volume: Volume,
+    camera: LightFieldCamera,
+    tf: TransferFunction,
+    method: Method = "bricked",
+    backend: BackendName = "cpu",
+    step=None,
+    ref_step=None,
+    ert: float = 1.0,
+    shading=None,
+    brick_size: int | None = None,
+    leaf_skip: bool = True,
+    sampling: str | None = None,
+    jitter: bool = False,
+) -> RenderJob:
     """Validates the arguments of `render` (see there) into a RenderJob."""
     volume = as_volume(volume)  # a numpy array is a volume of spacing 1
     _check_types(volume, camera, tf)
@@ -82,8 +95,10 @@ def make_job(volume: Volume, camera: LightFieldCamera, tf: TransferFunction,
     W, H = camera.view_size
     image_bytes = nu * nv * W * H * 16
     if image_bytes > 16 * 1024**3:
-        raise MemoryError(f"camera asks for a {image_bytes / 1024**3:.1f} GiB light field (more than the "
-                          "16 GiB one render may return); reduce views or view_size")
+        raise MemoryError(
+            f"camera asks for a {image_bytes / 1024**3:.1f} GiB light field (more than the "
+            "16 GiB one render may return); reduce views or view_size"
+        )
     if not isinstance(leaf_skip, (bool, np.bool_)):
         raise TypeError(f"leaf_skip must be True or False, got {leaf_skip!r}")
     bricks = 0
@@ -91,8 +106,18 @@ def make_job(volume: Volume, camera: LightFieldCamera, tf: TransferFunction,
         bricks = default_brick_size(volume) if brick_size is None else _brick_size(brick_size)
     leaf = BRICK_LEAF if (method == "bricked" and leaf_skip) else 0
     chosen = select(backend)
-    return RenderJob(volume, tf, method, chosen, camera_params(camera, volume), march, bricks, leaf,
-                     OCTREE_LEAF, chosen.sampling_mode(sampling))
+    return RenderJob(
+        volume,
+        tf,
+        method,
+        chosen,
+        camera_params(camera, volume),
+        march,
+        bricks,
+        leaf,
+        OCTREE_LEAF,
+        chosen.sampling_mode(sampling),
+    )
 
 
 def prepare_job(job: RenderJob):
@@ -150,11 +175,22 @@ def run_job(job: RenderJob, prepared=None, progress=None) -> LightField:
     return LightField(images, stats)
 
 
-def render(volume: Volume, camera: LightFieldCamera, tf: TransferFunction,
-           method: Method = "bricked", backend: BackendName = "cpu", step=None, ref_step=None,
-           ert: float = 1.0, shading=None, brick_size: int | None = None,
-           leaf_skip: bool = True, sampling: str | None = None, jitter: bool = False,
-           progress=None) -> LightField:
+def render(
+    volume: Volume,
+    camera: LightFieldCamera,
+    tf: TransferFunction,
+    method: Method = "bricked",
+    backend: BackendName = "cpu",
+    step=None,
+    ref_step=None,
+    ert: float = 1.0,
+    shading=None,
+    brick_size: int | None = None,
+    leaf_skip: bool = True,
+    sampling: str | None = None,
+    jitter: bool = False,
+    progress=None,
+) -> LightField:
     """Render `volume` through every view of `camera` with transfer function `tf`.
 
     `method` is "bricked" (the paper's brick-major pipeline), "octree"
@@ -178,5 +214,21 @@ def render(volume: Volume, camera: LightFieldCamera, tf: TransferFunction,
     `progress`, a callable, receives the fraction done (0..1) while the
     render runs (from another thread; image rows or bricks counted by the core).
     """
-    return run_job(make_job(volume, camera, tf, method, backend, step, ref_step, ert, shading,
-                            brick_size, leaf_skip, sampling, jitter), progress=progress)
+    return run_job(
+        make_job(
+            volume,
+            camera,
+            tf,
+            method,
+            backend,
+            step,
+            ref_step,
+            ert,
+            shading,
+            brick_size,
+            leaf_skip,
+            sampling,
+            jitter,
+        ),
+        progress=progress,
+    )

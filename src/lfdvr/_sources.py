@@ -7,12 +7,13 @@ from collections.abc import Iterable, Iterator
 
 import numpy as np
 
-from .io.readers import read_sequence
 from ._volume import Volume
+from .io.readers import read_sequence
 
 
-def iter_volumes(source, *, spacing=(1.0, 1.0, 1.0), origin=(0.0, 0.0, 0.0),
-                 dataset=None, copy: bool = True) -> Iterator[Volume]:
+def iter_volumes(
+    source, *, spacing=(1.0, 1.0, 1.0), origin=(0.0, 0.0, 0.0), dataset=None, copy: bool = True
+) -> Iterator[Volume]:
     """Volumes from a Volume, a 3D array, a 4D array (time first), a path (a 3D or
     4D file, a glob like "frames/*.nrrd" or a printf pattern like "f_%03d.mhd"),
     or any iterable (a generator of a simulation in flight) of Volumes or 3D arrays.
@@ -37,8 +38,9 @@ def iter_volumes(source, *, spacing=(1.0, 1.0, 1.0), origin=(0.0, 0.0, 0.0),
         return read_sequence(source, dataset=dataset)
     if isinstance(source, Iterable):
         return _coerce(iter(source), spacing, origin, copy)
-    raise TypeError("source must be a Volume, an array, a path or an iterable, "
-                    f"got {type(source).__name__}")
+    raise TypeError(
+        f"source must be a Volume, an array, a path or an iterable, got {type(source).__name__}"
+    )
 
 
 def copy_volume(volume: Volume) -> Volume:
@@ -67,5 +69,6 @@ def _coerce(items: Iterator, spacing, origin, copy: bool) -> Iterator[Volume]:
                 volume = copy_volume(volume)
             yield volume
         else:
-            raise TypeError(f"step {index} of the source is a {type(item).__name__}, "
-                            "not a Volume or a 3D array")
+            raise TypeError(
+                f"step {index} of the source is a {type(item).__name__}, not a Volume or a 3D array"
+            )

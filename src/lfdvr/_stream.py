@@ -63,11 +63,11 @@ class StepError(RuntimeError):
 class Frame:
     """One rendered time step."""
 
-    index: int              # position of the step in the source
-    timestamp: float        # time.time() when the step left the source
+    index: int  # position of the step in the source
+    timestamp: float  # time.time() when the step left the source
     light_field: LightField
-    timings: dict           # seconds: ingest, prepare, render, latency (source to delivery)
-    dropped: int = 0        # steps dropped ("latest") since the previous frame
+    timings: dict  # seconds: ingest, prepare, render, latency (source to delivery)
+    dropped: int = 0  # steps dropped ("latest") since the previous frame
 
     @property
     def images(self):
@@ -88,7 +88,7 @@ class _Failure:
     error: BaseException
 
 
-_DONE = object()     # the source is exhausted
+_DONE = object()  # the source is exhausted
 _STOPPED = object()  # what a wait returns once the stream has stopped
 
 
@@ -143,8 +143,15 @@ class Renderer:
         job = self._job(volume)
         return run_job(job, prepare_job(job), progress=progress)
 
-    def stream(self, source, *, mode: Mode = "lossless", queue_size: int = 2, copy: bool = True,
-               **source_options) -> Stream:
+    def stream(
+        self,
+        source,
+        *,
+        mode: Mode = "lossless",
+        queue_size: int = 2,
+        copy: bool = True,
+        **source_options,
+    ) -> Stream:
         """Frames of every step of `source` (see sources.iter_volumes), in order.
 
         `copy=True` (the default) copies each step's voxels as it leaves the
@@ -257,8 +264,12 @@ class _Channel:
         not a hang."""
         with self._cond:
             while not self._items and not self._stop.is_set():
-                if producer is not None and producer.ident is not None \
-                        and not producer.is_alive() and not self._items:
+                if (
+                    producer is not None
+                    and producer.ident is not None
+                    and not producer.is_alive()
+                    and not self._items
+                ):
                     raise RuntimeError(f"lfdvr stream: {producer.name} ended without a result")
                 self._cond.wait(_TICK)
             if self._stop.is_set():
@@ -287,8 +298,12 @@ class _Pipeline:
         sid = next(_stream_ids)
         self.ingest_thread, self.prepare_thread, self.render_thread = self.threads = [
             threading.Thread(target=f, daemon=True, name=f"lfdvr-stream{sid}-{name}")
-            for f, name in ((self._ingest, "ingest"), (self._prepare, "prepare"),
-                            (self._render, "render"))]
+            for f, name in (
+                (self._ingest, "ingest"),
+                (self._prepare, "prepare"),
+                (self._render, "render"),
+            )
+        ]
         self._start_lock = threading.Lock()
 
     def frames(self) -> Iterator[Frame]:
@@ -318,8 +333,11 @@ class _Pipeline:
         for ch in (self.ingested, self.prepared, self.done):
             ch.clear()
         me = threading.current_thread()
-        for t, wait in ((self.prepare_thread, _JOIN_WORKERS), (self.render_thread, _JOIN_WORKERS),
-                        (self.ingest_thread, _JOIN_SOURCE)):
+        for t, wait in (
+            (self.prepare_thread, _JOIN_WORKERS),
+            (self.render_thread, _JOIN_WORKERS),
+            (self.ingest_thread, _JOIN_SOURCE),
+        ):
             if t is not me and t.ident is not None:
                 t.join(wait)  # the ingest thread may stay inside a blocked source: abandoned
 

@@ -18,41 +18,56 @@ ALIASES = {"gray": "grey"}
 # beyond the ends. CT values are Hounsfield units; the others are fractions of the data's
 # range (None: the range comes from the data). Opacities are per reference step (one voxel).
 MODALITY = {
-    "ct-bone": ((
-        (100.0, 0.55, 0.25, 0.15, 0.0),
-        (200.0, 0.80, 0.55, 0.35, 0.08),
-        (400.0, 0.95, 0.88, 0.75, 0.45),
-        (1000.0, 1.00, 0.98, 0.92, 0.80),
-        (2000.0, 1.00, 1.00, 1.00, 0.90),
-    ), "HU"),
-    "ct-soft-tissue": ((
-        (-300.0, 0.40, 0.20, 0.15, 0.0),
-        (-100.0, 0.85, 0.65, 0.45, 0.02),  # fat
-        (40.0, 0.80, 0.30, 0.25, 0.10),  # muscle, organs
-        (200.0, 0.95, 0.60, 0.50, 0.20),  # contrast-enhanced tissue
-        (400.0, 1.00, 0.95, 0.88, 0.60),  # bone
-        (1500.0, 1.00, 1.00, 1.00, 0.80),
-    ), "HU"),
-    "ct-lung": ((
-        (-1000.0, 0.30, 0.30, 0.40, 0.0),  # air: clear
-        (-900.0, 0.70, 0.55, 0.55, 0.02),
-        (-600.0, 0.90, 0.60, 0.55, 0.12),  # parenchyma, airway walls
-        (-300.0, 0.95, 0.70, 0.60, 0.05),
-        (-100.0, 0.90, 0.80, 0.70, 0.0),  # soft tissue and beyond: clear
-    ), "HU"),
-    "mr-default": ((
-        (0.00, 0.00, 0.00, 0.00, 0.0),
-        (0.08, 0.30, 0.05, 0.02, 0.0),
-        (0.25, 0.60, 0.30, 0.15, 0.08),
-        (0.60, 0.85, 0.75, 0.60, 0.25),
-        (1.00, 1.00, 1.00, 1.00, 0.45),
-    ), None),
-    "ultrasound": ((
-        (0.00, 0.00, 0.00, 0.00, 0.0),
-        (0.20, 0.50, 0.25, 0.05, 0.0),
-        (0.50, 0.90, 0.60, 0.25, 0.15),
-        (1.00, 1.00, 0.95, 0.80, 0.50),
-    ), None),
+    "ct-bone": (
+        (
+            (100.0, 0.55, 0.25, 0.15, 0.0),
+            (200.0, 0.80, 0.55, 0.35, 0.08),
+            (400.0, 0.95, 0.88, 0.75, 0.45),
+            (1000.0, 1.00, 0.98, 0.92, 0.80),
+            (2000.0, 1.00, 1.00, 1.00, 0.90),
+        ),
+        "HU",
+    ),
+    "ct-soft-tissue": (
+        (
+            (-300.0, 0.40, 0.20, 0.15, 0.0),
+            (-100.0, 0.85, 0.65, 0.45, 0.02),  # fat
+            (40.0, 0.80, 0.30, 0.25, 0.10),  # muscle, organs
+            (200.0, 0.95, 0.60, 0.50, 0.20),  # contrast-enhanced tissue
+            (400.0, 1.00, 0.95, 0.88, 0.60),  # bone
+            (1500.0, 1.00, 1.00, 1.00, 0.80),
+        ),
+        "HU",
+    ),
+    "ct-lung": (
+        (
+            (-1000.0, 0.30, 0.30, 0.40, 0.0),  # air: clear
+            (-900.0, 0.70, 0.55, 0.55, 0.02),
+            (-600.0, 0.90, 0.60, 0.55, 0.12),  # parenchyma, airway walls
+            (-300.0, 0.95, 0.70, 0.60, 0.05),
+            (-100.0, 0.90, 0.80, 0.70, 0.0),  # soft tissue and beyond: clear
+        ),
+        "HU",
+    ),
+    "mr-default": (
+        (
+            (0.00, 0.00, 0.00, 0.00, 0.0),
+            (0.08, 0.30, 0.05, 0.02, 0.0),
+            (0.25, 0.60, 0.30, 0.15, 0.08),
+            (0.60, 0.85, 0.75, 0.60, 0.25),
+            (1.00, 1.00, 1.00, 1.00, 0.45),
+        ),
+        None,
+    ),
+    "ultrasound": (
+        (
+            (0.00, 0.00, 0.00, 0.00, 0.0),
+            (0.20, 0.50, 0.25, 0.05, 0.0),
+            (0.50, 0.90, 0.60, 0.25, 0.15),
+            (1.00, 1.00, 0.95, 0.80, 0.50),
+        ),
+        None,
+    ),
 }
 MODALITY_TABLE_SIZE = 1024  # fine enough for a bone edge over a few dozen HU
 
@@ -86,20 +101,22 @@ class TransferFunction:
         object.__setattr__(self, "value_range", (lo, hi))
 
     def __setattr__(self, name, value):
-        raise AttributeError(f"TransferFunction is immutable; use tf.replace({name}=...) "
-                             "for a changed copy")
+        raise AttributeError(
+            f"TransferFunction is immutable; use tf.replace({name}=...) for a changed copy"
+        )
 
     def __delattr__(self, name):
         raise AttributeError("TransferFunction is immutable")
 
     def replace(self, *, table=None, value_range=None) -> TransferFunction:
         """A copy with a new table and/or value range (validated like a new one)."""
-        return type(self)(self.table if table is None else table,
-                          self.value_range if value_range is None else value_range)
+        return type(self)(
+            self.table if table is None else table,
+            self.value_range if value_range is None else value_range,
+        )
 
     @classmethod
-    def ramp(cls, value_range=(0.0, 1.0), color=(1.0, 1.0, 1.0), opacity=0.1, threshold=0.0,
-             n=256):
+    def ramp(cls, value_range=(0.0, 1.0), color=(1.0, 1.0, 1.0), opacity=0.1, threshold=0.0, n=256):
         """Constant colour; alpha zero below `threshold` (in u) and rising linearly to `opacity`."""
         u = np.linspace(0.0, 1.0, n)
         alpha = np.clip((u - threshold) / max(1.0 - threshold, 1e-6), 0.0, 1.0) * opacity
@@ -138,8 +155,9 @@ def _value_range(value_range) -> tuple[float, float]:
         lo32, hi32 = np.float32(lo), np.float32(hi)
         narrow_or_wide = not np.isfinite(hi32 - lo32) or hi32 <= lo32
     if narrow_or_wide:
-        raise ValueError(f"value_range {(lo, hi)} is not a float32 interval "
-                         "(too wide or too narrow)")
+        raise ValueError(
+            f"value_range {(lo, hi)} is not a float32 interval (too wide or too narrow)"
+        )
     return lo, hi
 
 
@@ -161,15 +179,19 @@ def preset_table(name: str) -> tuple[np.ndarray, tuple[float, float] | None]:
     try:
         import matplotlib
     except ImportError:
-        raise ValueError(f"unknown transfer-function preset {name!r}; choose one of "
-                         f"{', '.join(preset_names())} (matplotlib's colormap names need "
-                         "matplotlib: pip install lfdvr[plots])") from None
+        raise ValueError(
+            f"unknown transfer-function preset {name!r}; choose one of "
+            f"{', '.join(preset_names())} (matplotlib's colormap names need "
+            "matplotlib: pip install lfdvr[plots])"
+        ) from None
     try:
         cmap = matplotlib.colormaps[name]
     except KeyError:
-        raise ValueError(f"unknown transfer-function preset {name!r}; choose one of "
-                         f"{', '.join(preset_names())} or a matplotlib colormap name "
-                         "(viridis, magma, ...)") from None
+        raise ValueError(
+            f"unknown transfer-function preset {name!r}; choose one of "
+            f"{', '.join(preset_names())} or a matplotlib colormap name "
+            "(viridis, magma, ...)"
+        ) from None
     u = np.linspace(0.0, 1.0, 256)
     rgb = np.asarray(cmap(u), dtype=np.float64)[:, :3]
     return np.column_stack([rgb, u * 0.3]), None  # the opacity ramp of 'grey'
@@ -178,8 +200,9 @@ def preset_table(name: str) -> tuple[np.ndarray, tuple[float, float] | None]:
 def _builtin_table(name: str) -> np.ndarray:
     u = np.linspace(0.0, 1.0, 256)
     if name == "fire":
-        rgb = np.stack([np.clip(3 * u, 0, 1), np.clip(3 * u - 1, 0, 1),
-                        np.clip(3 * u - 2, 0, 1)], 1)
+        rgb = np.stack(
+            [np.clip(3 * u, 0, 1), np.clip(3 * u - 1, 0, 1), np.clip(3 * u - 2, 0, 1)], 1
+        )
         alpha = np.clip((u - 0.15) / 0.85, 0, 1) ** 1.5 * 0.3
     elif name == "bone":
         rgb = np.stack([0.9 * u + 0.1, 0.85 * u + 0.1, 0.75 * u + 0.1], 1)

@@ -60,11 +60,15 @@ def as_volume(value, name: str = "volume"):
         return value
     if isinstance(value, np.ndarray):
         if value.ndim != 3:
-            raise ValueError(f"{name} must be an lfdvr.Volume or a 3D array (nz, ny, nx), "
-                             f"got a {value.ndim}D array of shape {value.shape}")
+            raise ValueError(
+                f"{name} must be an lfdvr.Volume or a 3D array (nz, ny, nx), "
+                f"got a {value.ndim}D array of shape {value.shape}"
+            )
         return Volume(value)
-    raise TypeError(f"{name} must be an lfdvr.Volume (lfdvr.Volume(data, spacing=(sx, sy, sz))) "
-                    f"or a 3D numpy array, got {type(value).__name__}")
+    raise TypeError(
+        f"{name} must be an lfdvr.Volume (lfdvr.Volume(data, spacing=(sx, sy, sz))) "
+        f"or a 3D numpy array, got {type(value).__name__}"
+    )
 
 
 def finite_float(name: str, value) -> float:

@@ -104,8 +104,10 @@ class Volume:
         with np.errstate(over="ignore"):
             far = origin + (np.array(data.shape[::-1], np.float64) - 1.0) * spacing
         if not np.all(np.isfinite(far)):
-            raise ValueError(f"spacing {spacing.tolist()} and origin {origin.tolist()} put the volume's "
-                             f"far corner beyond float range for its {data.shape[::-1]} voxels")
+            raise ValueError(
+                f"spacing {spacing.tolist()} and origin {origin.tolist()} put the volume's "
+                f"far corner beyond float range for its {data.shape[::-1]} voxels"
+            )
         for a in (spacing, origin, dmat):
             a.flags.writeable = False
         set_ = object.__setattr__
@@ -205,8 +207,16 @@ class Volume:
         return (lo, hi) if hi > lo else (lo, lo + 1.0)
 
     def __reduce__(self):
-        return (_rebuild, (np.array(self._data), self._spacing.copy(), self._origin.copy(),
-                           self._direction.copy(), self._oriented))
+        return (
+            _rebuild,
+            (
+                np.array(self._data),
+                self._spacing.copy(),
+                self._origin.copy(),
+                self._direction.copy(),
+                self._oriented,
+            ),
+        )
 
     def __repr__(self) -> str:
         extra = f", direction={self._direction.round(6).tolist()}" if self._oriented else ""

@@ -16,8 +16,16 @@ from .backends import cuda
 from .bench import run_bench
 from .demo import run_demo
 
-USER_ERRORS = (ValueError, TypeError, FileNotFoundError, ImportError, MemoryError, RuntimeError,
-               OSError, KeyError)
+USER_ERRORS = (
+    ValueError,
+    TypeError,
+    FileNotFoundError,
+    ImportError,
+    MemoryError,
+    RuntimeError,
+    OSError,
+    KeyError,
+)
 
 # Modules that add a subcommand with `add_parser(subparsers)` (each sets `func` on its parser);
 # a module that is not there (an optional part) is skipped.
@@ -31,8 +39,10 @@ def cmd_demo(args) -> int:
 
 def cmd_info(args) -> int:
     print(f"lfdvr {__version__}")
-    print(f"cpu backend: {_core.max_threads()} OpenMP threads, SIMD {simd_isa()} of "
-          f"{', '.join(_core.simd_isas())} (float32 volumes; LFDVR_SIMD chooses)")
+    print(
+        f"cpu backend: {_core.max_threads()} OpenMP threads, SIMD {simd_isa()} of "
+        f"{', '.join(_core.simd_isas())} (float32 volumes; LFDVR_SIMD chooses)"
+    )
     for level in (2, 3):
         size = cache_bytes(level)
         print(f"  L{level} cache: {size // 1024 if size else '?'} KiB")
@@ -46,11 +56,22 @@ def cmd_info(args) -> int:
 
 def cmd_bench(args) -> int:
     studies = [s for s in args.studies.split(",") if s] if args.studies else None
-    result = run_bench(args.preset, out=args.out, backend=args.backend, scene=args.scene, path=args.input,
-                       dataset=args.dataset, size=args.size, steps=args.steps, repeats=args.repeats,
-                       studies=studies, peer=not args.no_peer, stream=not args.no_stream,
-                       plots=not args.no_plots,
-                       argv=sys.argv[1:] if argv_is_cli() else None)
+    result = run_bench(
+        args.preset,
+        out=args.out,
+        backend=args.backend,
+        scene=args.scene,
+        path=args.input,
+        dataset=args.dataset,
+        size=args.size,
+        steps=args.steps,
+        repeats=args.repeats,
+        studies=studies,
+        peer=not args.no_peer,
+        stream=not args.no_stream,
+        plots=not args.no_plots,
+        argv=sys.argv[1:] if argv_is_cli() else None,
+    )
     return 1 if result["failed"] else 0
 
 
@@ -59,8 +80,11 @@ def argv_is_cli() -> bool:
 
 
 def _add_demo(sub):
-    p = sub.add_parser("demo", help="the built-in time-varying supernova to a quilt video, "
-                       "a still quilt and a grid image in out/")
+    p = sub.add_parser(
+        "demo",
+        help="the built-in time-varying supernova to a quilt video, "
+        "a still quilt and a grid image in out/",
+    )
     p.add_argument("--out", default="out")
     p.add_argument("--size", type=A.positive_int, default=128, help="voxels per side (128)")
     p.add_argument("--steps", type=A.positive_int, default=12, help="time steps (12)")
@@ -69,11 +93,18 @@ def _add_demo(sub):
 
 
 def _add_bench(sub):
-    p = sub.add_parser("bench", help="the paper's experiments side by side: JSON, CSV, tables and plots",
-                       description="Times naive, octree and bricked renderers interleaved over the rig's "
-                       "orbit; see docs/benchmarks.md.")
-    p.add_argument("--preset", choices=["quick", "cpu", "gpu", "paper"], default="quick",
-                   help="quick: CI smoke run; cpu: ~6 min on 2 cores; gpu, paper: for a GPU")
+    p = sub.add_parser(
+        "bench",
+        help="the paper's experiments side by side: JSON, CSV, tables and plots",
+        description="Times naive, octree and bricked renderers interleaved over the rig's "
+        "orbit; see docs/benchmarks.md.",
+    )
+    p.add_argument(
+        "--preset",
+        choices=["quick", "cpu", "gpu", "paper"],
+        default="quick",
+        help="quick: CI smoke run; cpu: ~6 min on 2 cores; gpu, paper: for a GPU",
+    )
     p.add_argument("--backend", choices=["cpu", "cuda", "auto"], default="cpu")
     p.add_argument("--out", help="results folder (default out/bench-PRESET)")
     p.add_argument("--scene", default="supernova", help="built-in scene (default supernova)")
@@ -84,7 +115,9 @@ def _add_bench(sub):
     p.add_argument("--repeats", type=A.positive_int, help="repetitions per configuration")
     p.add_argument("--studies", help="comma list: run only these studies of the preset")
     p.add_argument("--no-peer", action="store_true", help="skip the VTK peer quilt")
-    p.add_argument("--no-stream", action="store_true", help="skip the streaming overlap measurement")
+    p.add_argument(
+        "--no-stream", action="store_true", help="skip the streaming overlap measurement"
+    )
     p.add_argument("--no-plots", action="store_true", help="skip the matplotlib figures")
     p.set_defaults(func=cmd_bench)
 
@@ -107,8 +140,10 @@ def _subcommand_adders():
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = A.OneLineParser(prog="lfdvr", description=(
-        "Light-field direct volume rendering of streaming, time-varying volumes."))
+    parser = A.OneLineParser(
+        prog="lfdvr",
+        description=("Light-field direct volume rendering of streaming, time-varying volumes."),
+    )
     parser.add_argument("--version", action="version", version=f"lfdvr {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for add in _subcommand_adders():

@@ -60,25 +60,30 @@ def non_negative_number(text) -> float:
 
 def angle_below(limit: float, name: str):
     """Degrees in (0, limit)."""
+
     def parse(text) -> float:
         value = number(text)
         if not 0 < value < limit:
-            raise argparse.ArgumentTypeError(f"{name} must lie between 0 and {limit:g} degrees, "
-                                             f"got {text!r}")
+            raise argparse.ArgumentTypeError(
+                f"{name} must lie between 0 and {limit:g} degrees, got {text!r}"
+            )
         return value
+
     return parse
 
 
 def elevation(text) -> float:
     value = number(text)
     if not -90 < value < 90:
-        raise argparse.ArgumentTypeError("expected degrees strictly between -90 and 90, "
-                                         f"got {text!r}")
+        raise argparse.ArgumentTypeError(
+            f"expected degrees strictly between -90 and 90, got {text!r}"
+        )
     return value
 
 
 def pair(name: str):
     """'8x6' -> (8, 6), both positive."""
+
     def parse(text) -> tuple[int, int]:
         try:
             a, b = str(text).lower().split("x")
@@ -88,6 +93,7 @@ def pair(name: str):
         if a < 1 or b < 1:
             raise argparse.ArgumentTypeError(f"{name} must be positive on both sides, got {text!r}")
         return a, b
+
     return parse
 
 
@@ -105,8 +111,9 @@ def up_vector(text) -> tuple[float, float, float]:
     except ValueError:
         v = ()
     if len(v) != 3 or not all(math.isfinite(c) for c in v) or not any(v):
-        raise argparse.ArgumentTypeError(f"up must be an axis (+z, -y, ...) or three numbers "
-                                         f"x,y,z not all zero, got {text!r}")
+        raise argparse.ArgumentTypeError(
+            f"up must be an axis (+z, -y, ...) or three numbers x,y,z not all zero, got {text!r}"
+        )
     return v
 
 

@@ -12,9 +12,9 @@ import time
 
 from . import io, scenes
 from ._camera import LightFieldCamera
-from .progress import Progress
 from ._stream import Renderer
 from ._transfer import TransferFunction
+from .progress import Progress
 
 QUILT_VIEWS = (48, 1)  # Looking Glass Portrait: 8 x 6 tiles, horizontal parallax only
 QUILT_VIEW_SIZE = (96, 128)  # aspect 0.75, as the Portrait's views
@@ -26,15 +26,24 @@ ZOOM = 1.4
 
 def _quilt_camera(volume, step, view_size):
     # Views differ only horizontally: an off-axis row of cameras over a 40 degree view cone.
-    return LightFieldCamera.orbit(volume, step=step, steps=200, views=QUILT_VIEWS,
-                                  view_size=view_size, elevation=10.0, zoom=ZOOM)
+    return LightFieldCamera.orbit(
+        volume,
+        step=step,
+        steps=200,
+        views=QUILT_VIEWS,
+        view_size=view_size,
+        elevation=10.0,
+        zoom=ZOOM,
+    )
 
 
 def run_demo(out="out", size=128, steps=12, backend="auto", log=print):
     os.makedirs(out, exist_ok=True)
     tf = TransferFunction.preset("fire")
     first = scenes.supernova(size, t=0.0)
-    renderer = Renderer(_quilt_camera(first, 0, QUILT_VIEW_SIZE), tf, backend=backend, shading=True, jitter=True)
+    renderer = Renderer(
+        _quilt_camera(first, 0, QUILT_VIEW_SIZE), tf, backend=backend, shading=True, jitter=True
+    )
     t0 = time.perf_counter()
     times = [0.2 + 0.8 * k / max(steps - 1, 1) for k in range(steps)]
     bar = Progress(steps, "supernova quilt video")
@@ -50,22 +59,39 @@ def run_demo(out="out", size=128, steps=12, backend="auto", log=print):
             yield frame.images
 
     W, H = QUILT_VIEW_SIZE  # the encoder starts before the stream (see write_quilt_video)
-    video = io.write_quilt_video(quilts(), os.path.join(out, "supernova_quilt_qs8x6a0.75.mp4"),
-                                 fps=8, columns=8, rows=6, size=(8 * W, 6 * H))
+    video = io.write_quilt_video(
+        quilts(),
+        os.path.join(out, "supernova_quilt_qs8x6a0.75.mp4"),
+        fps=8,
+        columns=8,
+        rows=6,
+        size=(8 * W, 6 * H),
+    )
     bar.close()
-    log(f"wrote {video} ({steps} quilts, {time.perf_counter() - t0:.1f} s, "
-        f"{stats.get('backend')} backend)")
+    log(
+        f"wrote {video} ({steps} quilts, {time.perf_counter() - t0:.1f} s, "
+        f"{stats.get('backend')} backend)"
+    )
 
     still_volume = scenes.supernova(size, t=0.7)
-    still = Renderer(_quilt_camera(still_volume, 0, (192, 256)), tf, backend=backend, shading=True, jitter=True)
-    path = io.write_quilt(still.render(still_volume).images, os.path.join(out, "supernova"),
-                          columns=8, rows=6, background=BACKGROUND)
+    still = Renderer(
+        _quilt_camera(still_volume, 0, (192, 256)), tf, backend=backend, shading=True, jitter=True
+    )
+    path = io.write_quilt(
+        still.render(still_volume).images,
+        os.path.join(out, "supernova"),
+        columns=8,
+        rows=6,
+        background=BACKGROUND,
+    )
     log(f"wrote {path}")
 
-    grid_cam = LightFieldCamera.orbit(still_volume, step=6, views=(5, 5), view_size=(160, 160),
-                                      zoom=ZOOM)
+    grid_cam = LightFieldCamera.orbit(
+        still_volume, step=6, views=(5, 5), view_size=(160, 160), zoom=ZOOM
+    )
     grid = Renderer(grid_cam, tf, backend=backend, shading=True, jitter=True).render(still_volume)
-    path = io.write_grid(grid.images, os.path.join(out, "supernova_grid_5x5.png"),
-                         background=BACKGROUND)
+    path = io.write_grid(
+        grid.images, os.path.join(out, "supernova_grid_5x5.png"), background=BACKGROUND
+    )
     log(f"wrote {path}")
     log(f"demo done in {time.perf_counter() - t0:.1f} s")

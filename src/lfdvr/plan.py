@@ -13,8 +13,8 @@ import dataclasses
 import numpy as np
 
 from . import _core
-from ._params import camera_params, march_params, volume_args
 from ._camera import LightFieldCamera
+from ._params import camera_params, march_params, volume_args
 from ._transfer import TransferFunction
 from ._volume import Volume
 
@@ -42,21 +42,33 @@ class Plan:
     sub_buffer_bytes: int
 
 
-def make_plan(volume: Volume, camera: LightFieldCamera, tf: TransferFunction,
-              brick_size: int) -> Plan:
+def make_plan(
+    volume: Volume, camera: LightFieldCamera, tf: TransferFunction, brick_size: int
+) -> Plan:
     lo, hi = tf.value_range
-    d = _core.plan(*volume_args(volume), tf.table, lo, hi, camera_params(camera, volume), int(brick_size))
+    d = _core.plan(
+        *volume_args(volume), tf.table, lo, hi, camera_params(camera, volume), int(brick_size)
+    )
     return Plan(brick_size=int(brick_size), **d)
 
 
-def check_plan(volume: Volume, camera: LightFieldCamera, plan: Plan, step=None,
-               max_report: int = 10) -> tuple[int, list[str]]:
+def check_plan(
+    volume: Volume, camera: LightFieldCamera, plan: Plan, step=None, max_report: int = 10
+) -> tuple[int, list[str]]:
     """(number of pixels whose rays the plan composites out of order, first messages)."""
     march = march_params(volume, step)
     as_i32 = lambda a: np.ascontiguousarray(a, dtype=np.int32)  # noqa: E731
     _, spacing, origin = volume_args(volume)
-    return _core.check_plan(list(volume.dims), spacing, origin, camera_params(camera, volume), march,
-                            plan.brick_size,
-                            as_i32(plan.render_order), as_i32(plan.entries).reshape(-1, 7),
-                            as_i32(plan.buffers).reshape(-1, 5),
-                            np.ascontiguousarray(plan.brick_empty, dtype=np.uint8), max_report)
+    return _core.check_plan(
+        list(volume.dims),
+        spacing,
+        origin,
+        camera_params(camera, volume),
+        march,
+        plan.brick_size,
+        as_i32(plan.render_order),
+        as_i32(plan.entries).reshape(-1, 7),
+        as_i32(plan.buffers).reshape(-1, 5),
+        np.ascontiguousarray(plan.brick_empty, dtype=np.uint8),
+        max_report,
+    )

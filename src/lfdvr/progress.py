@@ -55,7 +55,9 @@ class Progress:
         done = f"{self.n}/{self.total}" if self.total else f"{self.n}"
         share = f" ({100 * self.n / self.total:.0f}%)" if self.total else ""
         units = self.unit if self.unit == "%" else self.unit + "s"
-        log(f"{self.desc} {done} {units}{share}, {time.perf_counter() - self.t0:.1f} s", self.stream)
+        log(
+            f"{self.desc} {done} {units}{share}, {time.perf_counter() - self.t0:.1f} s", self.stream
+        )
 
     def close(self):
         if self._bar is not None:

@@ -38,12 +38,18 @@ SCENE_BYTES_PER_VOXEL = scenes.BYTES_PER_VOXEL  # a float32 scene and its genera
 
 def add_parser(subparsers):
     p = subparsers.add_parser(
-        "render", help="render a volume file, a sequence or a built-in scene",
+        "render",
+        help="render a volume file, a sequence or a built-in scene",
         description="Render a volume file, a 4D file, a sequence of files (glob or printf "
         "pattern) or a built-in scene into light-field images, Looking Glass quilts and quilt "
-        "videos. See docs/cli.md.")
-    p.add_argument("input", nargs="?", help="volume file, 4D file, glob ('frames/*.nrrd') or "
-                   "printf pattern ('step_%%03d.nrrd'), or a folder")
+        "videos. See docs/cli.md.",
+    )
+    p.add_argument(
+        "input",
+        nargs="?",
+        help="volume file, 4D file, glob ('frames/*.nrrd') or "
+        "printf pattern ('step_%%03d.nrrd'), or a folder",
+    )
     p.add_argument("--scene", help="built-in scene: supernova, heart, vortex, marschner_lobb")
     p.add_argument("--size", type=A.positive_int, help="voxels per side of a built-in scene (96)")
     p.add_argument("--frames", type=A.positive_int, help="time steps of a built-in scene (1)")
@@ -51,79 +57,147 @@ def add_parser(subparsers):
 
     rig = p.add_argument_group("rig (one of)")
     kind = rig.add_mutually_exclusive_group()
-    kind.add_argument("--views", type=A.pair("views"),
-                      help="full-parallax rig: columns x rows of views (default 8x6), for "
-                      "grid, views, exr and npy; UVx1 is horizontal-only and makes quilts too")
-    kind.add_argument("--quilt", type=A.pair("quilt"), metavar="CxR",
-                      help="Looking Glass quilt: C*R horizontal-only views laid out C x R")
-    kind.add_argument("--device", type=str.lower, metavar="NAME",
-                      help="Looking Glass display: its quilt layout, tile size and view cone "
-                      "(portrait, go, 16, 32, 16-spatial, 16-gen1, 32-gen1, 65)")
+    kind.add_argument(
+        "--views",
+        type=A.pair("views"),
+        help="full-parallax rig: columns x rows of views (default 8x6), for "
+        "grid, views, exr and npy; UVx1 is horizontal-only and makes quilts too",
+    )
+    kind.add_argument(
+        "--quilt",
+        type=A.pair("quilt"),
+        metavar="CxR",
+        help="Looking Glass quilt: C*R horizontal-only views laid out C x R",
+    )
+    kind.add_argument(
+        "--device",
+        type=str.lower,
+        metavar="NAME",
+        help="Looking Glass display: its quilt layout, tile size and view cone "
+        "(portrait, go, 16, 32, 16-spatial, 16-gen1, 32-gen1, 65)",
+    )
     size = rig.add_mutually_exclusive_group()
-    size.add_argument("--view-size", type=A.pair("view size"), metavar="WxH",
-                      help="pixels per view (default 96x128, or the device's tile)")
-    size.add_argument("--total", type=A.pair("total"), metavar="WxH",
-                      help="total resolution split by the views (a quilt's size for --quilt)")
+    size.add_argument(
+        "--view-size",
+        type=A.pair("view size"),
+        metavar="WxH",
+        help="pixels per view (default 96x128, or the device's tile)",
+    )
+    size.add_argument(
+        "--total",
+        type=A.pair("total"),
+        metavar="WxH",
+        help="total resolution split by the views (a quilt's size for --quilt)",
+    )
 
     cam = p.add_argument_group("camera (default: the whole volume in every view)")
-    cam.add_argument("--orbit-step", type=A.integer, default=0,
-                     help="rig position on the 50-step orbit about the up axis")
-    cam.add_argument("--up", type=A.up_vector,
-                     help="up axis: +z, -y, ... or x,y,z (default: superior for oriented "
-                     "medical data, else +y)")
-    cam.add_argument("--elevation", type=A.elevation, default=15.0,
-                     help="degrees above the orbit plane (15)")
-    cam.add_argument("--distance", type=A.positive_number,
-                     help="from the volume's centre (default: framed with --fov)")
+    cam.add_argument(
+        "--orbit-step",
+        type=A.integer,
+        default=0,
+        help="rig position on the 50-step orbit about the up axis",
+    )
+    cam.add_argument(
+        "--up",
+        type=A.up_vector,
+        help="up axis: +z, -y, ... or x,y,z (default: superior for oriented medical data, else +y)",
+    )
+    cam.add_argument(
+        "--elevation", type=A.elevation, default=15.0, help="degrees above the orbit plane (15)"
+    )
+    cam.add_argument(
+        "--distance",
+        type=A.positive_number,
+        help="from the volume's centre (default: framed with --fov)",
+    )
     cam.add_argument("--zoom", type=A.positive_number, help="magnify the framed views (2: twice)")
-    cam.add_argument("--fov", type=A.angle_below(180, "--fov"),
-                     help="vertical field of view in degrees (default 30, or framed to --distance)")
-    cam.add_argument("--view-cone", type=A.angle_below(170, "--view-cone"),
-                     help="degrees between the outermost views (default 40 for quilts, the "
-                     "device's, 20 for full-parallax grids)")
-    cam.add_argument("--baseline", type=A.non_negative_number,
-                     help="distance between neighbouring cameras (instead of --view-cone)")
-    cam.add_argument("--focus", type=A.positive_number,
-                     help="distance to the zero-parallax plane (default: through the centre)")
+    cam.add_argument(
+        "--fov",
+        type=A.angle_below(180, "--fov"),
+        help="vertical field of view in degrees (default 30, or framed to --distance)",
+    )
+    cam.add_argument(
+        "--view-cone",
+        type=A.angle_below(170, "--view-cone"),
+        help="degrees between the outermost views (default 40 for quilts, the "
+        "device's, 20 for full-parallax grids)",
+    )
+    cam.add_argument(
+        "--baseline",
+        type=A.non_negative_number,
+        help="distance between neighbouring cameras (instead of --view-cone)",
+    )
+    cam.add_argument(
+        "--focus",
+        type=A.positive_number,
+        help="distance to the zero-parallax plane (default: through the centre)",
+    )
 
     look = p.add_argument_group("transfer function and background")
-    look.add_argument("--tf", default="fire",
-                      help="fire, bone, cool, grey/gray, ct-bone, ct-soft-tissue, ct-lung, "
-                      "mr-default, ultrasound, any matplotlib colormap, or a .json/.csv table")
-    look.add_argument("--range", nargs=2, type=A.number, metavar=("LO", "HI"),
-                      help="value range of the TF (default: the TF's own, else the 0.5-99.5 "
-                      "percentiles of the first step)")
-    look.add_argument("--background", type=A.colour,
-                      help="black, white, #rrggbb, r,g,b or none (default: transparent "
-                      "grids and views, black quilts and videos)")
+    look.add_argument(
+        "--tf",
+        default="fire",
+        help="fire, bone, cool, grey/gray, ct-bone, ct-soft-tissue, ct-lung, "
+        "mr-default, ultrasound, any matplotlib colormap, or a .json/.csv table",
+    )
+    look.add_argument(
+        "--range",
+        nargs=2,
+        type=A.number,
+        metavar=("LO", "HI"),
+        help="value range of the TF (default: the TF's own, else the 0.5-99.5 "
+        "percentiles of the first step)",
+    )
+    look.add_argument(
+        "--background",
+        type=A.colour,
+        help="black, white, #rrggbb, r,g,b or none (default: transparent "
+        "grids and views, black quilts and videos)",
+    )
 
     opt = p.add_argument_group("rendering")
     opt.add_argument("--step", type=A.positive_number, help="sample distance in world units")
     opt.add_argument("--shading", action="store_true", help="headlight Blinn-Phong shading")
-    opt.add_argument("--distributed", action="store_true",
-                     help="under mpirun: the ranks split the volume's bricks and composite each "
-                     "view in visibility order; rank 0 writes the files (docs/distributed.md)")
-    opt.add_argument("--jitter", action="store_true",
-                     help="start each ray's samples at its own fraction of a step: no wood-grain "
-                     "rings (docs/conventions.md)")
+    opt.add_argument(
+        "--distributed",
+        action="store_true",
+        help="under mpirun: the ranks split the volume's bricks and composite each "
+        "view in visibility order; rank 0 writes the files (docs/distributed.md)",
+    )
+    opt.add_argument(
+        "--jitter",
+        action="store_true",
+        help="start each ray's samples at its own fraction of a step: no wood-grain "
+        "rings (docs/conventions.md)",
+    )
     opt.add_argument("--method", choices=["bricked", "octree", "naive"], default="bricked")
     opt.add_argument("--backend", choices=["auto", "cpu", "cuda"], default="auto")
     opt.add_argument("--brick-size", type=A.positive_int)
-    opt.add_argument("--sampling", choices=["software", "hardware"],
-                     help="CUDA only: hardware = 3D texture filtering (faster, looser; "
-                     "docs/cuda.md)")
-    opt.add_argument("--ert", type=A.positive_number, default=1.0,
-                     help="early ray termination threshold in (0, 1] (1 = off)")
+    opt.add_argument(
+        "--sampling",
+        choices=["software", "hardware"],
+        help="CUDA only: hardware = 3D texture filtering (faster, looser; docs/cuda.md)",
+    )
+    opt.add_argument(
+        "--ert",
+        type=A.positive_number,
+        default=1.0,
+        help="early ray termination threshold in (0, 1] (1 = off)",
+    )
 
     out = p.add_argument_group("output")
     out.add_argument("--formats", default="grid", help="comma list of " + ",".join(FORMATS))
-    out.add_argument("--fps", type=A.positive_number,
-                     help="video frame rate (default: the file's, else 10)")
+    out.add_argument(
+        "--fps", type=A.positive_number, help="video frame rate (default: the file's, else 10)"
+    )
     out.add_argument("--out", default="out", help="output folder (out)")
     out.add_argument("--name", default="lightfield", help="file name stem (lightfield)")
-    out.add_argument("--preview", action="store_true",
-                     help=f"a quick check of the command: at most {PREVIEW_STEPS} steps, views of "
-                     f"at most {PREVIEW_PIXELS} px, scenes of {PREVIEW_SIZE}^3")
+    out.add_argument(
+        "--preview",
+        action="store_true",
+        help=f"a quick check of the command: at most {PREVIEW_STEPS} steps, views of "
+        f"at most {PREVIEW_PIXELS} px, scenes of {PREVIEW_SIZE}^3",
+    )
     p.set_defaults(func=run, parser=p)
     return p
 
@@ -172,9 +246,11 @@ def _rig(args, formats, error) -> Rig:
     if formats & QUILT_FORMATS and layout is None:
         needs = sorted(formats & QUILT_FORMATS)
         verb = "needs" if len(needs) == 1 else "need"
-        error(f"{' and '.join(needs)} {verb} a horizontal-only rig, and "
-              f"--views {views[0]}x{views[1]} is full parallax: use --quilt 8x6 (48 views as an "
-              "8x6 quilt), --device portrait, or --views 48x1")
+        error(
+            f"{' and '.join(needs)} {verb} a horizontal-only rig, and "
+            f"--views {views[0]}x{views[1]} is full parallax: use --quilt 8x6 (48 views as an "
+            "8x6 quilt), --device portrait, or --views 48x1"
+        )
     return Rig(views, size, layout, aspect if aspect is not None else size[0] / size[1], cone)
 
 
@@ -182,8 +258,11 @@ def _formats(text, error) -> set[str]:
     formats = {f.strip() for f in text.split(",") if f.strip()}
     unknown = formats - set(FORMATS)
     if unknown or not formats:
-        error(f"unknown output formats {sorted(unknown)}; choose from {', '.join(FORMATS)}"
-              if unknown else "--formats is empty; choose from " + ", ".join(FORMATS))
+        error(
+            f"unknown output formats {sorted(unknown)}; choose from {', '.join(FORMATS)}"
+            if unknown
+            else "--formats is empty; choose from " + ", ".join(FORMATS)
+        )
     return formats
 
 
@@ -204,8 +283,10 @@ def _check(args):
             args.size, args.frames = min(args.size, PREVIEW_SIZE), min(args.frames, PREVIEW_STEPS)
         need, free = args.size**3 * SCENE_BYTES_PER_VOXEL, _memory.available()
         if free is not None and need > free:
-            error(f"--size {args.size} needs about {need / 2**30:.3g} GiB to build one time step; "
-                  f"{free / 2**30:.3g} GiB are available")
+            error(
+                f"--size {args.size} needs about {need / 2**30:.3g} GiB to build one time step; "
+                f"{free / 2**30:.3g} GiB are available"
+            )
     formats = _formats(args.formats, error)
     rig = _rig(args, formats, error)
     if args.baseline is not None and args.view_cone is not None:
@@ -232,7 +313,6 @@ def _check(args):
         error(f"--tf: {exc}")
     files = None
     if args.input is not None:
-
         try:
             files = expand_pattern(args.input)
             for f in files:
@@ -250,15 +330,23 @@ def _check(args):
 
 
 def _render_options(args) -> dict:
-    return dict(method=args.method, backend=args.backend, step=args.step,
-                shading=True if args.shading else None, brick_size=args.brick_size,
-                ert=args.ert, sampling=args.sampling, jitter=args.jitter)
+    return dict(
+        method=args.method,
+        backend=args.backend,
+        step=args.step,
+        shading=True if args.shading else None,
+        brick_size=args.brick_size,
+        ert=args.ert,
+        sampling=args.sampling,
+        jitter=args.jitter,
+    )
 
 
 def _check_options(args, rig, tf_spec, error):
     """Render options and the light field's size, on a stand-in camera and volume."""
-    probe = LightFieldCamera((0.0, 0.0, 4.0), (0.0, 0.0, 0.0), views=rig.views,
-                                   view_size=rig.view_size)
+    probe = LightFieldCamera(
+        (0.0, 0.0, 4.0), (0.0, 0.0, 0.0), views=rig.views, view_size=rig.view_size
+    )
     try:
         Renderer(probe, tf_spec.build(), **_render_options(args))
     except (ValueError, TypeError, RuntimeError, ImportError, MemoryError) as exc:
@@ -269,10 +357,12 @@ def _first_step(args, files):
     """(first volume, iterator of all steps, step count or None, the data's fps or None)."""
 
     if args.scene is not None:
+
         def build(t):
             if args.scene == "marschner_lobb":
                 return scenes.get(args.scene, size=args.size)
             return scenes.get(args.scene, size=args.size, t=t)
+
         volumes = (build(t) for t in np.linspace(0.0, 1.0, args.frames))
         count, fps = args.frames, None
     else:
@@ -294,10 +384,19 @@ def _camera(args, rig, volume):
     if args.baseline is not None:
         baseline = (args.baseline, args.baseline if rig.views[1] > 1 else 0.0)
     return LightFieldCamera.orbit(
-        volume, step=args.orbit_step, views=rig.views, view_size=rig.view_size,
-        distance=args.distance, zoom=args.zoom, elevation=args.elevation, fov_y=args.fov,
-        view_cone=None if baseline is not None else rig.view_cone, baseline=baseline,
-        focus=args.focus, up=args.up)
+        volume,
+        step=args.orbit_step,
+        views=rig.views,
+        view_size=rig.view_size,
+        distance=args.distance,
+        zoom=args.zoom,
+        elevation=args.elevation,
+        fov_y=args.fov,
+        view_cone=None if baseline is not None else rig.view_cone,
+        baseline=baseline,
+        focus=args.focus,
+        up=args.up,
+    )
 
 
 def _single_frame(light_field):
@@ -309,9 +408,13 @@ def _distributed_frames(args, volumes, cam, tf, comm):
     """Each step rendered by all the ranks of `comm` (a collective per step); the frames
     come out on rank 0 only, the other ranks yield nothing."""
 
-    opts = dict(step=args.step, ert=args.ert, shading=True if args.shading else None, jitter=args.jitter)
+    opts = dict(
+        step=args.step, ert=args.ert, shading=True if args.shading else None, jitter=args.jitter
+    )
     for index, volume in enumerate(volumes):
-        lf = render_distributed(cam, tf, volume=volume, comm=comm, brick_size=args.brick_size, **opts)
+        lf = render_distributed(
+            cam, tf, volume=volume, comm=comm, brick_size=args.brick_size, **opts
+        )
         if lf is not None:
             yield Frame(index=index, timestamp=time.time(), light_field=lf, timings={})
 
@@ -325,8 +428,10 @@ def _world(args):
     try:
         from mpi4py import MPI
     except ImportError:
-        args.parser.error("--distributed needs mpi4py and an MPI: pip install 'lfdvr[mpi]', then "
-                          "mpirun -n N lfdvr render ... --distributed")
+        args.parser.error(
+            "--distributed needs mpi4py and an MPI: pip install 'lfdvr[mpi]', then "
+            "mpirun -n N lfdvr render ... --distributed"
+        )
     return MPI.COMM_WORLD
 
 
@@ -355,7 +460,12 @@ def run(args) -> int:
         # Started before the render threads: a fork beside a busy BLAS thread can deadlock.
         video = QuiltVideoWriter(
             quilt_filename(os.path.join(args.out, args.name), cols, rows, rig.aspect, ".mp4"),
-            fps, columns=cols, rows=rows, background=quilt_bg, size=(cols * W, rows * H))
+            fps,
+            columns=cols,
+            rows=rows,
+            background=quilt_bg,
+            size=(cols * W, rows * H),
+        )
     frames = 0
     stats = {}
     desc = "render+encode" if video is not None else "render"
@@ -365,6 +475,7 @@ def run(args) -> int:
         elif count == 1 and video is None:
             # One long render: the core counts its rows or bricks, so the bar moves within it.
             with Progress(100, "render", unit="%") as bar:
+
                 def advance(fraction):
                     bar.update(max(int(100 * fraction) - bar.n, 0))
 
@@ -382,8 +493,14 @@ def run(args) -> int:
                 if "views" in formats:
                     io.write_views(images, stem + "_views", prefix="view", background=png_bg)
                 if "quilt" in formats:
-                    io.write_quilt(images, stem, aspect=rig.aspect, columns=cols, rows=rows,
-                                   background=quilt_bg)
+                    io.write_quilt(
+                        images,
+                        stem,
+                        aspect=rig.aspect,
+                        columns=cols,
+                        rows=rows,
+                        background=quilt_bg,
+                    )
                 if "exr" in formats:
                     io.write_exr(io.grid(images), stem + ".exr")
                 if "npy" in formats:
@@ -402,7 +519,9 @@ def run(args) -> int:
             video.__exit__(RuntimeError, None, None)  # stop the encoder, keep the error
     if not writer:
         return 0
-    print(f"rendered {frames} step(s) of {cam.views[0]}x{cam.views[1]} views of "
-          f"{cam.view_size[0]}x{cam.view_size[1]} px in {time.perf_counter() - t0:.1f} s "
-          f"({stats.get('method')} on {stats.get('backend')}) to {args.out}/")
+    print(
+        f"rendered {frames} step(s) of {cam.views[0]}x{cam.views[1]} views of "
+        f"{cam.view_size[0]}x{cam.view_size[1]} px in {time.perf_counter() - t0:.1f} s "
+        f"({stats.get('method')} on {stats.get('backend')}) to {args.out}/"
+    )
     return 0

@@ -60,8 +60,11 @@ def _dims(size) -> tuple[int, int, int]:
         raise ValueError(f"size must be at least 2 on every axis, got {size!r}")
     # A scene's float32 voxels and its generator's float32/float64 temporaries, asked of
     # the memory guard before any of them is allocated.
-    _memory.check({"voxels and temporaries": math.prod(dims) * BYTES_PER_VOXEL},
-                  f"a {dims[0]}x{dims[1]}x{dims[2]} scene", "use a smaller size")
+    _memory.check(
+        {"voxels and temporaries": math.prod(dims) * BYTES_PER_VOXEL},
+        f"a {dims[0]}x{dims[1]}x{dims[2]} scene",
+        "use a smaller size",
+    )
     return dims
 
 

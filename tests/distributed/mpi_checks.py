@@ -18,7 +18,9 @@ rank, size = comm.Get_rank(), comm.Get_size()
 
 
 def reference(cam, shading):
-    return lfdvr.render(scene.volume(), cam, scene.tf(), brick_size=scene.BRICK, shading=shading).images
+    return lfdvr.render(
+        scene.volume(), cam, scene.tf(), brick_size=scene.BRICK, shading=shading
+    ).images
 
 
 def check_equal(lf, cam, shading, what):
@@ -36,14 +38,17 @@ def case_sort_last():
     vol = scene.volume()
     for r, cam in enumerate(scene.rigs()):
         for shading in (None, True):
-            lf = distributed.render(cam, scene.tf(), volume=vol, brick_size=scene.BRICK, shading=shading,
-                                    tile=16)
+            lf = distributed.render(
+                cam, scene.tf(), volume=vol, brick_size=scene.BRICK, shading=shading, tile=16
+            )
             check_equal(lf, cam, shading, f"rig {r} shading {shading}")
 
 
 def slabs(n, parts, brick):
     """Cells [0, n) cut into `parts` uneven runs on brick planes; the first is one brick."""
-    planes = [0, brick] + [brick + (n - brick) * k // (parts - 1) // brick * brick for k in range(1, parts - 1)]
+    planes = [0, brick] + [
+        brick + (n - brick) * k // (parts - 1) // brick * brick for k in range(1, parts - 1)
+    ]
     return [(planes[k], planes[k + 1] if k + 1 < parts else n) for k in range(parts)]
 
 
@@ -64,8 +69,14 @@ def case_insitu():
     for shading in (None, True):
         block, lo = my_block(vol, cells, 1 if shading else 0)
         got = []
-        adapter = distributed.InSitu(cam, scene.tf(), grid, output=lambda s, lf: got.append(s),
-                                     brick_size=scene.BRICK, shading=shading)
+        adapter = distributed.InSitu(
+            cam,
+            scene.tf(),
+            grid,
+            output=lambda s, lf: got.append(s),
+            brick_size=scene.BRICK,
+            shading=shading,
+        )
         lf = adapter.execute(7, block, lo, cells)
         check_equal(lf, cam, shading, f"in situ shading {shading}")
         if rank == 0:
@@ -75,16 +86,23 @@ def case_insitu():
 
 def case_stream():
     steps = 5
-    cam = lfdvr.LightFieldCamera(center=(19.0, 22.0, 80.0), look_at=(19.0, 24.0, 19.0), views=(2, 2),
-                                 view_size=(24, 20), baseline=(14.0, 10.0), fov_y=50.0)
+    cam = lfdvr.LightFieldCamera(
+        center=(19.0, 22.0, 80.0),
+        look_at=(19.0, 24.0, 19.0),
+        views=(2, 2),
+        view_size=(24, 20),
+        baseline=(14.0, 10.0),
+        fov_y=50.0,
+    )
 
     def source(step):
         return lfdvr.Volume(scene.volume().data * (0.8 + 0.05 * step), spacing=(1.0, 1.2, 0.9))
 
     for groups in sorted({1, size}):
         seen = []
-        for step, lf in distributed.render_stream(source, steps, cam, scene.tf(), groups=groups,
-                                                  brick_size=scene.BRICK):
+        for step, lf in distributed.render_stream(
+            source, steps, cam, scene.tf(), groups=groups, brick_size=scene.BRICK
+        ):
             assert rank == 0
             ref = lfdvr.render(source(step), cam, scene.tf(), brick_size=scene.BRICK).images
             assert float(np.abs(lf.images - ref).max()) <= TOL, (groups, step)
@@ -104,8 +122,16 @@ def case_error():
         block = block.astype(np.uint8)  # the wrong dtype: this rank raises in its render
     t0 = time.monotonic()
     try:
-        distributed.render(cam, scene.tf(), block=block, block_lo=lo, cells=cells, grid=grid,
-                           brick_size=scene.BRICK, timeout=20)
+        distributed.render(
+            cam,
+            scene.tf(),
+            block=block,
+            block_lo=lo,
+            cells=cells,
+            grid=grid,
+            brick_size=scene.BRICK,
+            timeout=20,
+        )
     except distributed.DistributedError as e:
         assert "rank 1" in str(e) and "dtype" in str(e), str(e)
         assert time.monotonic() - t0 < 20

@@ -6,8 +6,16 @@ import pytest
 import scene
 
 import lfdvr
-from lfdvr.distributed import (BrickBox, GlobalGrid, composite_views, kd_from_boxes, kd_split,
-                               make_settings, render_local, render_sort_last)
+from lfdvr.distributed import (
+    BrickBox,
+    GlobalGrid,
+    composite_views,
+    kd_from_boxes,
+    kd_split,
+    make_settings,
+    render_local,
+    render_sort_last,
+)
 from lfdvr.distributed.local import block_of, view_eyes
 
 TOL = 1e-5
@@ -23,8 +31,9 @@ def vol():
 def test_uneven_boxes_equal_the_single_process(vol, rig, shading):
     cam = scene.rigs()[rig]
     ref = lfdvr.render(vol, cam, scene.tf(), brick_size=scene.BRICK, shading=shading).images
-    img, tree, partials = render_sort_last(vol, cam, scene.tf(), boxes=scene.uneven_boxes(),
-                                           brick_size=scene.BRICK, shading=shading)
+    img, tree, partials = render_sort_last(
+        vol, cam, scene.tf(), boxes=scene.uneven_boxes(), brick_size=scene.BRICK, shading=shading
+    )
     assert partials[0].stats["nonempty_bricks"] == 0  # a rank with nothing to draw
     assert not partials[0].images.any()
     np.testing.assert_allclose(img, ref, atol=TOL, rtol=0)
@@ -41,12 +50,16 @@ def test_uneven_boxes_equal_the_single_process(vol, rig, shading):
 def test_balanced_split_equals_the_single_process(vol, parts):
     cam = scene.rigs()[0]
     ref = lfdvr.render(vol, cam, scene.tf(), brick_size=scene.BRICK, shading=True).images
-    img, tree, partials = render_sort_last(vol, cam, scene.tf(), parts=parts, brick_size=scene.BRICK,
-                                           shading=True)
+    img, tree, partials = render_sort_last(
+        vol, cam, scene.tf(), parts=parts, brick_size=scene.BRICK, shading=True
+    )
     assert len(tree.boxes) == parts
     np.testing.assert_allclose(img, ref, atol=TOL, rtol=0)
     work = [p.stats["nonempty_bricks"] for p in partials]
-    assert sum(work) == lfdvr.render(vol, cam, scene.tf(), brick_size=scene.BRICK).stats["nonempty_bricks"]
+    assert (
+        sum(work)
+        == lfdvr.render(vol, cam, scene.tf(), brick_size=scene.BRICK).stats["nonempty_bricks"]
+    )
 
 
 def test_more_ranks_than_bricks_leaves_some_without_a_box():
@@ -54,7 +67,9 @@ def test_more_ranks_than_bricks_leaves_some_without_a_box():
     tree = kd_split(flags, 4, 8)
     assert sum(b.count for b in tree.boxes) == 2
     assert sum(b.empty for b in tree.boxes) == 2
-    assert sorted(tree.order(np.zeros(3, np.float32))) == [r for r, b in enumerate(tree.boxes) if not b.empty]
+    assert sorted(tree.order(np.zeros(3, np.float32))) == [
+        r for r, b in enumerate(tree.boxes) if not b.empty
+    ]
 
 
 def test_kd_order_puts_the_eyes_side_first():
@@ -62,21 +77,31 @@ def test_kd_order_puts_the_eyes_side_first():
     tree = kd_from_boxes(boxes, (3, 1, 1), 10)
     assert tree.order(np.array([5.0, 0, 0], np.float32)) == [0, 1]
     assert tree.order(np.array([25.0, 0, 0], np.float32)) == [1, 0]
-    assert tree.order(np.array([20.0, 0, 0], np.float32)) == [1, 0]  # on the plane: the high side owns it
+    assert tree.order(np.array([20.0, 0, 0], np.float32)) == [
+        1,
+        0,
+    ]  # on the plane: the high side owns it
 
 
 def test_boxes_that_do_not_tile_are_refused():
     with pytest.raises(ValueError, match="tile"):
         kd_from_boxes([BrickBox((0, 0, 0), (1, 1, 1))], (2, 1, 1), 8)
-    pinwheel = [BrickBox((0, 0, 0), (2, 1, 1)), BrickBox((2, 0, 0), (3, 2, 1)),
-                BrickBox((1, 2, 0), (3, 3, 1)), BrickBox((0, 1, 0), (1, 3, 1)), BrickBox((1, 1, 0), (2, 2, 1))]
+    pinwheel = [
+        BrickBox((0, 0, 0), (2, 1, 1)),
+        BrickBox((2, 0, 0), (3, 2, 1)),
+        BrickBox((1, 2, 0), (3, 3, 1)),
+        BrickBox((0, 1, 0), (1, 3, 1)),
+        BrickBox((1, 1, 0), (2, 2, 1)),
+    ]
     with pytest.raises(ValueError, match="pinwheel"):
         kd_from_boxes(pinwheel, (3, 3, 1), 8)
 
 
 def test_a_block_without_ghost_layers_cannot_be_shaded(vol):
     cam = scene.rigs()[0]
-    settings = make_settings(GlobalGrid.of(vol), cam, scene.tf(), brick_size=scene.BRICK, shading=True)
+    settings = make_settings(
+        GlobalGrid.of(vol), cam, scene.tf(), brick_size=scene.BRICK, shading=True
+    )
     box = BrickBox((1, 1, 1), (3, 3, 3))
     block = vol.data[8:25, 8:25, 8:25]  # the box's voxels, no ghost layer
     with pytest.raises(ValueError, match="ghost"):

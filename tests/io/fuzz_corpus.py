@@ -18,8 +18,20 @@ import zlib
 
 import numpy as np
 
-HOSTILE = [b"0", b"-5", b"-1", b"1e39", b"nan", b"inf", b"99999999999", b"2147483648",
-           b"4294967297", b"3.5", b"", b"x"]
+HOSTILE = [
+    b"0",
+    b"-5",
+    b"-1",
+    b"1e39",
+    b"nan",
+    b"inf",
+    b"99999999999",
+    b"2147483648",
+    b"4294967297",
+    b"3.5",
+    b"",
+    b"x",
+]
 
 
 def _data(shape=(3, 4, 5), dtype=np.float32):
@@ -45,19 +57,33 @@ def _seeds(folder):
 
     np.save(path("a.npy"), d)
     np.savez(path("a.npz"), data=d, spacing=[1, 2, 3])
-    hdr = ("ObjectType = Image\nNDims = 3\nBinaryData = True\nBinaryDataByteOrderMSB = False\n"
-           "TransformMatrix = 1 0 0 0 1 0 0 0 1\nOffset = 0 0 0\nElementSpacing = 1 1 2\n"
-           "DimSize = 5 4 3\nElementType = MET_FLOAT\n")
+    hdr = (
+        "ObjectType = Image\nNDims = 3\nBinaryData = True\nBinaryDataByteOrderMSB = False\n"
+        "TransformMatrix = 1 0 0 0 1 0 0 0 1\nOffset = 0 0 0\nElementSpacing = 1 1 2\n"
+        "DimSize = 5 4 3\nElementType = MET_FLOAT\n"
+    )
     with open(path("a.mha"), "wb") as f:
         f.write((hdr + "ElementDataFile = LOCAL\n").encode() + d.tobytes())
     with open(path("z.mha"), "wb") as f:
-        f.write((hdr.replace("ElementType", "CompressedData = True\nElementType")
-                 + "ElementDataFile = LOCAL\n").encode() + zlib.compress(d.tobytes()))
-    nrrd.write(path("a.nrrd"), d, {"encoding": "raw", "space": "left-posterior-superior",
-                                   "space directions": np.diag([1.0, 1, 2]),
-                                   "space origin": [0.0, 0, 0]}, index_order="C")
-    nrrd.write(path("g.nrrd"), d, {"encoding": "gzip", "spacings": [1.0, 1, 2]},
-               index_order="C")
+        f.write(
+            (
+                hdr.replace("ElementType", "CompressedData = True\nElementType")
+                + "ElementDataFile = LOCAL\n"
+            ).encode()
+            + zlib.compress(d.tobytes())
+        )
+    nrrd.write(
+        path("a.nrrd"),
+        d,
+        {
+            "encoding": "raw",
+            "space": "left-posterior-superior",
+            "space directions": np.diag([1.0, 1, 2]),
+            "space origin": [0.0, 0, 0],
+        },
+        index_order="C",
+    )
+    nrrd.write(path("g.nrrd"), d, {"encoding": "gzip", "spacings": [1.0, 1, 2]}, index_order="C")
     nrrd.write(path("t.nrrd"), d, {"encoding": "ascii"}, index_order="C")
     img = nib.Nifti1Image(d.transpose(2, 1, 0), np.diag([1.0, 1, 2, 1]))
     nib.save(img, path("a.nii"))
@@ -69,14 +95,19 @@ def _seeds(folder):
     body = np.array([1, len(raw), len(raw)], "<u4").tobytes()
     comp = zlib.compress(raw)
     vti = (
-        '<?xml version="1.0"?><VTKFile type="ImageData" version="1.0" '
-        'byte_order="LittleEndian" header_type="UInt32" compressor="vtkZLibDataCompressor">'
-        '<ImageData WholeExtent="0 4 0 3 0 2" Origin="0 0 0" Spacing="1 1 2">'
-        '<Piece Extent="0 4 0 3 0 2"><PointData Scalars="v">'
-        '<DataArray type="Float32" Name="v" format="appended" offset="0"/>'
-        '</PointData></Piece></ImageData><AppendedData encoding="raw">_'
-    ).encode() + body + np.array([len(comp)], "<u4").tobytes() + comp + \
-        b"</AppendedData></VTKFile>"
+        (
+            b'<?xml version="1.0"?><VTKFile type="ImageData" version="1.0" '
+            b'byte_order="LittleEndian" header_type="UInt32" compressor="vtkZLibDataCompressor">'
+            b'<ImageData WholeExtent="0 4 0 3 0 2" Origin="0 0 0" Spacing="1 1 2">'
+            b'<Piece Extent="0 4 0 3 0 2"><PointData Scalars="v">'
+            b'<DataArray type="Float32" Name="v" format="appended" offset="0"/>'
+            b'</PointData></Piece></ImageData><AppendedData encoding="raw">_'
+        )
+        + body
+        + np.array([len(comp)], "<u4").tobytes()
+        + comp
+        + b"</AppendedData></VTKFile>"
+    )
     with open(path("z.vti"), "wb") as f:
         f.write(vti)
     text = (
@@ -84,12 +115,17 @@ def _seeds(folder):
         '<ImageData WholeExtent="0 4 0 3 0 2" Origin="0 0 0" Spacing="1 1 2">'
         '<Piece Extent="0 4 0 3 0 2"><PointData Scalars="v">'
         f'<DataArray type="Float32" Name="v" format="ascii">{" ".join(map(str, d.ravel()))}'
-        '</DataArray></PointData></Piece></ImageData></VTKFile>'
+        "</DataArray></PointData></Piece></ImageData></VTKFile>"
     )
     with open(path("t.vti"), "w") as f:
         f.write(text)
-    z = zarr.open_array(os.path.join(folder, "seeds", "a.zarr"), mode="w", shape=d.shape,
-                        chunks=(2, 2, 5), dtype=d.dtype)
+    z = zarr.open_array(
+        os.path.join(folder, "seeds", "a.zarr"),
+        mode="w",
+        shape=d.shape,
+        chunks=(2, 2, 5),
+        dtype=d.dtype,
+    )
     z[:] = d + 1
     out["a.zarr"] = os.path.join(folder, "seeds", "a.zarr")
     out["series"] = _dicom_series(os.path.join(folder, "seeds", "series"), d.astype(np.int16))
@@ -137,16 +173,17 @@ def _mutate(raw: bytes, rng) -> bytes:
     if kind == 2:  # insert or delete a run of bytes
         i = int(rng.integers(n))
         if rng.integers(2):
-            return raw[:i] + bytes(rng.integers(0, 256, int(rng.integers(1, 64)), np.uint8)) \
-                + raw[i:]
-        return raw[:i] + raw[i + int(rng.integers(1, 64)):]
+            return (
+                raw[:i] + bytes(rng.integers(0, 256, int(rng.integers(1, 64)), np.uint8)) + raw[i:]
+            )
+        return raw[:i] + raw[i + int(rng.integers(1, 64)) :]
     # a number in the (text part of the) header replaced by a hostile value
     head = raw[:4096]
     nums = [m for m in re.finditer(rb"-?\d+(\.\d+)?(e[-+]?\d+)?", head)]
     if not nums:
         return raw[: n // 2]
     m = nums[int(rng.integers(len(nums)))]
-    return raw[: m.start()] + HOSTILE[int(rng.integers(len(HOSTILE)))] + raw[m.end():]
+    return raw[: m.start()] + HOSTILE[int(rng.integers(len(HOSTILE)))] + raw[m.end() :]
 
 
 def build(folder, n_per_seed=24, seed=20261216) -> list[str]:

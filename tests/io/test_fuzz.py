@@ -20,12 +20,16 @@ TIMEOUT_S = 120
 
 
 def run_batch(paths):
-    env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1",
-               PYTHONWARNINGS="ignore")
+    env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", PYTHONWARNINGS="ignore")
     script = os.path.join(os.path.dirname(__file__), "fuzz_corpus.py")
     try:
-        proc = subprocess.run([sys.executable, script, str(LIMIT_MB), *paths], env=env,
-                              capture_output=True, text=True, timeout=TIMEOUT_S)
+        proc = subprocess.run(
+            [sys.executable, script, str(LIMIT_MB), *paths],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=TIMEOUT_S,
+        )
         out, rc = proc.stdout, proc.returncode
     except subprocess.TimeoutExpired as e:
         out = e.stdout.decode() if isinstance(e.stdout, bytes) else (e.stdout or "")
@@ -50,8 +54,11 @@ def test_fuzz_corpus_only_read_errors(tmp_path):
     for b in range(BATCHES):
         results += run_batch(paths[b::BATCHES])
     bad = [r for r in results if r["outcome"] not in ("ok", "ReadError")]
-    unnamed = [r for r in results if r["outcome"] == "ReadError"
-               and os.path.basename(r["path"]) not in r["message"]]
+    unnamed = [
+        r
+        for r in results
+        if r["outcome"] == "ReadError" and os.path.basename(r["path"]) not in r["message"]
+    ]
     counts = {}
     for r in results:
         counts[r["outcome"]] = counts.get(r["outcome"], 0) + 1

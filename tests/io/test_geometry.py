@@ -8,8 +8,8 @@ import shutil
 import numpy as np
 import pytest
 
-from lfdvr.io import ReadError, probe, read_volume
 from lfdvr._volume import Volume
+from lfdvr.io import ReadError, probe, read_volume
 
 LPS = np.diag([-1.0, -1.0, 1.0])
 SPACING = (0.5, 0.8, 2.0)
@@ -256,11 +256,13 @@ def test_pydicom_slice_stacked(tmp_path, name):
     v = read_volume(tmp_path)
     ps = [float(x) for x in ds.PixelSpacing]
     np.testing.assert_allclose(v.spacing, (ps[1], ps[0], 2.5), rtol=1e-6)
-    np.testing.assert_allclose(v.direction, LPS @ np.column_stack([iop[:3], iop[3:], normal]),
-                               atol=1e-6)
+    np.testing.assert_allclose(
+        v.direction, LPS @ np.column_stack([iop[:3], iop[3:], normal]), atol=1e-6
+    )
     np.testing.assert_allclose(v.origin, LPS @ ipp, atol=1e-6)
     raw = ds.pixel_array.astype(np.float64) * float(getattr(ds, "RescaleSlope", 1)) + float(
-        getattr(ds, "RescaleIntercept", 0))
+        getattr(ds, "RescaleIntercept", 0)
+    )
     np.testing.assert_allclose(v.data[1], raw)
 
 
@@ -353,8 +355,14 @@ def test_dicom_missing_codec_named(tmp_path):
 
 def test_dicom_mixed_orientations_refused(tmp_path):
     d = base_data()
-    write_dicom(str(tmp_path), d, SPACING, ORIGIN, np.eye(3),
-                iop=lambda k: [1, 0, 0, 0, 1, 0] if k else [1, 0, 0, 0, 0, -1])
+    write_dicom(
+        str(tmp_path),
+        d,
+        SPACING,
+        ORIGIN,
+        np.eye(3),
+        iop=lambda k: [1, 0, 0, 0, 1, 0] if k else [1, 0, 0, 0, 0, -1],
+    )
     with pytest.raises(ReadError, match="different orientations"):
         read_volume(tmp_path)
 
@@ -371,8 +379,11 @@ def test_dicom_several_series_listed_with_descriptions(tmp_path):
     d = base_data()
     write_dicom(str(tmp_path), d, SPACING, ORIGIN, np.eye(3), prefix="A", series_uid="1.2.7")
     write_dicom(str(tmp_path), d[:2], SPACING, ORIGIN, np.eye(3), prefix="B", series_uid="1.2.8")
-    with pytest.raises(ReadError, match=r"1\.2\.7 \('series A', 4 slices\); 1\.2\.8 \('series B', "
-                                         r"2 slices\)"):
+    with pytest.raises(
+        ReadError,
+        match=r"1\.2\.7 \('series A', 4 slices\); 1\.2\.8 \('series B', "
+        r"2 slices\)",
+    ):
         read_volume(tmp_path)
     assert read_volume(tmp_path, dataset="1.2.8").shape == (2, 5, 6)
 
@@ -383,8 +394,13 @@ def test_dicom_bad_slice_named(tmp_path, damage):
     write_dicom(str(tmp_path), d, SPACING, ORIGIN, np.eye(3))
     bad = tmp_path / "IM0002.dcm"
     raw = bad.read_bytes()
-    bad.write_bytes({"empty": b"", "truncated": raw[: len(raw) - 20],
-                     "garbage": raw[:140] + bytes(range(256)) * 2}[damage])
+    bad.write_bytes(
+        {
+            "empty": b"",
+            "truncated": raw[: len(raw) - 20],
+            "garbage": raw[:140] + bytes(range(256)) * 2,
+        }[damage]
+    )
     with pytest.raises(ReadError, match="IM0002"):
         read_volume(tmp_path)
 
@@ -409,14 +425,26 @@ def test_ome_zarr_coordinate_transformations(tmp_path):
     d = base_data()
     g = zarr.open_group(str(tmp_path / "img.zarr"), mode="w")
     g.create_array("0", shape=(1,) + d.shape, dtype=d.dtype)[:] = d[None]
-    g.attrs["multiscales"] = [{
-        "version": "0.4",
-        "axes": [{"name": "c", "type": "channel"}, {"name": "z", "type": "space"},
-                 {"name": "y", "type": "space"}, {"name": "x", "type": "space"}],
-        "datasets": [{"path": "0", "coordinateTransformations": [
-            {"type": "scale", "scale": [1.0, 2.0, 0.8, 0.5]},
-            {"type": "translation", "translation": [0.0, 3.0, 2.0, 1.0]}]}],
-    }]
+    g.attrs["multiscales"] = [
+        {
+            "version": "0.4",
+            "axes": [
+                {"name": "c", "type": "channel"},
+                {"name": "z", "type": "space"},
+                {"name": "y", "type": "space"},
+                {"name": "x", "type": "space"},
+            ],
+            "datasets": [
+                {
+                    "path": "0",
+                    "coordinateTransformations": [
+                        {"type": "scale", "scale": [1.0, 2.0, 0.8, 0.5]},
+                        {"type": "translation", "translation": [0.0, 3.0, 2.0, 1.0]},
+                    ],
+                }
+            ],
+        }
+    ]
     v = read_volume(tmp_path / "img.zarr")
     np.testing.assert_allclose(v.spacing, (0.5, 0.8, 2.0))
     np.testing.assert_allclose(v.origin, (1.0, 2.0, 3.0))
@@ -427,8 +455,11 @@ def test_ome_tiff_physical_size(tmp_path):
     tifffile = pytest.importorskip("tifffile")
     d = base_data().astype(np.uint16)
     p = str(tmp_path / "a.ome.tif")
-    tifffile.imwrite(p, d, metadata={"axes": "ZYX", "PhysicalSizeX": 0.5,
-                                     "PhysicalSizeY": 0.8, "PhysicalSizeZ": 2.0})
+    tifffile.imwrite(
+        p,
+        d,
+        metadata={"axes": "ZYX", "PhysicalSizeX": 0.5, "PhysicalSizeY": 0.8, "PhysicalSizeZ": 2.0},
+    )
     v = read_volume(p)
     np.testing.assert_allclose(v.spacing, (0.5, 0.8, 2.0))
     np.testing.assert_array_equal(v.data, d)

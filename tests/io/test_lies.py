@@ -7,12 +7,11 @@ import zlib
 
 import numpy as np
 import pytest
+from test_readers import vol_data, write_mhd
 
 import lfdvr
-from lfdvr.io import ReadError, probe, read_sequence, read_volume
 from lfdvr._volume import Volume
-
-from test_readers import vol_data, write_mhd
+from lfdvr.io import ReadError, probe, read_sequence, read_volume
 
 
 def peak_mb():
@@ -48,8 +47,11 @@ def test_volume_direction_validation():
     lo, hi = v.bounds
     np.testing.assert_allclose(hi - lo, [1, 2, 3])
     near = r + 1e-6
-    np.testing.assert_allclose(Volume(v.data, direction=near).direction.T @
-                               Volume(v.data, direction=near).direction, np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(
+        Volume(v.data, direction=near).direction.T @ Volume(v.data, direction=near).direction,
+        np.eye(3),
+        atol=1e-12,
+    )
     with pytest.raises(ValueError, match="orthonormal"):
         Volume(v.data, direction=np.diag([1.0, 2.0, 1.0]))
     with pytest.raises(ValueError, match="finite"):
@@ -63,7 +65,9 @@ def test_volume_dtypes():
     v = Volume(be)
     assert v.data.dtype.isnative and v.data.dtype == np.float32
     np.testing.assert_array_equal(v.data, be)
-    assert Volume(np.zeros((2, 2, 2), np.int16)).data.dtype == np.int16  # CT: kept, the kernels read it
+    assert (
+        Volume(np.zeros((2, 2, 2), np.int16)).data.dtype == np.int16
+    )  # CT: kept, the kernels read it
     assert Volume(np.zeros((2, 2, 2), np.int8)).data.dtype == np.int8
     with pytest.raises(TypeError, match="dtype"):
         Volume(np.zeros((2, 2, 2), np.int32))
@@ -105,21 +109,23 @@ def test_unknown_option_refused(tmp_path):
 
 
 def mhd_text(dims, etype="MET_FLOAT", extra=""):
-    return (f"NDims = 3\nDimSize = {dims}\nElementType = {etype}\n{extra}"
-            "ElementDataFile = a.raw\n")
+    return f"NDims = 3\nDimSize = {dims}\nElementType = {etype}\n{extra}ElementDataFile = a.raw\n"
 
 
-@pytest.mark.parametrize("header, match", [
-    (mhd_text("7 6 4"), "larger than the header declares"),  # DimSize smaller than data
-    (mhd_text("7 6 5", "MET_DOUBLE"), "truncated"),  # ElementType vs raw size
-    (mhd_text("7 6 5", "MET_UCHAR"), "larger than the header declares"),
-    (mhd_text("7 6 5", extra="HeaderSize = -5\n"), "HeaderSize = -5"),
-    (mhd_text("7 6 -5"), "every size must be >= 1"),
-    (mhd_text("7 6 5", extra="ElementSpacing = 1 0 1\n"), "must be > 0"),
-    (mhd_text("7 6 5", extra="ElementSpacing = 1 nan 1\n"), "must be finite"),
-    (mhd_text("7 6 5", extra="TransformMatrix = 1 0 0 1 1 0 0 0 1\n"), "sheared"),
-    (mhd_text("99999999999999999999 6 5"), "sizes|truncated"),
-])
+@pytest.mark.parametrize(
+    "header, match",
+    [
+        (mhd_text("7 6 4"), "larger than the header declares"),  # DimSize smaller than data
+        (mhd_text("7 6 5", "MET_DOUBLE"), "truncated"),  # ElementType vs raw size
+        (mhd_text("7 6 5", "MET_UCHAR"), "larger than the header declares"),
+        (mhd_text("7 6 5", extra="HeaderSize = -5\n"), "HeaderSize = -5"),
+        (mhd_text("7 6 -5"), "every size must be >= 1"),
+        (mhd_text("7 6 5", extra="ElementSpacing = 1 0 1\n"), "must be > 0"),
+        (mhd_text("7 6 5", extra="ElementSpacing = 1 nan 1\n"), "must be finite"),
+        (mhd_text("7 6 5", extra="TransformMatrix = 1 0 0 1 1 0 0 0 1\n"), "sheared"),
+        (mhd_text("99999999999999999999 6 5"), "sizes|truncated"),
+    ],
+)
 def test_metaimage_lies(tmp_path, header, match):
     write_mhd(str(tmp_path / "a.mhd"), vol_data(), (1, 1, 1), (0, 0, 0))
     (tmp_path / "a.mhd").write_text(header)
@@ -132,7 +138,8 @@ def test_metaimage_external_data_file(tmp_path):
     (tmp_path / "sub").mkdir()
     np.zeros(8, "<f4").tofile(tmp_path / "outside.raw")
     (tmp_path / "sub" / "a.mhd").write_text(
-        "NDims = 3\nDimSize = 2 2 2\nElementType = MET_FLOAT\nElementDataFile = ../outside.raw\n")
+        "NDims = 3\nDimSize = 2 2 2\nElementType = MET_FLOAT\nElementDataFile = ../outside.raw\n"
+    )
     with pytest.raises(ReadError, match="outside the header's folder.*allow_external"):
         read_volume(tmp_path / "sub" / "a.mhd")
     assert read_volume(tmp_path / "sub" / "a.mhd", allow_external=True).shape == (2, 2, 2)
@@ -154,8 +161,10 @@ def bomb():
 def test_metaimage_zlib_bomb_stops_at_declared_size(tmp_path):
     b = bomb()
     p = tmp_path / "b.mha"
-    hdr = ("NDims = 3\nDimSize = 4 4 4\nElementType = MET_UCHAR\nCompressedData = True\n"
-           "ElementDataFile = LOCAL\n")
+    hdr = (
+        "NDims = 3\nDimSize = 4 4 4\nElementType = MET_UCHAR\nCompressedData = True\n"
+        "ElementDataFile = LOCAL\n"
+    )
     p.write_bytes(hdr.encode() + b)
     before = peak_mb()
     with pytest.raises(ReadError, match="more than the 64 bytes declared"):
@@ -170,16 +179,33 @@ def test_vti_zlib_bomb_and_block_size_lie(tmp_path):
     b = bomb()
     hdr = np.array([1, 256, 256, len(b)], "<u4").tobytes()
     p = tmp_path / "b.vti"
-    p.write_bytes(vti_text(d, (1, 1, 1), (0, 0, 0), "", 'format="appended" offset="0"',
-                           appended=hdr + b, compressor="vtkZLibDataCompressor"))
+    p.write_bytes(
+        vti_text(
+            d,
+            (1, 1, 1),
+            (0, 0, 0),
+            "",
+            'format="appended" offset="0"',
+            appended=hdr + b,
+            compressor="vtkZLibDataCompressor",
+        )
+    )
     before = peak_mb()
     with pytest.raises(ReadError, match="more than the 256 bytes declared"):
         read_volume(p)
     assert peak_mb() - before < 200
     # a Float32 array whose block holds Float64's worth of bytes
     raw = d.astype("<f8").tobytes()
-    p.write_bytes(vti_text(d, (1, 1, 1), (0, 0, 0), "", 'format="appended" offset="0"',
-                           appended=np.array([len(raw)], "<u4").tobytes() + raw))
+    p.write_bytes(
+        vti_text(
+            d,
+            (1, 1, 1),
+            (0, 0, 0),
+            "",
+            'format="appended" offset="0"',
+            appended=np.array([len(raw)], "<u4").tobytes() + raw,
+        )
+    )
     with pytest.raises(ReadError, match="declares 512 bytes.*need 256"):
         read_volume(p)
 
@@ -190,22 +216,27 @@ def test_nrrd_gzip_bomb_and_ascii_truncated(tmp_path):
 
     p = tmp_path / "b.nrrd"
     payload = gzip.compress(bytes(50 << 20), 9)
-    p.write_bytes(b"NRRD0004\ntype: uint8\ndimension: 3\nsizes: 4 4 4\nencoding: gzip\n\n"
-                  + payload)
+    p.write_bytes(
+        b"NRRD0004\ntype: uint8\ndimension: 3\nsizes: 4 4 4\nencoding: gzip\n\n" + payload
+    )
     before = peak_mb()
     with pytest.raises(ReadError, match="more than the 64 bytes declared"):
         read_volume(p)
     assert peak_mb() - before < 40
-    p.write_bytes(b"NRRD0004\ntype: float\ndimension: 3\nsizes: 2 2 2\nencoding: ascii\n\n"
-                  b"1 2 3 4 5 6 7 8.5")  # the last number cut: 8.5 of 8.25?
+    p.write_bytes(
+        b"NRRD0004\ntype: float\ndimension: 3\nsizes: 2 2 2\nencoding: ascii\n\n1 2 3 4 5 6 7 8.5"
+    )  # the last number cut: 8.5 of 8.25?
     with pytest.raises(ReadError, match="middle of a number"):
         read_volume(p)
-    p.write_bytes(b"NRRD0004\ntype: float\ndimension: 3\nsizes: 2 2 2\nencoding: ascii\n\n"
-                  b"1 2 3 4 5 6 7\n")
+    p.write_bytes(
+        b"NRRD0004\ntype: float\ndimension: 3\nsizes: 2 2 2\nencoding: ascii\n\n1 2 3 4 5 6 7\n"
+    )
     with pytest.raises(ReadError, match="7 numbers, the header declares 8"):
         read_volume(p)
-    p.write_bytes(b"NRRD0004\ntype: float\ndimension: 3\nsizes: 2 2 2\nencoding: ascii\n"
-                  b"space dimension: 3\nspace directions: (1,0,0) (0,1,0)\n\n1 2 3 4 5 6 7 8\n")
+    p.write_bytes(
+        b"NRRD0004\ntype: float\ndimension: 3\nsizes: 2 2 2\nencoding: ascii\n"
+        b"space dimension: 3\nspace directions: (1,0,0) (0,1,0)\n\n1 2 3 4 5 6 7 8\n"
+    )
     with pytest.raises(ReadError, match="space directions"):
         read_volume(p)
 
@@ -249,10 +280,10 @@ def test_tiff_strip_offsets_zero(tmp_path):
         where, count = tag.valueoffset, tag.count
     raw = bytearray(p.read_bytes())
     if count == 1:
-        raw[where:where + 4] = b"\0\0\0\0"
+        raw[where : where + 4] = b"\0\0\0\0"
     else:
-        off = struct.unpack("<I", raw[where:where + 4])[0]
-        raw[off:off + 4] = b"\0\0\0\0"
+        off = struct.unpack("<I", raw[where : where + 4])[0]
+        raw[off : off + 4] = b"\0\0\0\0"
     p.write_bytes(bytes(raw))
     with pytest.raises(ReadError, match="StripOffsets"):
         read_volume(p)
@@ -263,14 +294,18 @@ def test_zarr_missing_chunks(tmp_path):
     p = str(tmp_path / "a.zarr")
     z = zarr.open_array(p, mode="w", shape=(4, 4, 4), chunks=(2, 2, 2), dtype="f4")
     z[:] = 1.0
-    chunk = next(f for f in (tmp_path / "a.zarr").rglob("*") if f.is_file()
-                 and f.name not in ("zarr.json", ".zarray", ".zattrs"))
+    chunk = next(
+        f
+        for f in (tmp_path / "a.zarr").rglob("*")
+        if f.is_file() and f.name not in ("zarr.json", ".zarray", ".zattrs")
+    )
     chunk.unlink()
     with pytest.raises(ReadError, match="1 of 8 chunks are missing"):
         read_volume(p)
     assert read_volume(p, allow_missing_chunks=True).shape == (4, 4, 4)
-    big = zarr.open_array(str(tmp_path / "big.zarr"), mode="w", shape=(1000,) * 3,
-                          chunks=(100,) * 3, dtype="f4")
+    big = zarr.open_array(
+        str(tmp_path / "big.zarr"), mode="w", shape=(1000,) * 3, chunks=(100,) * 3, dtype="f4"
+    )
     assert big.nchunks == 1000
     with pytest.raises(ReadError, match="1000 of 1000 chunks are missing"):
         read_volume(tmp_path / "big.zarr")

@@ -8,8 +8,8 @@ import zlib
 import numpy as np
 import pytest
 
-from lfdvr.io import probe, read_sequence, read_volume
 from lfdvr._volume import Volume
+from lfdvr.io import probe, read_sequence, read_volume
 
 
 def vol_data(shape=(5, 6, 7), dtype=np.float32, seed=0):

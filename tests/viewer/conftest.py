@@ -9,15 +9,23 @@ import pytest
 pytest.importorskip("aiohttp", reason="the viewer needs aiohttp: pip install lfdvr[viewer]")
 
 CHROMIUM = os.environ.get("LFDVR_CHROMIUM", "/usr/bin/chromium")
-CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-                  "--disable-component-update", "--disable-sync", "--no-first-run"]
+CHROMIUM_FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
 
 
 @pytest.fixture(scope="session")
 def browser():
     """Headless Chromium driven by Playwright; skips when either is missing."""
-    playwright = pytest.importorskip("playwright.sync_api",
-                                     reason="browser tests need playwright: pip install lfdvr[viewer]")
+    playwright = pytest.importorskip(
+        "playwright.sync_api", reason="browser tests need playwright: pip install lfdvr[viewer]"
+    )
     if not os.access(CHROMIUM, os.X_OK):
         pytest.skip(f"browser tests need Chromium at {CHROMIUM}: run scripts/setup-browser.sh")
     with playwright.sync_playwright() as p:

@@ -6,7 +6,6 @@ from __future__ import annotations
 import os
 
 import pytest
-
 from conftest import small_viewer
 
 CANVAS_DIGEST = """() => {
@@ -44,7 +43,11 @@ def test_the_page_shows_a_light_field(page, viewer):
     total, _ = page.evaluate(CANVAS_DIGEST)
     assert total > 0, "the canvas is black"
     header = page.evaluate("lfv.header")
-    assert header["views"] == [8, 1] and header["layout"] == {"order": "quilt", "cols": 4, "rows": 2}
+    assert header["views"] == [8, 1] and header["layout"] == {
+        "order": "quilt",
+        "cols": 4,
+        "rows": 2,
+    }
     assert "light fields/s" in page.inner_text("#overlay")
     assert not page.errors
     folder = os.environ.get("LFDVR_TEST_ARTIFACTS", os.path.join("out", "test-artifacts"))
@@ -106,8 +109,10 @@ def test_dragging_orbits_at_reduced_size_then_refines(page, viewer):
     x, y = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
     page.mouse.move(x, y)
     page.mouse.down()
-    page.evaluate("window.lfvReduced = false; window.lfvCheck = setInterval(() => "
-                  "{ if (lfv.header && !lfv.header.full) window.lfvReduced = true; }, 5)")
+    page.evaluate(
+        "window.lfvReduced = false; window.lfvCheck = setInterval(() => "
+        "{ if (lfv.header && !lfv.header.full) window.lfvReduced = true; }, 5)"
+    )
     for k in range(1, 8):
         page.mouse.move(x + 12 * k, y)
         page.wait_for_timeout(40)

@@ -10,8 +10,8 @@ import time
 import aiohttp
 import numpy as np
 import pytest
-
 from conftest import small_viewer
+
 from lfdvr.viewer import encode
 from lfdvr.viewer.hub import MAX_IN_FLIGHT
 from lfdvr.viewer.protocol import pack_frame, unpack_frame
@@ -81,6 +81,7 @@ def test_a_stalled_client_neither_grows_memory_nor_slows_another(viewer):
 
     async def run():
         async with aiohttp.ClientSession() as session:
+
             async def counting_client(received, stop):
                 async with session.ws_connect(ws_url(viewer)) as ws:
                     while not stop.is_set():
@@ -115,9 +116,14 @@ def test_a_stalled_client_neither_grows_memory_nor_slows_another(viewer):
                 mine = [c for c in server.hub.clients if c is not None]
                 stop.set()
                 await task
-                stats = [(len(c.in_flight), c.mailbox is not None,
-                          c.ws._req.transport.get_write_buffer_size() if c.ws._req.transport else 0)
-                         for c in mine]
+                stats = [
+                    (
+                        len(c.in_flight),
+                        c.mailbox is not None,
+                        c.ws._req.transport.get_write_buffer_size() if c.ws._req.transport else 0,
+                    )
+                    for c in mine
+                ]
                 if stall is not None:
                     await stall.close()
                 got = [f for f in received if first <= f < first + count]
@@ -178,8 +184,10 @@ def test_a_disconnected_client_is_cleaned_up(viewer):
 
     clients = run_async(run())
     deadline = time.monotonic() + 10
-    while any(c in server.hub.clients or not c.task.done() for c in clients) \
-            and time.monotonic() < deadline:
+    while (
+        any(c in server.hub.clients or not c.task.done() for c in clients)
+        and time.monotonic() < deadline
+    ):
         time.sleep(0.05)
     assert not any(c in server.hub.clients for c in clients)
     assert all(c.task.done() and c.mailbox is None for c in clients)
@@ -236,30 +244,45 @@ def test_a_non_loopback_server_requires_its_token_and_checks_origin():
         async def run():
             async with aiohttp.ClientSession() as session:
                 codes = {}
-                for name, url in [("none", f"{base}/"), ("wrong", f"{base}/?token=guess"),
-                                  ("right", f"{base}/?token={token}")]:
+                for name, url in [
+                    ("none", f"{base}/"),
+                    ("wrong", f"{base}/?token=guess"),
+                    ("right", f"{base}/?token={token}"),
+                ]:
                     async with session.get(url) as r:
                         codes[name] = r.status
                 for name, url, headers in [
-                        ("ws none", f"ws://127.0.0.1:{port}/ws", {}),
-                        ("ws wrong", f"ws://127.0.0.1:{port}/ws?token=guess", {}),
-                        ("ws foreign origin", f"ws://127.0.0.1:{port}/ws?token={token}",
-                         {"Origin": "http://evil.example"})]:
+                    ("ws none", f"ws://127.0.0.1:{port}/ws", {}),
+                    ("ws wrong", f"ws://127.0.0.1:{port}/ws?token=guess", {}),
+                    (
+                        "ws foreign origin",
+                        f"ws://127.0.0.1:{port}/ws?token={token}",
+                        {"Origin": "http://evil.example"},
+                    ),
+                ]:
                     try:
                         ws = await session.ws_connect(url, headers=headers)
                         await ws.close()
                         codes[name] = 101
                     except aiohttp.WSServerHandshakeError as exc:
                         codes[name] = exc.status
-                ws = await session.ws_connect(f"ws://127.0.0.1:{port}/ws?token={token}",
-                                              headers={"Origin": base})
+                ws = await session.ws_connect(
+                    f"ws://127.0.0.1:{port}/ws?token={token}", headers={"Origin": base}
+                )
                 codes["ws right"] = (await next_of(ws, "info"))["type"]
                 await ws.close()
                 return codes
 
         codes = run_async(run())
-        assert codes == {"none": 403, "wrong": 403, "right": 200, "ws none": 403,
-                         "ws wrong": 403, "ws foreign origin": 403, "ws right": "info"}
+        assert codes == {
+            "none": 403,
+            "wrong": 403,
+            "right": 200,
+            "ws none": 403,
+            "ws wrong": 403,
+            "ws foreign origin": 403,
+            "ws right": "info",
+        }
     finally:
         handle.close()
 
@@ -270,8 +293,10 @@ def test_a_loopback_server_refuses_foreign_origins_and_hosts(viewer):
     async def run():
         async with aiohttp.ClientSession() as session:
             out = {}
-            for name, headers in [("origin", {"Origin": "http://evil.example"}),
-                                  ("host", {"Host": f"evil.example:{port}"})]:
+            for name, headers in [
+                ("origin", {"Origin": "http://evil.example"}),
+                ("host", {"Host": f"evil.example:{port}"}),
+            ]:
                 try:
                     ws = await session.ws_connect(f"ws://127.0.0.1:{port}/ws", headers=headers)
                     await ws.close()

@@ -12,20 +12,35 @@ import io
 
 import numpy as np
 import pytest
-
 from conftest import small_viewer
 
 LEVEL = 3  # tile k has the colour (3k, 3k, 3k): 85 tiles fit in 8 bits
 
 # Calibrations shaped like a Looking Glass Portrait's and Go's (visual.json layout).
-PORTRAIT = {"pitch": {"value": 52.58}, "slope": {"value": -7.22}, "center": {"value": 0.177},
-            "DPI": {"value": 324.0}, "screenW": {"value": 1536.0}, "screenH": {"value": 2048.0},
-            "invView": {"value": 1.0}, "flipImageX": {"value": 0.0}, "flipImageY": {"value": 0.0},
-            "viewCone": {"value": 40.0}}
-GO = {"pitch": {"value": 80.7}, "slope": {"value": -6.45}, "center": {"value": 0.42},
-      "DPI": {"value": 491.0}, "screenW": {"value": 1440.0}, "screenH": {"value": 2560.0},
-      "invView": {"value": 1.0}, "flipImageX": {"value": 0.0}, "flipImageY": {"value": 0.0},
-      "viewCone": {"value": 40.0}}
+PORTRAIT = {
+    "pitch": {"value": 52.58},
+    "slope": {"value": -7.22},
+    "center": {"value": 0.177},
+    "DPI": {"value": 324.0},
+    "screenW": {"value": 1536.0},
+    "screenH": {"value": 2048.0},
+    "invView": {"value": 1.0},
+    "flipImageX": {"value": 0.0},
+    "flipImageY": {"value": 0.0},
+    "viewCone": {"value": 40.0},
+}
+GO = {
+    "pitch": {"value": 80.7},
+    "slope": {"value": -6.45},
+    "center": {"value": 0.42},
+    "DPI": {"value": 491.0},
+    "screenW": {"value": 1440.0},
+    "screenH": {"value": 2560.0},
+    "invView": {"value": 1.0},
+    "flipImageX": {"value": 0.0},
+    "flipImageY": {"value": 0.0},
+    "viewCone": {"value": 40.0},
+}
 CASES = [("portrait", PORTRAIT, (8, 6)), ("go", GO, (11, 6))]
 
 INTERLEAVE = """async ([quiltUrl, doc, cols, rows]) => {
@@ -56,7 +71,7 @@ def quilt_png(cols, rows, tile=(24, 32)) -> str:
     q = np.zeros((rows * H, cols * W, 3), np.uint8)
     for k in range(cols * rows):
         top = (rows - 1 - k // cols) * H
-        q[top:top + H, (k % cols) * W:(k % cols + 1) * W] = LEVEL * k
+        q[top : top + H, (k % cols) * W : (k % cols + 1) * W] = LEVEL * k
     buf = io.BytesIO()
     Image.fromarray(q).save(buf, format="PNG")
     return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode()
@@ -75,13 +90,13 @@ def predicted_tiles(cal: dict, n: int):
     x = (np.arange(W) + 0.5) / W
     y = (np.arange(H) + 0.5) / H
     across = (x[:, None] + np.arange(3)[None, :] * subp) * pitch  # (W, 3)
-    down = y * tilt * pitch - v("center")                            # (H,)
+    down = y * tilt * pitch - v("center")  # (H,)
     t = across[None, :, :] + down[:, None, None]
-    t -= np.floor(t)                                                 # the phase
+    t -= np.floor(t)  # the phase
     if v("invView") > 0.5:
         np.subtract(1.0, t, out=t)
     t *= n
-    views = np.minimum(t.astype(np.int64), n - 1)                    # floor: t >= 0
+    views = np.minimum(t.astype(np.int64), n - 1)  # floor: t >= 0
     edge = np.abs(t - np.rint(t))  # distance to the nearest boundary, in views
     return views, edge
 
@@ -114,8 +129,9 @@ def test_the_shader_picks_the_tile_numpy_predicts(page, viewer, name, calibratio
     clear = edge > 0.02
     assert clear.mean() > 0.95
     wrong = clear & (got != want)
-    assert not wrong.any(), f"{wrong.sum()} sub-pixels picked the wrong tile, first at " \
-                            f"{np.argwhere(wrong)[0].tolist()}"
+    assert not wrong.any(), (
+        f"{wrong.sum()} sub-pixels picked the wrong tile, first at {np.argwhere(wrong)[0].tolist()}"
+    )
     near = ~clear
     ok = (np.abs(got - want) <= 1) | (np.abs(got - want) == n - 1)
     assert ok[near].all()

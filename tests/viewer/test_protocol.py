@@ -4,14 +4,27 @@ import json
 
 import pytest
 
-from lfdvr.viewer.protocol import MAX_MESSAGE_BYTES, MessageError, pack_frame, parse_message, unpack_frame
+from lfdvr.viewer.protocol import (
+    MAX_MESSAGE_BYTES,
+    MessageError,
+    pack_frame,
+    parse_message,
+    unpack_frame,
+)
 
 GOOD = [
     {"type": "ack", "frame": 3},
     {"type": "play"},
     {"type": "seek", "step": 0},
     {"type": "step", "delta": -1},
-    {"type": "camera", "azimuth": 30, "elevation": -10.5, "zoom": 1.2, "cone": 40, "interacting": True},
+    {
+        "type": "camera",
+        "azimuth": 30,
+        "elevation": -10.5,
+        "zoom": 1.2,
+        "cone": 40,
+        "interacting": True,
+    },
     {"type": "tf", "preset": "bone", "points": [[0, 0], [0.5, 0.2], [1, 1]], "range": [-1, 2.5]},
     {"type": "fps", "fps": 10},
 ]

@@ -23,8 +23,10 @@ class Backend:
         if value in self.sampling_modes:
             return value
         if value in ("software", "hardware"):
-            raise ValueError(f"sampling={value!r} (3D texture filtering) needs backend='cuda'; the "
-                             f"{self.name.upper()} backend samples in {', '.join(self.sampling_modes)} only")
+            raise ValueError(
+                f"sampling={value!r} (3D texture filtering) needs backend='cuda'; the "
+                f"{self.name.upper()} backend samples in {', '.join(self.sampling_modes)} only"
+            )
         raise ValueError(f"sampling must be None, 'software' or 'hardware', got {value!r}")
 
     def prepare(self, job):

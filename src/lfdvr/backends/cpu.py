@@ -21,8 +21,7 @@ def planning_needs(job) -> dict[str, int]:
     brick seen by every view is the most the render lists can hold."""
     c = job.camera
     bricks = _regions(job.volume.dims, job.brick_size)
-    needs = {"brick ranges and flags": bricks * 17,
-             "render lists": bricks * c.nu * c.nv * 28}
+    needs = {"brick ranges and flags": bricks * 17, "render lists": bricks * c.nu * c.nv * 28}
     if job.leaf_size:
         needs["leaf ranges and flags"] = _regions(job.volume.dims, job.leaf_size) * 10
     return needs
@@ -45,7 +44,9 @@ def memory_needs(job, prepared) -> dict[str, int]:
         # every non-empty brick in every view.
         needs["brick pass entries"] = int(st["nonempty_bricks"]) * c.nu * c.nv * 40
     elif job.method == "octree":
-        needs["octree"] = _regions(job.volume.dims, job.octree_leaf) * 11  # nodes: leaves * 8/7, 9 bytes
+        needs["octree"] = (
+            _regions(job.volume.dims, job.octree_leaf) * 11
+        )  # nodes: leaves * 8/7, 9 bytes
     return needs
 
 
@@ -58,8 +59,15 @@ class CpuBackend(Backend):
         a leaf size > 0 also classifies the leaves that the render skips inside bricks."""
         lo, hi = job.tf.value_range
         with _memory.reserve(planning_needs(job), "the CPU bricked render's planning", ADVICE):
-            return _core.prepare(*volume_args(job.volume), job.tf.table, lo, hi, job.camera, job.brick_size,
-                                 job.leaf_size)
+            return _core.prepare(
+                *volume_args(job.volume),
+                job.tf.table,
+                lo,
+                hi,
+                job.camera,
+                job.brick_size,
+                job.leaf_size,
+            )
 
     def run(self, job, prepared=None, progress=None):
         self.sampling_mode(job.sampling)
@@ -67,8 +75,18 @@ class CpuBackend(Backend):
             prepared = self.prepare(job)
         lo, hi = job.tf.value_range
         with _memory.reserve(memory_needs(job, prepared), f"the CPU {job.method} render", ADVICE):
-            return _core.render(job.method, *volume_args(job.volume), job.tf.table, lo, hi, job.camera,
-                                job.march, job.octree_leaf, prepared, progress)
+            return _core.render(
+                job.method,
+                *volume_args(job.volume),
+                job.tf.table,
+                lo,
+                hi,
+                job.camera,
+                job.march,
+                job.octree_leaf,
+                prepared,
+                progress,
+            )
 
 
 CPU = CpuBackend()

@@ -26,10 +26,10 @@ import numpy as np
 
 from .. import _core
 from .._params import brick_grid, volume_args
-from ._base import Backend
 from . import cpu as cpu_backend
 from . import cuda_compile as cc
 from . import cuda_memory as cm
+from ._base import Backend
 
 SAMPLING_ENV = "LFDVR_CUDA_SAMPLING"
 WAVES_ENV = "LFDVR_CUDA_WAVES"
@@ -107,9 +107,11 @@ def describe() -> str:
 
     info = _device_info(cp)
     lib = cc.nvrtc()
-    return (f"{info['name']} (compute capability {info['cc']}, {info['memory'] / 1024**3:.0f} GiB, "
-            f"L2 {info['l2'] / 1024**2:.0f} MiB), CuPy {cp.__version__}, NVRTC "
-            "%d.%d" % lib.version())
+    return (
+        f"{info['name']} (compute capability {info['cc']}, {info['memory'] / 1024**3:.0f} GiB, "
+        f"L2 {info['l2'] / 1024**2:.0f} MiB), CuPy {cp.__version__}, NVRTC "
+        "%d.%d" % lib.version()
+    )
 
 
 # ------------------------------------------------------------ host half
@@ -120,24 +122,43 @@ class HostWork:
     method: str
     sampling: str
     defines: tuple[str, ...]
-    needs: dict                       # bytes per device allocation (cuda_memory.memory_needs)
-    stats: dict                       # CPU stages and counts, the CPU backend's keys
-    launch: cm.Launch | None = None   # bricked: the launch records
-    waves: list | None = None         # bricked: (entry begin, end, pixels) per launch
+    needs: dict  # bytes per device allocation (cuda_memory.memory_needs)
+    stats: dict  # CPU stages and counts, the CPU backend's keys
+    launch: cm.Launch | None = None  # bricked: the launch records
+    waves: list | None = None  # bricked: (entry begin, end, pixels) per launch
     leaf_empty: np.ndarray | None = None  # bricked: flags of the in-brick skipping
     leaf: int = 0
     leaf_dims: tuple = (0, 0, 0)
     atlas_shape: tuple | None = None  # bricked + hardware: the texture atlas
-    octree: dict | None = None        # octree: _core.octree(...)
-    prepared: object = None           # bricked: the CPU's plan (a _core.PreparedBricks)
-    apron: int = 0                    # bricked: voxels around each pooled brick (1 when shaded)
+    octree: dict | None = None  # octree: _core.octree(...)
+    prepared: object = None  # bricked: the CPU's plan (a _core.PreparedBricks)
+    apron: int = 0  # bricked: voxels around each pooled brick (1 when shaded)
 
 
 def _base_stats(sampling: str) -> dict:
-    stats = {k: 0.0 for k in ("t_ess", "t_order", "t_lists", "t_minimise", "t_transfer", "t_render",
-                              "t_composite")}
-    stats.update(samples=0, bricks=0, nonempty_bricks=0, sub_buffers=0, sub_buffer_bytes=0, pool_bytes=0,
-                 octree_nodes=0, empty_nodes=0, sampling=sampling)
+    stats = {
+        k: 0.0
+        for k in (
+            "t_ess",
+            "t_order",
+            "t_lists",
+            "t_minimise",
+            "t_transfer",
+            "t_render",
+            "t_composite",
+        )
+    }
+    stats.update(
+        samples=0,
+        bricks=0,
+        nonempty_bricks=0,
+        sub_buffers=0,
+        sub_buffer_bytes=0,
+        pool_bytes=0,
+        octree_nodes=0,
+        empty_nodes=0,
+        sampling=sampling,
+    )
     return stats
 
 
@@ -149,8 +170,10 @@ def _prepared_for(job, prepared):
     nb = tuple(int(v) for v in prepared.brick_grid)
     expect = brick_grid(job.volume.dims, job.brick_size)
     if nb != expect:
-        raise ValueError(f"the prepared plan has {nb} bricks, but this volume with brick size {job.brick_size} "
-                         f"has {expect}: it was made for another volume or brick size")
+        raise ValueError(
+            f"the prepared plan has {nb} bricks, but this volume with brick size {job.brick_size} "
+            f"has {expect}: it was made for another volume or brick size"
+        )
     return prepared
 
 
@@ -165,8 +188,10 @@ def host_work(job, prepared=None, max_tex3d: int = 2048) -> HostWork:
     if views > MAX_VIEWS:
         raise ValueError(f"the CUDA backend renders at most {MAX_VIEWS} views, got {views}")
     if hardware and method in ("naive", "octree") and max(dims) > max_tex3d:
-        raise ValueError(f"volume {dims} exceeds the device's 3D texture limit of {max_tex3d} per axis; "
-                         "use sampling='software' or method='bricked'")
+        raise ValueError(
+            f"volume {dims} exceeds the device's 3D texture limit of {max_tex3d} per axis; "
+            "use sampling='software' or method='bricked'"
+        )
     shading = bool(job.march.shading)
     defines = cc.variant_defines(data.dtype, shading, hardware)
     stats = _base_stats(sampling)
@@ -183,8 +208,16 @@ def host_work(job, prepared=None, max_tex3d: int = 2048) -> HostWork:
     elif method == "bricked":
         work.prepared = _prepared_for(job, prepared)
         plan_stats = work.prepared.stats
-        for k in ("t_ess", "t_order", "t_lists", "t_minimise", "bricks", "nonempty_bricks", "sub_buffers",
-                  "sub_buffer_bytes"):
+        for k in (
+            "t_ess",
+            "t_order",
+            "t_lists",
+            "t_minimise",
+            "bricks",
+            "nonempty_bricks",
+            "sub_buffers",
+            "sub_buffer_bytes",
+        ):
             stats[k] = plan_stats[k]
         t1 = time.perf_counter()
         work.apron = 1 if shading else 0
@@ -202,11 +235,20 @@ def host_work(job, prepared=None, max_tex3d: int = 2048) -> HostWork:
     else:
         raise ValueError(f"unknown method {method!r}")
     stats["leaf_skip_device"] = work.leaf > 0
-    work.needs = cm.memory_needs(method, dims, data.dtype, views, c.width, c.height, sampling, work.launch,
-                                 work.atlas_shape,
-                                 work.octree["empty"].size if work.octree is not None else 0,
-                                 len(job.tf.table),
-                                 work.leaf_empty.size if work.leaf_empty is not None else 0)
+    work.needs = cm.memory_needs(
+        method,
+        dims,
+        data.dtype,
+        views,
+        c.width,
+        c.height,
+        sampling,
+        work.launch,
+        work.atlas_shape,
+        work.octree["empty"].size if work.octree is not None else 0,
+        len(job.tf.table),
+        work.leaf_empty.size if work.leaf_empty is not None else 0,
+    )
     stats["device_bytes"] = int(sum(work.needs.values()))
     return work
 
@@ -227,8 +269,9 @@ def _texture(cp, array: np.ndarray, stream):
     # Integer texels come back as v / (2^bits - 1) (the kernel scales back): integer
     # formats filter only in the normalised-float read mode.
     read = rt.cudaReadModeNormalizedFloat if integer else rt.cudaReadModeElementType
-    tdesc = tx.TextureDescriptor((rt.cudaAddressModeClamp,) * 3, rt.cudaFilterModeLinear, read,
-                                 normalizedCoords=0)
+    tdesc = tx.TextureDescriptor(
+        (rt.cudaAddressModeClamp,) * 3, rt.cudaFilterModeLinear, read, normalizedCoords=0
+    )
     return tx.TextureObject(res, tdesc), carr
 
 
@@ -315,8 +358,11 @@ def execute(dev, work: HostWork, job) -> tuple[np.ndarray, dict]:
     th = time.perf_counter()
     host_voxels = data
     if method == "bricked":
-        host_voxels = (cm.pack_atlas(data, work.launch, work.atlas_shape, cm.texture_dtype(data.dtype))
-                       if hardware else _core.pack_pool(*volume_args(volume), work.prepared, work.apron).view(data.dtype))
+        host_voxels = (
+            cm.pack_atlas(data, work.launch, work.atlas_shape, cm.texture_dtype(data.dtype))
+            if hardware
+            else _core.pack_pool(*volume_args(volume), work.prepared, work.apron).view(data.dtype)
+        )
         out["pool_bytes"] = int(host_voxels.nbytes)
     elif hardware:
         host_voxels = data.astype(cm.texture_dtype(data.dtype), copy=False)
@@ -350,19 +396,47 @@ def execute(dev, work: HostWork, job) -> tuple[np.ndarray, dict]:
         vbo = dev.upload(L.view_buffer_offset)
         leaves = dev.upload(work.leaf_empty) if work.leaf else dummy
         lnx, lny, lnz = (np.int32(v) for v in work.leaf_dims)
-        sub = dev.zeros(max(L.sub_buffer_floats, 4), np.float32)  # transparent: bricks composite under
+        sub = dev.zeros(
+            max(L.sub_buffer_floats, 4), np.float32
+        )  # transparent: bricks composite under
         # ERT across sub-buffers: per view pixel, the frontmost saturated sub-buffer (all ones: none).
         ended = np.uint64(0)
         if float(job.march.ert) < 1.0:
             ended = dev.upload(np.full(views * H * W, 0xFFFFFFFF, np.uint32))
         dev.mark("t_upload")
         for e0, e1, npix in work.waves:
-            dev.launch("lfdvr_bricked", (_ceil(npix, 256),), (256,),
-                       (P, table, voxels, tex, bricks, entries, pixel_start, np.int64(e0), np.int64(e1),
-                        buffers, sub, ended, leaves, np.int32(work.leaf), lnx, lny, lnz, samples))
+            dev.launch(
+                "lfdvr_bricked",
+                (_ceil(npix, 256),),
+                (256,),
+                (
+                    P,
+                    table,
+                    voxels,
+                    tex,
+                    bricks,
+                    entries,
+                    pixel_start,
+                    np.int64(e0),
+                    np.int64(e1),
+                    buffers,
+                    sub,
+                    ended,
+                    leaves,
+                    np.int32(work.leaf),
+                    lnx,
+                    lny,
+                    lnz,
+                    samples,
+                ),
+            )
         dev.mark("t_render")
-        dev.launch("lfdvr_composite", (_ceil(W, 16), _ceil(H, 16), views), (16, 16, 1),
-                   (buffers, vbo, sub, np.int32(W), np.int32(H), images))
+        dev.launch(
+            "lfdvr_composite",
+            (_ceil(W, 16), _ceil(H, 16), views),
+            (16, 16, 1),
+            (buffers, vbo, sub, np.int32(W), np.int32(H), images),
+        )
         dev.mark("t_composite")
     host = np.empty((nv, nu, H, W, 4), np.float32)
     dev.download(images, host.reshape(-1))
@@ -379,9 +453,13 @@ def _device_info(cp) -> dict:
     dev = cp.cuda.Device()
     props = cp.cuda.runtime.getDeviceProperties(dev.id)
     name = props["name"]
-    return {"name": name.decode() if isinstance(name, bytes) else str(name), "cc": dev.compute_capability,
-            "max_tex3d": int(min(props.get("maxTexture3D", (2048,) * 3))),
-            "memory": int(props.get("totalGlobalMem", 0)), "l2": int(props.get("l2CacheSize", 0))}
+    return {
+        "name": name.decode() if isinstance(name, bytes) else str(name),
+        "cc": dev.compute_capability,
+        "max_tex3d": int(min(props.get("maxTexture3D", (2048,) * 3))),
+        "memory": int(props.get("totalGlobalMem", 0)),
+        "l2": int(props.get("l2CacheSize", 0)),
+    }
 
 
 def _free_bytes(cp) -> int:
@@ -416,12 +494,18 @@ class CudaBackend(Backend):
 
         info = _device_info(cp)
         work = host_work(job, prepared, info["max_tex3d"])
-        cm.check_fits(work.needs, _free_bytes(cp), job.method)  # before any allocation of this render
+        cm.check_fits(
+            work.needs, _free_bytes(cp), job.method
+        )  # before any allocation of this render
         stats = work.stats
-        stats.update(device=info["name"], compute_capability=info["cc"], defines=" ".join(work.defines))
+        stats.update(
+            device=info["name"], compute_capability=info["cc"], defines=" ".join(work.defines)
+        )
         t0 = time.perf_counter()
         module, minfo = cc.cupy_module(work.defines)
-        stats.update(t_compile=time.perf_counter() - t0, module_cached=minfo["cached"], arch=minfo["arch"])
+        stats.update(
+            t_compile=time.perf_counter() - t0, module_cached=minfo["cached"], arch=minfo["arch"]
+        )
         images, extra = execute(CupyDevice(cp, module), work, job)
         stats.update(extra)
         return images, stats

@@ -33,8 +33,14 @@ ENTRY = "cuda_entry.cu"
 KERNELS = ("lfdvr_naive", "lfdvr_octree", "lfdvr_bricked", "lfdvr_composite")
 
 #: numpy dtype name -> the LFDVR_SAMPLE_T spelling of kernels/device.h.
-SAMPLE_TYPES = {"float32": "float", "uint8": "u8", "uint16": "u16", "int8": "i8", "int16": "i16",
-                "float16": "Half"}
+SAMPLE_TYPES = {
+    "float32": "float",
+    "uint8": "u8",
+    "uint16": "u16",
+    "int8": "i8",
+    "int16": "i16",
+    "float16": "Half",
+}
 
 #: Options of every compile. No FMA contraction and no flush-to-zero, IEEE
 #: division and square root: the software path takes the CPU build's roundings
@@ -70,8 +76,11 @@ def sample_type(dtype) -> str:
 
 def variant_defines(dtype, shading: bool, texture: bool) -> tuple[str, ...]:
     """The -D options of one kernel variant."""
-    return (f"-DLFDVR_SAMPLE_T={sample_type(dtype)}", f"-DLFDVR_SHADING={int(bool(shading))}",
-            f"-DLFDVR_TEXTURE={int(bool(texture))}")
+    return (
+        f"-DLFDVR_SAMPLE_T={sample_type(dtype)}",
+        f"-DLFDVR_SHADING={int(bool(shading))}",
+        f"-DLFDVR_TEXTURE={int(bool(texture))}",
+    )
 
 
 def all_variants() -> list[tuple[str, bool, bool]]:
@@ -84,8 +93,12 @@ def compile_options(defines: tuple[str, ...], kernel_dir: Path = KERNEL_DIR) -> 
     return BASE_OPTIONS + (f"-I{kernel_dir}",) + tuple(defines)
 
 
-def cache_key(defines: tuple[str, ...], arch: str, src_hash: str | None = None,
-              nvrtc_version: tuple[int, int] = (0, 0)) -> str:
+def cache_key(
+    defines: tuple[str, ...],
+    arch: str,
+    src_hash: str | None = None,
+    nvrtc_version: tuple[int, int] = (0, 0),
+) -> str:
     """Name of a compiled module: kernel sources + defines + target + compiler."""
     src_hash = source_hash() if src_hash is None else src_hash
     text = "\0".join((src_hash, *BASE_OPTIONS, *defines, arch, "%d.%d" % tuple(nvrtc_version)))
@@ -151,8 +164,9 @@ class Nvrtc:
     def __init__(self, path: str | None = None):
         path = path or find_libnvrtc()
         if path is None:
-            raise OSError("libnvrtc not found: pip install nvidia-cuda-nvrtc-cu12 (or set "
-                          f"{LIBNVRTC_ENV})")
+            raise OSError(
+                f"libnvrtc not found: pip install nvidia-cuda-nvrtc-cu12 (or set {LIBNVRTC_ENV})"
+            )
         self.path = path
         self.lib = ctypes.CDLL(path)
         self.lib.nvrtcGetErrorString.restype = ctypes.c_char_p
@@ -169,17 +183,25 @@ class Nvrtc:
     def supported_archs(self) -> list[int]:
         """Compute capabilities this NVRTC can target (e.g. 80, 90)."""
         n = ctypes.c_int()
-        self._check(self.lib.nvrtcGetNumSupportedArchs(ctypes.byref(n)), "nvrtcGetNumSupportedArchs")
+        self._check(
+            self.lib.nvrtcGetNumSupportedArchs(ctypes.byref(n)), "nvrtcGetNumSupportedArchs"
+        )
         arr = (ctypes.c_int * n.value)()
         self._check(self.lib.nvrtcGetSupportedArchs(arr), "nvrtcGetSupportedArchs")
         return list(arr)
 
-    def compile(self, source: str, options, name: str = ENTRY, cubin: bool = False) -> tuple[bytes, str]:
+    def compile(
+        self, source: str, options, name: str = ENTRY, cubin: bool = False
+    ) -> tuple[bytes, str]:
         """(PTX or cubin bytes, log); raises NvrtcError with the log when rejected."""
         lib = self.lib
         prog = ctypes.c_void_p()
-        self._check(lib.nvrtcCreateProgram(ctypes.byref(prog), source.encode(), name.encode(), 0, None, None),
-                    "nvrtcCreateProgram")
+        self._check(
+            lib.nvrtcCreateProgram(
+                ctypes.byref(prog), source.encode(), name.encode(), 0, None, None
+            ),
+            "nvrtcCreateProgram",
+        )
         try:
             opts = [o.encode() for o in options]
             arr = (ctypes.c_char_p * len(opts))(*opts)
@@ -190,9 +212,14 @@ class Nvrtc:
             lib.nvrtcGetProgramLog(prog, buf)
             log = buf.value.decode(errors="replace")
             if rc != 0:
-                raise NvrtcError(f"NVRTC rejected {name} ({lib.nvrtcGetErrorString(rc).decode()})", log)
-            get_size, get = ((lib.nvrtcGetCUBINSize, lib.nvrtcGetCUBIN) if cubin
-                             else (lib.nvrtcGetPTXSize, lib.nvrtcGetPTX))
+                raise NvrtcError(
+                    f"NVRTC rejected {name} ({lib.nvrtcGetErrorString(rc).decode()})", log
+                )
+            get_size, get = (
+                (lib.nvrtcGetCUBINSize, lib.nvrtcGetCUBIN)
+                if cubin
+                else (lib.nvrtcGetPTXSize, lib.nvrtcGetPTX)
+            )
             self._check(get_size(prog, ctypes.byref(n)), "get size")
             out = ctypes.create_string_buffer(n.value)
             self._check(get(prog, out), "get output")
@@ -219,7 +246,9 @@ def target_for(cc: int, supported: list[int]) -> tuple[str, bool]:
         return f"sm_{cc}", True
     older = [a for a in supported if a < cc]
     if not older:
-        raise RuntimeError(f"NVRTC supports none of the archs up to compute capability {cc}: {supported}")
+        raise RuntimeError(
+            f"NVRTC supports none of the archs up to compute capability {cc}: {supported}"
+        )
     best = max(older)
     if best // 10 == cc // 10:
         return f"sm_{best}", True
@@ -244,8 +273,9 @@ def parse_resources(log: str) -> dict[str, dict[str, int]]:
     return out
 
 
-def compile_variant(nvrtc: Nvrtc, defines: tuple[str, ...], arch: str, cubin: bool,
-                    verbose: bool = False) -> tuple[bytes, str]:
+def compile_variant(
+    nvrtc: Nvrtc, defines: tuple[str, ...], arch: str, cubin: bool, verbose: bool = False
+) -> tuple[bytes, str]:
     """One variant of the entry source for one target: (binary, log)."""
     opts = compile_options(defines) + (arch_option(arch, cubin),)
     if verbose and cubin:
@@ -263,8 +293,9 @@ def cache_dir() -> Path | None:
     return Path(base) / "lfdvr" / "cuda"
 
 
-def cached_binary(nvrtc: Nvrtc, defines: tuple[str, ...], cc: int,
-                  directory: Path | None = None) -> tuple[Path, dict]:
+def cached_binary(
+    nvrtc: Nvrtc, defines: tuple[str, ...], cc: int, directory: Path | None = None
+) -> tuple[Path, dict]:
     """The file of a compiled variant for compute capability `cc`, compiling it on a miss.
 
     Returns (path, info) with info = {key, arch, cubin, cached, log}. Files are
@@ -294,7 +325,9 @@ def cached_binary(nvrtc: Nvrtc, defines: tuple[str, ...], cc: int,
             return d / name, info
         except OSError:
             continue
-    raise OSError(f"no writable directory for the compiled CUDA module (tried {[str(d) for d in dirs]})")
+    raise OSError(
+        f"no writable directory for the compiled CUDA module (tried {[str(d) for d in dirs]})"
+    )
 
 
 # ---------------------------------------------------------------- CuPy path

@@ -23,15 +23,24 @@ from .. import _core
 def _record_dtypes() -> dict[str, np.dtype]:
     out = {}
     for name, (size, fields) in _core.record_layouts().items():
-        out[name] = np.dtype({"names": [f[0] for f in fields],
-                              "formats": [(f[1], f[3]) if f[3] else f[1] for f in fields],
-                              "offsets": [f[2] for f in fields], "itemsize": size})
+        out[name] = np.dtype(
+            {
+                "names": [f[0] for f in fields],
+                "formats": [(f[1], f[3]) if f[3] else f[1] for f in fields],
+                "offsets": [f[2] for f in fields],
+                "itemsize": size,
+            }
+        )
     return out
 
 
 #: Every launch record's numpy dtype, by the C++ struct's name.
 RECORDS = _record_dtypes()
-LAUNCH_PARAMS, BRICK_LAUNCH, ENTRY_LAUNCH = RECORDS["LaunchParams"], RECORDS["BrickLaunch"], RECORDS["EntryLaunch"]
+LAUNCH_PARAMS, BRICK_LAUNCH, ENTRY_LAUNCH = (
+    RECORDS["LaunchParams"],
+    RECORDS["BrickLaunch"],
+    RECORDS["EntryLaunch"],
+)
 SUB_BUFFER, OCTREE_PARAMS = RECORDS["SubBuffer"], RECORDS["OctreeParams"]
 
 
@@ -52,14 +61,14 @@ def octree_record(octree: dict, empty_ptr: int = 0) -> np.ndarray:
 class Launch:
     """Device arrays of one bricked render (before upload)."""
 
-    bricks: np.ndarray             # BRICK_LAUNCH, by render position
-    entries: np.ndarray            # ENTRY_LAUNCH, grouped by render position (entry order kept)
-    entry_index: np.ndarray        # plan entry row of each launch entry
-    pixel_start: np.ndarray        # int64, len(entries) + 1: prefix of rectangle areas
+    bricks: np.ndarray  # BRICK_LAUNCH, by render position
+    entries: np.ndarray  # ENTRY_LAUNCH, grouped by render position (entry order kept)
+    entry_index: np.ndarray  # plan entry row of each launch entry
+    pixel_start: np.ndarray  # int64, len(entries) + 1: prefix of rectangle areas
     brick_entry_offset: np.ndarray  # int64, bricks + 1: entries of render position k
-    buffers: np.ndarray            # SUB_BUFFER, plan order, offsets in floats
+    buffers: np.ndarray  # SUB_BUFFER, plan order, offsets in floats
     view_buffer_offset: np.ndarray  # int64, views + 1
-    pool_voxels: int               # voxels of the software brick pool
+    pool_voxels: int  # voxels of the software brick pool
     sub_buffer_floats: int
 
     @property
@@ -72,9 +81,17 @@ def launch_arrays(prepared, apron: int) -> Launch:
     the CPU's brick pass grouping (a brick's entries in plan order, bricks in render
     order) and its pool layout."""
     d = prepared.launch_arrays(int(apron))
-    return Launch(records(d["bricks"], BRICK_LAUNCH), records(d["entries"], ENTRY_LAUNCH), d["entry_index"],
-                  d["pixel_start"], d["brick_entry_offset"], records(d["buffers"], SUB_BUFFER),
-                  d["view_buffer_offset"], int(d["pool_voxels"]), int(d["sub_buffer_floats"]))
+    return Launch(
+        records(d["bricks"], BRICK_LAUNCH),
+        records(d["entries"], ENTRY_LAUNCH),
+        d["entry_index"],
+        d["pixel_start"],
+        d["brick_entry_offset"],
+        records(d["buffers"], SUB_BUFFER),
+        d["view_buffer_offset"],
+        int(d["pool_voxels"]),
+        int(d["sub_buffer_floats"]),
+    )
 
 
 def make_waves(launch: Launch, mode: str = "overlap") -> list[tuple[int, int, int]]:
@@ -107,7 +124,12 @@ def make_waves(launch: Launch, mode: str = "overlap") -> list[tuple[int, int, in
             u = used[b]
             bb = box[b[u]]
             s = sl[u]
-            hit = (s["x0"] < bb[:, 2]) & (bb[:, 0] < s["x1"]) & (s["y0"] < bb[:, 3]) & (bb[:, 1] < s["y1"])
+            hit = (
+                (s["x0"] < bb[:, 2])
+                & (bb[:, 0] < s["x1"])
+                & (s["y0"] < bb[:, 3])
+                & (bb[:, 1] < s["y1"])
+            )
             conflict = bool(hit.any())
         if conflict:
             for t in touched:
@@ -120,7 +142,9 @@ def make_waves(launch: Launch, mode: str = "overlap") -> list[tuple[int, int, in
             u = used[b]
             nb_ = np.stack([sl["x0"], sl["y0"], sl["x1"], sl["y1"]], axis=1).astype(np.int64)
             old = box[b]
-            merged = np.concatenate([np.minimum(old[:, :2], nb_[:, :2]), np.maximum(old[:, 2:], nb_[:, 2:])], 1)
+            merged = np.concatenate(
+                [np.minimum(old[:, :2], nb_[:, :2]), np.maximum(old[:, 2:], nb_[:, 2:])], 1
+            )
             box[b] = np.where(u[:, None], merged, nb_)
         used[b] = True
         touched.append(b)
@@ -157,8 +181,10 @@ def atlas_layout(launch: Launch, max_dim: int = 2048) -> tuple[int, int, int]:
     cy = min(per[1], -(-n // cx))
     cz = -(-n // (cx * cy))
     if cz > per[2]:
-        raise MemoryError(f"{n} bricks of {slot} voxels do not fit a {max_dim}^3 texture atlas; "
-                          "use a larger brick size or sampling='software'")
+        raise MemoryError(
+            f"{n} bricks of {slot} voxels do not fit a {max_dim}^3 texture atlas; "
+            "use a larger brick size or sampling='software'"
+        )
     k = np.arange(n)
     launch.bricks["ax"] = (k % cx) * slot[0]
     launch.bricks["ay"] = ((k // cx) % cy) * slot[1]
@@ -169,11 +195,13 @@ def atlas_layout(launch: Launch, max_dim: int = 2048) -> tuple[int, int, int]:
 def pack_atlas(data: np.ndarray, launch: Launch, shape, dtype) -> np.ndarray:
     atlas = np.zeros(shape, dtype)
     for b in launch.bricks:
-        x0, y0, z0, sx, sy, sz, ax, ay, az = (int(b[n]) for n in
-                                             ("x0", "y0", "z0", "sx", "sy", "sz", "ax", "ay", "az"))
-        block = data[z0:z0 + sz, y0:y0 + sy, x0:x0 + sx].astype(dtype)
-        atlas[az:az + sz + 1, ay:ay + sy + 1, ax:ax + sx + 1] = np.pad(block, ((0, 1), (0, 1), (0, 1)),
-                                                                     mode="edge")
+        x0, y0, z0, sx, sy, sz, ax, ay, az = (
+            int(b[n]) for n in ("x0", "y0", "z0", "sx", "sy", "sz", "ax", "ay", "az")
+        )
+        block = data[z0 : z0 + sz, y0 : y0 + sy, x0 : x0 + sx].astype(dtype)
+        atlas[az : az + sz + 1, ay : ay + sy + 1, ax : ax + sx + 1] = np.pad(
+            block, ((0, 1), (0, 1), (0, 1)), mode="edge"
+        )
     return atlas
 
 
@@ -189,10 +217,20 @@ def texture_dtype(dtype) -> np.dtype:
 HEADROOM = 64 * 1024 * 1024  # context, modules, launch records, allocator slack
 
 
-def memory_needs(method: str, dims_xyz, dtype, views: int, width: int, height: int,
-                 sampling: str = "software", launch: Launch | None = None,
-                 atlas_shape=None, octree_nodes: int = 0, tf_entries: int = 256,
-                 leaf_flags: int = 0) -> dict[str, int]:
+def memory_needs(
+    method: str,
+    dims_xyz,
+    dtype,
+    views: int,
+    width: int,
+    height: int,
+    sampling: str = "software",
+    launch: Launch | None = None,
+    atlas_shape=None,
+    octree_nodes: int = 0,
+    tf_entries: int = 256,
+    leaf_flags: int = 0,
+) -> dict[str, int]:
     """Bytes of every device allocation of one render, by name."""
     itemsize = (texture_dtype(dtype) if sampling == "hardware" else np.dtype(dtype)).itemsize
     nx, ny, nz = (int(d) for d in dims_xyz)
@@ -212,8 +250,13 @@ def memory_needs(method: str, dims_xyz, dtype, views: int, width: int, height: i
         needs["sub-buffers"] = launch.sub_buffer_floats * 4
         if leaf_flags:
             needs["leaf flags"] = int(leaf_flags)
-        needs["launch records"] = (launch.bricks.nbytes + launch.entries.nbytes + launch.pixel_start.nbytes
-                                   + launch.buffers.nbytes + launch.view_buffer_offset.nbytes)
+        needs["launch records"] = (
+            launch.bricks.nbytes
+            + launch.entries.nbytes
+            + launch.pixel_start.nbytes
+            + launch.buffers.nbytes
+            + launch.view_buffer_offset.nbytes
+        )
     else:
         raise ValueError(f"unknown method {method!r}")
     return needs
@@ -231,8 +274,13 @@ def check_fits(needs: dict[str, int], free: int, method: str = "", headroom: int
     parts = sorted(needs.items(), key=lambda kv: -kv[1])
     too_big = [k for k, v in parts if v + headroom > free]
     detail = ", ".join(f"{k} {_gib(v)}" for k, v in parts)
-    what = (f"{' and '.join(too_big)} alone exceed{'s' if len(too_big) == 1 else ''} it" if too_big
-            else f"together with {_gib(headroom)} headroom they exceed it")
-    raise MemoryError(f"CUDA {method + ' ' if method else ''}render needs {_gib(total)} of device memory "
-                      f"but {_gib(free)} is free ({detail}); {what}. Use fewer views or pixels, "
-                      "a larger brick size, or backend='cpu'.")
+    what = (
+        f"{' and '.join(too_big)} alone exceed{'s' if len(too_big) == 1 else ''} it"
+        if too_big
+        else f"together with {_gib(headroom)} headroom they exceed it"
+    )
+    raise MemoryError(
+        f"CUDA {method + ' ' if method else ''}render needs {_gib(total)} of device memory "
+        f"but {_gib(free)} is free ({detail}); {what}. Use fewer views or pixels, "
+        "a larger brick size, or backend='cpu'."
+    )

@@ -25,26 +25,47 @@ from .stream_overlap import measure as measure_stream
 __all__ = ["PRESETS", "RENDERERS", "Study", "run_bench"]
 
 
-def run_bench(preset: str = "quick", out: str | None = None, backend: str = "cpu", scene: str = "supernova",
-              path: str | None = None, dataset: str | None = None, size: int | None = None,
-              steps: int | None = None, repeats: int | None = None, studies: list[str] | None = None,
-              views: tuple[int, int] | None = None, totals: tuple[int, ...] | None = None,
-              peer: bool = True, stream: bool = True, plots: bool = True, progress: bool = True, argv=None,
-              log=print) -> dict:
+def run_bench(
+    preset: str = "quick",
+    out: str | None = None,
+    backend: str = "cpu",
+    scene: str = "supernova",
+    path: str | None = None,
+    dataset: str | None = None,
+    size: int | None = None,
+    steps: int | None = None,
+    repeats: int | None = None,
+    studies: list[str] | None = None,
+    views: tuple[int, int] | None = None,
+    totals: tuple[int, ...] | None = None,
+    peer: bool = True,
+    stream: bool = True,
+    plots: bool = True,
+    progress: bool = True,
+    argv=None,
+    log=print,
+) -> dict:
     """Runs a preset's studies (optionally overridden), writes results under `out`, returns them.
 
     `size`, `steps`, `repeats`, `views` ((nu, nv)) and `totals` replace every study's own.
     Stopped by Ctrl-C or SIGTERM (a `timeout`), it writes the runs it finished, then stops.
     """
-    chosen = _studies(preset, studies, steps=steps, repeats=repeats,
-                      views=None if views is None else (tuple(views),),
-                      totals=None if totals is None else tuple(totals))
+    chosen = _studies(
+        preset,
+        studies,
+        steps=steps,
+        repeats=repeats,
+        views=None if views is None else (tuple(views),),
+        totals=None if totals is None else tuple(totals),
+    )
     if backend == "cuda" and not cuda.available():
         raise RuntimeError(f"backend 'cuda' is not available here: {cuda.unavailable_reason()}")
     out = out or os.path.join("out", f"bench-{preset}")
     machine = machine_info(argv)
-    log(f"lfdvr bench --preset {preset}: {sum(s.run_count() for s in chosen)} renders on {backend} "
-        f"({machine['cpu']}, {machine['omp_threads']} threads); results in {out}/")
+    log(
+        f"lfdvr bench --preset {preset}: {sum(s.run_count() for s in chosen)} renders on {backend} "
+        f"({machine['cpu']}, {machine['omp_threads']} threads); results in {out}/"
+    )
 
     t0 = time.perf_counter()
     source = VolumeSource(scene=scene, path=path, dataset=dataset, size=size)
@@ -77,8 +98,16 @@ def run_bench(preset: str = "quick", out: str | None = None, backend: str = "cpu
     for line in report.text(doc):
         log(line)
     log(f"wrote {', '.join(list(paths.values()) + figures)} in {machine['wall_seconds']:.0f} s")
-    return {"machine": machine, "rows": rows, "summary": summary, "peer": peer_result,
-            "stream": stream_result, "paths": paths, "figures": figures, "failed": report.errors(rows)}
+    return {
+        "machine": machine,
+        "rows": rows,
+        "summary": summary,
+        "peer": peer_result,
+        "stream": stream_result,
+        "paths": paths,
+        "figures": figures,
+        "failed": report.errors(rows),
+    }
 
 
 def _studies(preset: str, names: list[str] | None, **over) -> tuple[Study, ...]:
@@ -87,13 +116,18 @@ def _studies(preset: str, names: list[str] | None, **over) -> tuple[Study, ...]:
     if names:
         unknown = set(names) - {s.name for s in chosen}
         if unknown:
-            raise ValueError(f"preset {preset!r} has no studies {sorted(unknown)}; "
-                             f"it has {[s.name for s in chosen]}")
+            raise ValueError(
+                f"preset {preset!r} has no studies {sorted(unknown)}; "
+                f"it has {[s.name for s in chosen]}"
+            )
         chosen = tuple(s for s in chosen if s.name in names)
     over = {k: v for k, v in over.items() if v is not None}
-    numbers = {"steps": [over.get("steps")], "repeats": [over.get("repeats")],
-               "views": list(over["views"][0]) if "views" in over else [],
-               "totals": list(over.get("totals", ()))}
+    numbers = {
+        "steps": [over.get("steps")],
+        "repeats": [over.get("repeats")],
+        "views": list(over["views"][0]) if "views" in over else [],
+        "totals": list(over.get("totals", ())),
+    }
     for k, values in numbers.items():
         if k in over and not (values and all(_positive(v) for v in values)):
             raise ValueError(f"{k} must be positive integers, got {over[k]!r}")

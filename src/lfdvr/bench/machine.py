@@ -12,8 +12,9 @@ import time
 import numpy
 
 from .. import __version__, _core
+from .._params import cache_bytes as _cache_bytes
+from .._params import default_brick_size
 from ..backends import cuda
-from .._params import cache_bytes as _cache_bytes, default_brick_size
 
 #: The array that measures the machine's copy bandwidth: far larger than any cache.
 COPY_BYTES = 256 * 1024**2
@@ -34,10 +35,18 @@ def git_commit() -> str | None:
     """The checkout's short commit, with "-dirty" when tracked files changed; None outside git."""
     here = os.path.dirname(os.path.abspath(__file__))
     try:
-        out = subprocess.run(["git", "-C", here, "rev-parse", "--short", "HEAD"], capture_output=True,
-                             text=True, timeout=5)
-        dirty = subprocess.run(["git", "-C", here, "status", "--porcelain", "--untracked-files=no"],
-                               capture_output=True, text=True, timeout=5)
+        out = subprocess.run(
+            ["git", "-C", here, "rev-parse", "--short", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+        )
+        dirty = subprocess.run(
+            ["git", "-C", here, "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+        )
     except (OSError, subprocess.SubprocessError):
         return None
     if out.returncode != 0:
@@ -52,10 +61,15 @@ def _gpu() -> dict:
             return {"gpu": None, "gpu_reason": cuda.unavailable_reason()}
         import cupy
 
-        return {"gpu": dev["name"], "gpu_compute_capability": dev["cc"], "gpu_l2_bytes": dev["l2"],
-                "gpu_memory_bytes": dev["memory"], "cuda": cuda.describe(),
-                "driver": cupy.cuda.runtime.driverGetVersion(),
-                "cuda_runtime": cupy.cuda.runtime.runtimeGetVersion()}
+        return {
+            "gpu": dev["name"],
+            "gpu_compute_capability": dev["cc"],
+            "gpu_l2_bytes": dev["l2"],
+            "gpu_memory_bytes": dev["memory"],
+            "cuda": cuda.describe(),
+            "driver": cupy.cuda.runtime.driverGetVersion(),
+            "cuda_runtime": cupy.cuda.runtime.runtimeGetVersion(),
+        }
     except Exception as exc:  # noqa: BLE001 - describe what we can, never fail a benchmark on it
         return {"gpu": "unknown", "gpu_reason": f"{type(exc).__name__}: {exc}"}
 

@@ -4,8 +4,15 @@ from __future__ import annotations
 
 import os
 
-STAGE_LABELS = {"t_ess": "ESS", "t_order": "render order", "t_lists": "lists", "t_minimise": "minimisation",
-                "t_transfer": "transfer", "t_render": "render", "t_composite": "composite"}
+STAGE_LABELS = {
+    "t_ess": "ESS",
+    "t_order": "render order",
+    "t_lists": "lists",
+    "t_minimise": "minimisation",
+    "t_transfer": "transfer",
+    "t_render": "render",
+    "t_composite": "composite",
+}
 STYLE = {"bricked": "-", "bricked-paper": "--"}
 
 
@@ -21,7 +28,9 @@ def _pyplot():
 
 
 def _numeric_bricks(rows):
-    return sorted({r["brick"] for r in rows if r["brick"] is not None and r["brick_request"] != "auto"})
+    return sorted(
+        {r["brick"] for r in rows if r["brick"] is not None and r["brick_request"] != "auto"}
+    )
 
 
 def figure2(summary: list[dict], study: str, path: str) -> str | None:
@@ -42,16 +51,35 @@ def figure2(summary: list[dict], study: str, path: str) -> str | None:
         bricks = _numeric_bricks(sub)
         for n in counts:
             for renderer, style in STYLE.items():
-                pts = sorted((s["brick"], s["t_total"]) for s in sub if s["view_count"] == n
-                             and s["renderer"] == renderer and s["brick_request"] != "auto")
+                pts = sorted(
+                    (s["brick"], s["t_total"])
+                    for s in sub
+                    if s["view_count"] == n
+                    and s["renderer"] == renderer
+                    and s["brick_request"] != "auto"
+                )
                 if pts:
-                    ax.plot(*zip(*pts), style, marker="o", ms=3, color=colours[n],
-                            label=f"{renderer} {_views(sub, n)}")
+                    ax.plot(
+                        *zip(*pts),
+                        style,
+                        marker="o",
+                        ms=3,
+                        color=colours[n],
+                        label=f"{renderer} {_views(sub, n)}",
+                    )
             for renderer, style in (("octree", ":"), ("naive", "-.")):
-                t = [s["t_total"] for s in sub if s["view_count"] == n and s["renderer"] == renderer]
+                t = [
+                    s["t_total"] for s in sub if s["view_count"] == n and s["renderer"] == renderer
+                ]
                 if t and bricks:
-                    ax.hlines(t[0], bricks[0], bricks[-1], colors=[colours[n]], linestyles=style,
-                              label=f"{renderer} {_views(sub, n)}")
+                    ax.hlines(
+                        t[0],
+                        bricks[0],
+                        bricks[-1],
+                        colors=[colours[n]],
+                        linestyles=style,
+                        label=f"{renderer} {_views(sub, n)}",
+                    )
         ax.set_xscale("log", base=2)
         ax.set_yscale("log")
         # Plain seconds on the log axis, not powers of ten.
@@ -61,7 +89,9 @@ def figure2(summary: list[dict], study: str, path: str) -> str | None:
         ax.set_xticks(bricks, [str(b) for b in bricks])
         ax.set_xlabel("brick size (cells)")
         ax.set_ylabel("time per light field (s)")
-        ax.set_title(f"{sub[0]['dims']}, {total}² total, shading {'on' if shading else 'off'}", fontsize=9)
+        ax.set_title(
+            f"{sub[0]['dims']}, {total}² total, shading {'on' if shading else 'off'}", fontsize=9
+        )
         ax.grid(True, which="both", alpha=0.3)
     axes[0][-1].legend(fontsize=6, loc="center left", bbox_to_anchor=(1.02, 0.5))
     fig.tight_layout()
@@ -80,8 +110,11 @@ def _views(rows, n):
 def figure3(summary: list[dict], study: str, path: str, renderer: str = "bricked") -> str | None:
     """Stacked stage times vs brick size, a panel per view count (first shading / total)."""
     plt = _pyplot()
-    rows = [s for s in summary if s["study"] == study and s["renderer"] == renderer
-            and s["brick_request"] != "auto"]
+    rows = [
+        s
+        for s in summary
+        if s["study"] == study and s["renderer"] == renderer and s["brick_request"] != "auto"
+    ]
     if len(_numeric_bricks(rows)) < 2:
         return None
     shading, total = sorted({(s["shading"], s["total"]) for s in rows})[0]
@@ -101,8 +134,10 @@ def figure3(summary: list[dict], study: str, path: str, renderer: str = "bricked
         ax.set_title(f"{_views(sub, n)} views", fontsize=9)
     axes[0][0].set_ylabel("stage time (s)")
     axes[0][-1].legend(fontsize=6, loc="center left", bbox_to_anchor=(1.02, 0.5))
-    fig.suptitle(f"{rows[0]['dims']}, {total}² total, {renderer}, shading {'on' if shading else 'off'}",
-                 fontsize=9)
+    fig.suptitle(
+        f"{rows[0]['dims']}, {total}² total, {renderer}, shading {'on' if shading else 'off'}",
+        fontsize=9,
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)

@@ -29,13 +29,13 @@ class Study:
     """One grid of configurations, all renderers timed side by side at each point."""
 
     name: str
-    size: int                              # voxels per side of the built-in scene
-    views: tuple[tuple[int, int], ...]     # (nu, nv) per configuration
-    totals: tuple[int, ...]                # total resolution (square), split over the views
-    bricks: tuple[int | str, ...]          # brick sizes of the bricked renderers ("auto" allowed)
+    size: int  # voxels per side of the built-in scene
+    views: tuple[tuple[int, int], ...]  # (nu, nv) per configuration
+    totals: tuple[int, ...]  # total resolution (square), split over the views
+    bricks: tuple[int | str, ...]  # brick sizes of the bricked renderers ("auto" allowed)
     renderers: tuple[str, ...] = ("naive", "octree", "bricked")
     shading: tuple[bool, ...] = (False,)
-    steps: int = 1                         # orbit positions, evenly spread over the 50
+    steps: int = 1  # orbit positions, evenly spread over the 50
     repeats: int = 1
     paper_bricks: tuple[int | str, ...] | None = None  # bricks for bricked-paper (default: bricks)
 
@@ -57,15 +57,23 @@ class Study:
             if r not in RENDERERS:
                 raise ValueError(f"unknown renderer {r!r}; choose from {sorted(RENDERERS)}")
             if r in BRICKED:
-                bricks = self.bricks if r == "bricked" or self.paper_bricks is None else self.paper_bricks
+                bricks = (
+                    self.bricks
+                    if r == "bricked" or self.paper_bricks is None
+                    else self.paper_bricks
+                )
                 runs += [(r, b) for b in bricks]
             else:
                 runs.append((r, None))
         return runs
 
     def run_count(self) -> int:
-        return (len(list(self.points())) * len(self.renderer_runs()) * len(self.orbit_positions())
-                * self.repeats)
+        return (
+            len(list(self.points()))
+            * len(self.renderer_runs())
+            * len(self.orbit_positions())
+            * self.repeats
+        )
 
 
 def _v(*ns: int) -> tuple[tuple[int, int], ...]:
@@ -78,42 +86,105 @@ PAPER_BRICKS: tuple[int | str, ...] = (16, 32, 64, 128, 256, 512, "auto")
 PRESETS: dict[str, tuple[Study, ...]] = {
     # CI-sized smoke run: every code path, tiny sizes, well under 2 minutes on 2 cores.
     "quick": (
-        Study("sweep", size=64, views=_v(1, 4, 8), totals=(256,), bricks=(16, 32, "auto"),
-              renderers=("naive", "octree", "bricked", "bricked-paper"), shading=(False, True),
-              steps=2),
-        Study("headline", size=96, views=_v(16), totals=(512,), bricks=(32, "auto"),
-              renderers=("naive", "octree", "bricked", "bricked-paper")),
+        Study(
+            "sweep",
+            size=64,
+            views=_v(1, 4, 8),
+            totals=(256,),
+            bricks=(16, 32, "auto"),
+            renderers=("naive", "octree", "bricked", "bricked-paper"),
+            shading=(False, True),
+            steps=2,
+        ),
+        Study(
+            "headline",
+            size=96,
+            views=_v(16),
+            totals=(512,),
+            bricks=(32, "auto"),
+            renderers=("naive", "octree", "bricked", "bricked-paper"),
+        ),
     ),
     # About 6 minutes on this project's 2-core machine.
     "cpu": (
         # The headline: 512^3 FP32, 32^2 views, 1K^2 total.
-        Study("headline", size=512, views=_v(32), totals=(1024,), bricks=(32, 64, "auto"),
-              renderers=("naive", "octree", "bricked", "bricked-paper"), paper_bricks=(32, 64),
-              steps=2, repeats=3),
+        Study(
+            "headline",
+            size=512,
+            views=_v(32),
+            totals=(1024,),
+            bricks=(32, 64, "auto"),
+            renderers=("naive", "octree", "bricked", "bricked-paper"),
+            paper_bricks=(32, 64),
+            steps=2,
+            repeats=3,
+        ),
         # Figure 2 / 3 at 256^3: render time vs brick size per view count.
-        Study("sweep", size=256, views=_v(1, 4, 16, 32), totals=(1024,), bricks=(16, 32, 64, 128, 256),
-              renderers=("octree", "bricked")),
+        Study(
+            "sweep",
+            size=256,
+            views=_v(1, 4, 16, 32),
+            totals=(1024,),
+            bricks=(16, 32, 64, 128, 256),
+            renderers=("octree", "bricked"),
+        ),
         # Shading off and on at the same configurations: the shaded sample's cost over the flat one's
         # (3 repetitions: a single render's time swings by 10-30 % on a shared machine).
-        Study("shading", size=256, views=_v(16, 32), totals=(1024,), bricks=(16, 32, 64),
-              renderers=("octree", "bricked"), shading=(False, True), repeats=3),
-        Study("resolution", size=256, views=_v(32), totals=(2048,), bricks=(32, 64),
-              renderers=("octree", "bricked")),
+        Study(
+            "shading",
+            size=256,
+            views=_v(16, 32),
+            totals=(1024,),
+            bricks=(16, 32, 64),
+            renderers=("octree", "bricked"),
+            shading=(False, True),
+            repeats=3,
+        ),
+        Study(
+            "resolution",
+            size=256,
+            views=_v(32),
+            totals=(2048,),
+            bricks=(32, 64),
+            renderers=("octree", "bricked"),
+        ),
     ),
     # The GPU protocol: the FP32 supernova at 256^3 and 512^3, 32^2 views at 1K^2 and 4K^2
     # total, 64^3 bricks, medians of 3 after a warm-up; a few minutes on one GPU
     # (scripts/gpu-check.sh). The smaller volume first, so a run cut short keeps it.
     "gpu": (
-        Study("gpu-256", size=256, views=_v(32), totals=(1024, 4096), bricks=(64,),
-              renderers=("naive", "octree", "bricked", "bricked-paper"), repeats=3),
-        Study("gpu-512", size=512, views=_v(32), totals=(1024, 4096), bricks=(64,),
-              renderers=("naive", "octree", "bricked", "bricked-paper"), repeats=3),
+        Study(
+            "gpu-256",
+            size=256,
+            views=_v(32),
+            totals=(1024, 4096),
+            bricks=(64,),
+            renderers=("naive", "octree", "bricked", "bricked-paper"),
+            repeats=3,
+        ),
+        Study(
+            "gpu-512",
+            size=512,
+            views=_v(32),
+            totals=(1024, 4096),
+            bricks=(64,),
+            renderers=("naive", "octree", "bricked", "bricked-paper"),
+            repeats=3,
+        ),
     ),
     # The paper's full grid (for a GPU; days on a 2-core CPU).
     "paper": (
-        Study("paper", size=512, views=PAPER_VIEWS, totals=(1024, 2048, 4096), bricks=PAPER_BRICKS,
-              renderers=("naive", "octree", "bricked", "bricked-paper"), shading=(False, True),
-              steps=ORBIT_STEPS, repeats=3),
+        Study(
+            "paper",
+            size=512,
+            views=PAPER_VIEWS,
+            totals=(1024, 2048, 4096),
+            bricks=PAPER_BRICKS,
+            renderers=("naive", "octree", "bricked", "bricked-paper"),
+            shading=(False, True),
+            steps=ORBIT_STEPS,
+            repeats=3,
+        ),
     ),
 }
 
@@ -122,6 +193,7 @@ def preset(name: str) -> tuple[Study, ...]:
     if name not in PRESETS:
         raise ValueError(f"unknown preset {name!r}; choose from {sorted(PRESETS)}")
     return PRESETS[name]
+
 
 #: The peer comparison of each preset (bench_quilt's arguments): a Looking
 #: Glass Portrait quilt, 48 views of 420 x 560, of a 256^3 float32 volume.
@@ -136,7 +208,9 @@ PEERS: dict[str, dict | None] = {
 #: The streaming overlap measurement of each preset (stream_overlap.measure's arguments).
 STREAMS: dict[str, dict | None] = {
     "quick": dict(size=48, steps=4, views=(4, 4), total=128),
-    "cpu": dict(size=192, steps=8, views=(8, 8), total=512),  # a source about as costly as the render
+    "cpu": dict(
+        size=192, steps=8, views=(8, 8), total=512
+    ),  # a source about as costly as the render
     "gpu": dict(size=192, steps=8, views=(32, 32), total=1024),
     "paper": dict(size=256, steps=16, views=(32, 32), total=1024),
 }

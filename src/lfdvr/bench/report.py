@@ -15,8 +15,19 @@ from .runner import COSTS, COUNTS, DEVICE_COUNTS, DEVICE_STAGES, STAGES
 #: The baselines every brick renderer's speed-up is taken against.
 BASELINES = ("octree", "naive")
 
-GROUP = ("study", "dims", "dtype", "views", "view_count", "total", "view_size", "shading", "renderer",
-         "brick_request", "brick")
+GROUP = (
+    "study",
+    "dims",
+    "dtype",
+    "views",
+    "view_count",
+    "total",
+    "view_size",
+    "shading",
+    "renderer",
+    "brick_request",
+    "brick",
+)
 
 
 def _key(row: dict) -> tuple:
@@ -54,8 +65,16 @@ def summarise(rows: list[dict]) -> list[dict]:
         for ref in BASELINES:
             t = base.get((s["study"], s["views"], s["total"], s["shading"], ref))
             s[f"speedup_vs_{ref}"] = t / s["t_total"] if t and s["t_total"] > 0 else None
-    out.sort(key=lambda s: (s["study"], s["shading"], s["total"], s["view_count"], s["renderer"],
-                            s["brick"] or 0))
+    out.sort(
+        key=lambda s: (
+            s["study"],
+            s["shading"],
+            s["total"],
+            s["view_count"],
+            s["renderer"],
+            s["brick"] or 0,
+        )
+    )
     return out
 
 
@@ -82,15 +101,35 @@ def shading_cost(summary: list[dict]) -> list[dict]:
     flat = {}
     for s in summary:
         if not s["shading"] and s.get("core_ns_per_sample"):
-            flat[(s["study"], s["dims"], s["views"], s["total"], s["renderer"], s.get("brick_request"))] = s
+            flat[
+                (
+                    s["study"],
+                    s["dims"],
+                    s["views"],
+                    s["total"],
+                    s["renderer"],
+                    s.get("brick_request"),
+                )
+            ] = s
     out = []
     for s in summary:
-        f = flat.get((s["study"], s["dims"], s["views"], s["total"], s["renderer"], s.get("brick_request")))
+        f = flat.get(
+            (s["study"], s["dims"], s["views"], s["total"], s["renderer"], s.get("brick_request"))
+        )
         if s["shading"] and f and s.get("core_ns_per_sample"):
-            out.append({"study": s["study"], "dims": s["dims"], "views": s["views"], "total": s["total"],
-                        "renderer": s["renderer"], "brick": s.get("brick"),
-                        "flat_core_ns": f["core_ns_per_sample"], "shaded_core_ns": s["core_ns_per_sample"],
-                        "shaded_over_flat": s["core_ns_per_sample"] / f["core_ns_per_sample"]})
+            out.append(
+                {
+                    "study": s["study"],
+                    "dims": s["dims"],
+                    "views": s["views"],
+                    "total": s["total"],
+                    "renderer": s["renderer"],
+                    "brick": s.get("brick"),
+                    "flat_core_ns": f["core_ns_per_sample"],
+                    "shaded_core_ns": s["core_ns_per_sample"],
+                    "shaded_over_flat": s["core_ns_per_sample"] / f["core_ns_per_sample"],
+                }
+            )
     return out
 
 
@@ -103,11 +142,41 @@ def _fmt(v, digits=3):
 
 
 #: The columns of the two tables a run prints: times and speed-ups; costs and bandwidths.
-TIMES = ("study", "dims", "views", "total", "shading", "renderer", "brick_request", "brick", "t_total",
-         "t_render", "samples", "samples_per_s", "sub_buffers", "speedup_vs_octree", "speedup_vs_naive")
-COST_COLUMNS = ("study", "dims", "views", "total", "shading", "renderer", "brick_request", "brick",
-                "t_render", "core_ns_per_sample", "t_ess", "ess_gbs", "t_transfer", "transfer_gbs",
-                "t_composite", "composite_gbs")
+TIMES = (
+    "study",
+    "dims",
+    "views",
+    "total",
+    "shading",
+    "renderer",
+    "brick_request",
+    "brick",
+    "t_total",
+    "t_render",
+    "samples",
+    "samples_per_s",
+    "sub_buffers",
+    "speedup_vs_octree",
+    "speedup_vs_naive",
+)
+COST_COLUMNS = (
+    "study",
+    "dims",
+    "views",
+    "total",
+    "shading",
+    "renderer",
+    "brick_request",
+    "brick",
+    "t_render",
+    "core_ns_per_sample",
+    "t_ess",
+    "ess_gbs",
+    "t_transfer",
+    "transfer_gbs",
+    "t_composite",
+    "composite_gbs",
+)
 
 
 def table(summary: list[dict], columns=TIMES) -> str:
@@ -120,29 +189,45 @@ def table(summary: list[dict], columns=TIMES) -> str:
 
 def document(machine: dict, preset: str, studies, rows, summary, peer=None, stream=None) -> dict:
     """Everything a run measured, as results.json holds it."""
-    return {"machine": machine, "preset": preset, "studies": [dataclasses.asdict(s) for s in studies],
-            "summary": summary, "headline": headline(summary), "shading_cost": shading_cost(summary),
-            "peer": peer, "stream": stream, "runs": rows}
+    return {
+        "machine": machine,
+        "preset": preset,
+        "studies": [dataclasses.asdict(s) for s in studies],
+        "summary": summary,
+        "headline": headline(summary),
+        "shading_cost": shading_cost(summary),
+        "peer": peer,
+        "stream": stream,
+        "runs": rows,
+    }
 
 
 def text(doc: dict) -> list[str]:
     """The lines a run prints at its end (`main` prints them again from a results.json)."""
     m, summary = doc["machine"], doc["summary"]
     lines = ["", table(summary), ""]
-    lines.append(f"per-sample cost (core-ns = render time x {m.get('omp_threads')} threads / samples, "
-                 "CPU only) and stage bandwidths (GB/s, bytes read + written)")
+    lines.append(
+        f"per-sample cost (core-ns = render time x {m.get('omp_threads')} threads / samples, "
+        "CPU only) and stage bandwidths (GB/s, bytes read + written)"
+    )
     lines += [table(summary, COST_COLUMNS), ""]
-    lines.append(f"memory copy: {_fmt(m.get('copy_gbs'))} GB/s read + written "
-                 f"({m.get('copy_method', 'not measured')})")
+    lines.append(
+        f"memory copy: {_fmt(m.get('copy_gbs'))} GB/s read + written "
+        f"({m.get('copy_method', 'not measured')})"
+    )
     for r in errors(doc["runs"]):
-        lines.append(f"failed: {r['study']} {r['views']} {r['total']}² {r['renderer']} "
-                     f"brick {r['brick_request']}: {r['error']}")
+        lines.append(
+            f"failed: {r['study']} {r['views']} {r['total']}² {r['renderer']} "
+            f"brick {r['brick_request']}: {r['error']}"
+        )
     peer, s = doc.get("peer"), doc.get("stream")
     if peer and "error" not in peer:
-        lines.append(f"peer: VTK {peer['vtk_version']} fixed-point caster {peer['vtk_seconds_total']:.2f} s "
-                     f"({peer['vtk_threads']} threads) vs lfdvr {peer['lfdvr_method']} "
-                     f"{peer['lfdvr_seconds_total']:.2f} s for {peer['views']} views of "
-                     f"{peer['view_size'][0]}x{peer['view_size'][1]}: {peer['vtk_over_lfdvr']:.1f}x")
+        lines.append(
+            f"peer: VTK {peer['vtk_version']} fixed-point caster {peer['vtk_seconds_total']:.2f} s "
+            f"({peer['vtk_threads']} threads) vs lfdvr {peer['lfdvr_method']} "
+            f"{peer['lfdvr_seconds_total']:.2f} s for {peer['views']} views of "
+            f"{peer['view_size'][0]}x{peer['view_size'][1]}: {peer['vtk_over_lfdvr']:.1f}x"
+        )
     elif peer:
         lines.append(f"peer: skipped ({peer['error']})")
     if s:
@@ -152,11 +237,14 @@ def text(doc: dict) -> list[str]:
             f"{s['cpu_pipelined_seconds']:.2f} s pipelined: {s['cpu_speedup']:.2f}x (bound on "
             f"{s['threads']} cores {s['cpu_ideal_speedup']:.2f}x); waiting source "
             f"{s['wait_sequential_seconds']:.2f} s vs {s['wait_pipelined_seconds']:.2f} s: "
-            f"{s['wait_speedup']:.2f}x (ideal {s['wait_ideal_speedup']:.2f}x)")
+            f"{s['wait_speedup']:.2f}x (ideal {s['wait_ideal_speedup']:.2f}x)"
+        )
     for h in doc["headline"]:
-        parts = [f"{h['study']} {h['dims']} {h['views']} views {h['total']}² shading "
-                 f"{'on' if h['shading'] else 'off'}: {h['renderer']} (brick {h['brick']}) "
-                 f"{h['t_total']:.3g} s"]
+        parts = [
+            f"{h['study']} {h['dims']} {h['views']} views {h['total']}² shading "
+            f"{'on' if h['shading'] else 'off'}: {h['renderer']} (brick {h['brick']}) "
+            f"{h['t_total']:.3g} s"
+        ]
         if h.get("core_ns_per_sample"):
             parts[0] += f", {h['core_ns_per_sample']:.3g} core-ns/sample"
         for ref in BASELINES:
@@ -165,17 +253,22 @@ def text(doc: dict) -> list[str]:
         lines.append("; ".join(parts))
     for c in shading_cost(summary):
         brick = f" (brick {c['brick']})" if c["brick"] else ""
-        lines.append(f"shading cost {c['study']} {c['dims']} {c['views']} views {c['total']}²: {c['renderer']}{brick} "
-                     f"{c['shaded_core_ns']:.3g} core-ns/sample shaded vs {c['flat_core_ns']:.3g} flat: "
-                     f"{c['shaded_over_flat']:.2f}x")
+        lines.append(
+            f"shading cost {c['study']} {c['dims']} {c['views']} views {c['total']}²: {c['renderer']}{brick} "
+            f"{c['shaded_core_ns']:.3g} core-ns/sample shaded vs {c['flat_core_ns']:.3g} flat: "
+            f"{c['shaded_over_flat']:.2f}x"
+        )
     return lines
 
 
 def write(out_dir: str, doc: dict) -> dict[str, str]:
     """results.json (everything), runs.csv and summary.csv; returns the paths."""
     os.makedirs(out_dir, exist_ok=True)
-    paths = {"json": os.path.join(out_dir, "results.json"), "runs": os.path.join(out_dir, "runs.csv"),
-             "summary": os.path.join(out_dir, "summary.csv")}
+    paths = {
+        "json": os.path.join(out_dir, "results.json"),
+        "runs": os.path.join(out_dir, "runs.csv"),
+        "summary": os.path.join(out_dir, "summary.csv"),
+    }
     with open(paths["json"], "w") as f:
         json.dump(doc, f, indent=1, default=str)
     for name, data in (("runs", doc["runs"]), ("summary", doc["summary"])):

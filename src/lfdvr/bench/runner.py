@@ -10,17 +10,17 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 from tqdm import tqdm
 
 from .. import _core, scenes
 from .._camera import LightFieldCamera
-from ..io import read_volume
 from .._render import render
 from .._transfer import TransferFunction
 from .._volume import Volume
+from ..io import read_volume
 from .presets import BRICKED, RENDERERS, Study
 
 #: Stage timings every row carries (the paper's Figure 3 stages).
@@ -38,8 +38,14 @@ COSTS = ("core_ns_per_sample", "ess_gbs", "transfer_gbs", "composite_gbs")
 class VolumeSource:
     """The volume of each study: a built-in scene of the study's size, or one file for all."""
 
-    def __init__(self, scene: str = "supernova", t: float = 0.5, path: str | None = None,
-                 dataset: str | None = None, size: int | None = None):
+    def __init__(
+        self,
+        scene: str = "supernova",
+        t: float = 0.5,
+        path: str | None = None,
+        dataset: str | None = None,
+        size: int | None = None,
+    ):
         self.scene, self.t, self.path, self.dataset, self.size = scene, t, path, dataset, size
         self._cache: dict = {}
 
@@ -50,7 +56,9 @@ class VolumeSource:
         """The volume of `study` (without one: of this source's own size)."""
         size = self.size or (study.size if study is not None else None)
         if not (self.path or size):
-            raise ValueError("a built-in scene needs a size: give VolumeSource(size=...) or a study")
+            raise ValueError(
+                "a built-in scene needs a size: give VolumeSource(size=...) or a study"
+            )
         key = self.path or (self.scene, size)
         if key not in self._cache:
             self._cache.clear()  # one volume at a time: 512^3 float32 is 512 MiB
@@ -70,7 +78,9 @@ def transfer_function(volume: Volume) -> TransferFunction:
 def save_volume(volume: Volume, path: str) -> str:
     """The volume as an .npz with its spacing and origin, which VolumeSource(path=...) reads back:
     the profiling drivers build a volume once and hand it to their child processes so."""
-    np.savez(path, data=volume.data, spacing=np.asarray(volume.spacing), origin=np.asarray(volume.origin))
+    np.savez(
+        path, data=volume.data, spacing=np.asarray(volume.spacing), origin=np.asarray(volume.origin)
+    )
     return path
 
 
@@ -85,17 +95,34 @@ def rig(volume: Volume, position: int, views, total) -> LightFieldCamera:
     nu, nv = views
     radius = 0.5 * float(np.linalg.norm(volume.extent))
     spread = 0.5 * radius
-    return LightFieldCamera.orbit(volume, step=position, steps=50, views=views, total=total,
-                                  distance=2.2 * radius, elevation=15.0, fov_y=30.0, up=(0.0, 1.0, 0.0),
-                                  baseline=(spread / max(nu - 1, 1), spread / max(nv - 1, 1)))
+    return LightFieldCamera.orbit(
+        volume,
+        step=position,
+        steps=50,
+        views=views,
+        total=total,
+        distance=2.2 * radius,
+        elevation=15.0,
+        fov_y=30.0,
+        up=(0.0, 1.0, 0.0),
+        baseline=(spread / max(nu - 1, 1), spread / max(nv - 1, 1)),
+    )
 
 
-def run_studies(studies, source: VolumeSource, backend: str = "cpu", progress: bool = True,
-                log: Callable[[str], None] = print, rows: list[dict] | None = None) -> list[dict]:
+def run_studies(
+    studies,
+    source: VolumeSource,
+    backend: str = "cpu",
+    progress: bool = True,
+    log: Callable[[str], None] = print,
+    rows: list[dict] | None = None,
+) -> list[dict]:
     """Every run of every study as a row (errors are rows too, with `error` set), appended to
     `rows` as they finish, so that a caller keeps them when the run is interrupted."""
     rows = [] if rows is None else rows
-    bar = tqdm(total=sum(s.run_count() for s in studies), unit="render", disable=not progress or None)
+    bar = tqdm(
+        total=sum(s.run_count() for s in studies), unit="render", disable=not progress or None
+    )
     try:
         for study in studies:
             t0 = time.perf_counter()
@@ -110,8 +137,23 @@ def run_studies(studies, source: VolumeSource, backend: str = "cpu", progress: b
                     _warm_up(study, volume, tf, camera, backend, shading, warm)
                     for rep in range(study.repeats):
                         for renderer, brick in study.renderer_runs():
-                            rows.append(_one(study, source, volume, tf, camera, backend, position, views,
-                                             total, shading, renderer, brick, rep))
+                            rows.append(
+                                _one(
+                                    study,
+                                    source,
+                                    volume,
+                                    tf,
+                                    camera,
+                                    backend,
+                                    position,
+                                    views,
+                                    total,
+                                    shading,
+                                    renderer,
+                                    brick,
+                                    rep,
+                                )
+                            )
                             bar.update(1)
             if log_volume > 5:
                 log(f"{study.name}: volume ready in {log_volume:.1f} s")
@@ -147,26 +189,61 @@ def render_kwargs(renderer: str, brick=None) -> dict:
 
 def render_one(volume, camera, tf, backend, shading, renderer, brick):
     """One render of a named renderer."""
-    return render(volume, camera, tf, backend=backend, shading=True if shading else None,
-                  **render_kwargs(renderer, brick))
+    return render(
+        volume,
+        camera,
+        tf,
+        backend=backend,
+        shading=True if shading else None,
+        **render_kwargs(renderer, brick),
+    )
 
 
-def _one(study, source, volume, tf, camera, backend, position, views, total, shading, renderer, brick,
-         rep) -> dict:
+def _one(
+    study,
+    source,
+    volume,
+    tf,
+    camera,
+    backend,
+    position,
+    views,
+    total,
+    shading,
+    renderer,
+    brick,
+    rep,
+) -> dict:
     nu, nv = views
     W, H = camera.view_size
-    row = {"study": study.name, "volume": source.name(), "dims": "x".join(map(str, volume.dims)),
-           "dtype": volume.data.dtype.name, "voxels": int(np.prod(volume.dims)), "orbit_step": position,
-           "views": f"{nu}x{nv}", "view_count": nu * nv, "total": total, "view_size": f"{W}x{H}",
-           "shading": bool(shading), "renderer": renderer, "brick_request": brick, "rep": rep}
+    row = {
+        "study": study.name,
+        "volume": source.name(),
+        "dims": "x".join(map(str, volume.dims)),
+        "dtype": volume.data.dtype.name,
+        "voxels": int(np.prod(volume.dims)),
+        "orbit_step": position,
+        "views": f"{nu}x{nv}",
+        "view_count": nu * nv,
+        "total": total,
+        "view_size": f"{W}x{H}",
+        "shading": bool(shading),
+        "renderer": renderer,
+        "brick_request": brick,
+        "rep": rep,
+    }
     try:
         lf = render_one(volume, camera, tf, backend, shading, renderer, brick)
     except (MemoryError, ValueError, RuntimeError) as exc:
         row["error"] = f"{type(exc).__name__}: {exc}"
         return row
     s = lf.stats
-    row.update(backend=s.get("backend"), device=s.get("device", "cpu"), brick=s.get("brick_size"),
-               t_total=s["t_total"])
+    row.update(
+        backend=s.get("backend"),
+        device=s.get("device", "cpu"),
+        brick=s.get("brick_size"),
+        t_total=s["t_total"],
+    )
     for k in STAGES:
         row[k] = float(s.get(k, 0.0))
     for k in COUNTS:
@@ -191,9 +268,14 @@ def costs(row: dict, itemsize: int) -> dict:
     sub-buffers and writes the light field (16 bytes a pixel)."""
     threads, samples = row.get("threads"), row["samples"]
     return {
-        "core_ns_per_sample": (row["t_render"] * threads * 1e9 / samples if threads and samples else None),
+        "core_ns_per_sample": (
+            row["t_render"] * threads * 1e9 / samples if threads and samples else None
+        ),
         "ess_gbs": _rate(row["voxels"] * itemsize, row["t_ess"]),
         "transfer_gbs": _rate(2 * row["pool_bytes"], row["t_transfer"]),
-        "composite_gbs": (_rate(row["sub_buffer_bytes"] + 16 * row["pixels"], row["t_composite"])
-                          if row["sub_buffer_bytes"] else None),
+        "composite_gbs": (
+            _rate(row["sub_buffer_bytes"] + 16 * row["pixels"], row["t_composite"])
+            if row["sub_buffer_bytes"]
+            else None
+        ),
     }

@@ -24,9 +24,9 @@ import time
 
 from .. import _core, scenes
 from .._camera import LightFieldCamera  # noqa: F401
-from .runner import rig
 from .._stream import Renderer
 from .._transfer import TransferFunction
+from .runner import rig
 
 
 def _times(steps: int) -> list[float]:
@@ -95,10 +95,18 @@ def _measure(size, steps, views, total, repeats, backend) -> dict:
     wait_seq, wait_pipe = _race(renderer, lambda: _waiting(volumes, delay), steps, repeats)
     cores = _core.max_threads()
     return {
-        "size": size, "steps": steps, "views": f"{views[0]}x{views[1]}", "total": total,
-        "threads": cores, "source_seconds": t_source, "render_seconds": t_render,
-        "cpu_sequential_seconds": cpu_seq, "cpu_pipelined_seconds": cpu_pipe, "cpu_speedup": cpu_seq / cpu_pipe,
-        "wait_sequential_seconds": wait_seq, "wait_pipelined_seconds": wait_pipe,
+        "size": size,
+        "steps": steps,
+        "views": f"{views[0]}x{views[1]}",
+        "total": total,
+        "threads": cores,
+        "source_seconds": t_source,
+        "render_seconds": t_render,
+        "cpu_sequential_seconds": cpu_seq,
+        "cpu_pipelined_seconds": cpu_pipe,
+        "cpu_speedup": cpu_seq / cpu_pipe,
+        "wait_sequential_seconds": wait_seq,
+        "wait_pipelined_seconds": wait_pipe,
         "wait_speedup": wait_seq / wait_pipe,
         # Perfect overlap of a waiting source hides the shorter stage behind the longer;
         # a CPU source can only use what the renderer's threads leave of the cores.

@@ -57,13 +57,17 @@ def _vtk():
     from vtkmodules.util import numpy_support
 
     return dict(
-        FloatArray=vtkCommonCore.vtkFloatArray, ImageData=vtkCommonDataModel.vtkImageData,
+        FloatArray=vtkCommonCore.vtkFloatArray,
+        ImageData=vtkCommonDataModel.vtkImageData,
         Piecewise=vtkCommonDataModel.vtkPiecewiseFunction,
         ColorTF=vtkRenderingCore.vtkColorTransferFunction,
-        VolumeProperty=vtkRenderingCore.vtkVolumeProperty, Volume=vtkRenderingCore.vtkVolume,
-        Renderer=vtkRenderingCore.vtkRenderer, RenderWindow=vtkRenderingCore.vtkRenderWindow,
+        VolumeProperty=vtkRenderingCore.vtkVolumeProperty,
+        Volume=vtkRenderingCore.vtkVolume,
+        Renderer=vtkRenderingCore.vtkRenderer,
+        RenderWindow=vtkRenderingCore.vtkRenderWindow,
         Mapper=vtkRenderingVolume.vtkFixedPointVolumeRayCastMapper,
-        Version=vtkCommonCore.vtkVersion, np=numpy_support,
+        Version=vtkCommonCore.vtkVersion,
+        np=numpy_support,
     )
 
 
@@ -77,8 +81,9 @@ def available() -> str | None:
     # A failing OpenGL context can crash the process (a segfault with no X
     # display, say), so the first render is tried in a child process.
     root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
-        p for p in (root, os.environ.get("PYTHONPATH")) if p))  # this lfdvr, installed or not
+    env = dict(
+        os.environ, PYTHONPATH=os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH")) if p)
+    )  # this lfdvr, installed or not
     probe = [sys.executable, "-c", "import lfdvr.bench.vtk_peer as m; m._probe()"]
     try:
         proc = subprocess.run(probe, capture_output=True, text=True, timeout=120, env=env)
@@ -90,8 +95,10 @@ def available() -> str | None:
         lines = [ln for ln in re.sub(r"\x1b\[[0-9;]*m", "", proc.stderr).splitlines() if ln.strip()]
         if lines:
             why += f"; last message: {lines[-1].strip()}"
-        return (f"VTK cannot render offscreen here ({why}); it needs EGL or a display "
-                f"(VTK_DEFAULT_OPENGL_WINDOW selects the window class); {INSTALL_HINT}")
+        return (
+            f"VTK cannot render offscreen here ({why}); it needs EGL or a display "
+            f"(VTK_DEFAULT_OPENGL_WINDOW selects the window class); {INSTALL_HINT}"
+        )
     return None
 
 
@@ -140,8 +147,15 @@ def _vtk_property(vtk, tf: TransferFunction, ref_step: float):
     return prop
 
 
-def render_views_vtk(volume: Volume, tf: TransferFunction, camera: LightFieldCamera, step=None,
-                     ref_step=None, threads: int | None = None, warmup: bool = True):
+def render_views_vtk(
+    volume: Volume,
+    tf: TransferFunction,
+    camera: LightFieldCamera,
+    step=None,
+    ref_step=None,
+    threads: int | None = None,
+    warmup: bool = True,
+):
     """Every view of `camera` with vtkFixedPointVolumeRayCastMapper, one after another.
 
     Returns (images, seconds_per_view): images float32 (nv, nu, H, W, 4),
@@ -219,8 +233,9 @@ def render_views_vtk(volume: Volume, tf: TransferFunction, camera: LightFieldCam
 render_views_vtk.last_threads = None
 
 
-def looking_glass_portrait_rig(volume: Volume, views=48, view_size=(420, 560), fov_y=14.0,
-                               view_cone=40.0, margin=1.1) -> LightFieldCamera:
+def looking_glass_portrait_rig(
+    volume: Volume, views=48, view_size=(420, 560), fov_y=14.0, view_cone=40.0, margin=1.1
+) -> LightFieldCamera:
     """A horizontal-only rig as a Looking Glass Portrait shows it (8 x 6 quilt of 420 x 560).
 
     The camera stands on the volume's +z side at the distance where the
@@ -235,9 +250,15 @@ def looking_glass_portrait_rig(volume: Volume, views=48, view_size=(420, 560), f
     distance = half_h / np.tan(np.radians(fov_y) / 2.0)
     spread = 2.0 * distance * np.tan(np.radians(view_cone) / 2.0)
     center = volume.center + np.array([0.0, 0.0, distance])
-    return LightFieldCamera(center, volume.center, up=(0.0, 1.0, 0.0), views=(views, 1),
-                            view_size=view_size, fov_y=fov_y,
-                            baseline=(spread / max(views - 1, 1), 0.0))
+    return LightFieldCamera(
+        center,
+        volume.center,
+        up=(0.0, 1.0, 0.0),
+        views=(views, 1),
+        view_size=view_size,
+        fov_y=fov_y,
+        baseline=(spread / max(views - 1, 1), 0.0),
+    )
 
 
 def compare(a: np.ndarray, b: np.ndarray) -> dict:
@@ -252,12 +273,27 @@ def compare(a: np.ndarray, b: np.ndarray) -> dict:
     aa, ba = a[..., 3].ravel(), b[..., 3].ravel()
     corr = float(np.corrcoef(aa, ba)[0, 1]) if aa.std() > 0 and ba.std() > 0 else float("nan")
     n = a[..., 3].size
-    return dict(max_abs_diff=float(worst), mean_abs_diff=float(total / (4 * n)),
-                mean_abs_alpha_diff=float(total_alpha / n), alpha_correlation=corr)
+    return dict(
+        max_abs_diff=float(worst),
+        mean_abs_diff=float(total / (4 * n)),
+        mean_abs_alpha_diff=float(total_alpha / n),
+        alpha_correlation=corr,
+    )
 
 
-def bench_quilt(size=256, t=0.5, views=48, view_size=(420, 560), columns=8, rows=6, step=None,
-                ert=VTK_ERT, brick_size=None, out=None, lfdvr_method="bricked") -> dict:
+def bench_quilt(
+    size=256,
+    t=0.5,
+    views=48,
+    view_size=(420, 560),
+    columns=8,
+    rows=6,
+    step=None,
+    ert=VTK_ERT,
+    brick_size=None,
+    out=None,
+    lfdvr_method="bricked",
+) -> dict:
     """VTK's fixed-point caster against lfdvr on a Looking Glass Portrait quilt, side by side.
 
     A `size`^3 float32 supernova (time `t`), the rig of
@@ -288,24 +324,33 @@ def bench_quilt(size=256, t=0.5, views=48, view_size=(420, 560), columns=8, rows
     t_lfdvr = time.perf_counter() - t0
 
     result = dict(
-        scene=f"supernova {size}^3 float32 t={t}", views=f"{views}x1 ({columns}x{rows} quilt)",
-        view_size=list(view_size), step=step, ert=ert,
-        vtk_version=_vtk()["Version"].GetVTKVersion(), vtk_threads=vtk_threads,
+        scene=f"supernova {size}^3 float32 t={t}",
+        views=f"{views}x1 ({columns}x{rows} quilt)",
+        view_size=list(view_size),
+        step=step,
+        ert=ert,
+        vtk_version=_vtk()["Version"].GetVTKVersion(),
+        vtk_threads=vtk_threads,
         vtk_seconds_total=float(sum(per_view)),
         vtk_seconds_per_view_median=statistics.median(per_view),
-        lfdvr_method=lfdvr_method, lfdvr_brick_size=lf.stats.get("brick_size"),
-        lfdvr_threads=max_threads(), lfdvr_seconds_total=t_lfdvr,
-        lfdvr_seconds_render=lf.stats.get("t_render"), lfdvr_samples=lf.stats.get("samples"),
+        lfdvr_method=lfdvr_method,
+        lfdvr_brick_size=lf.stats.get("brick_size"),
+        lfdvr_threads=max_threads(),
+        lfdvr_seconds_total=t_lfdvr,
+        lfdvr_seconds_render=lf.stats.get("t_render"),
+        lfdvr_samples=lf.stats.get("samples"),
     )
     result["vtk_over_lfdvr"] = result["vtk_seconds_total"] / t_lfdvr
     result.update(compare(vtk_images, lf.images))
     if out is not None:
         os.makedirs(out, exist_ok=True)
         result["quilts"] = [
-            write_quilt(vtk_images, os.path.join(out, "vtk_fixedpoint"), columns=columns,
-                        rows=rows),
-            write_quilt(lf.images, os.path.join(out, f"lfdvr_{lfdvr_method}"), columns=columns,
-                        rows=rows),
+            write_quilt(
+                vtk_images, os.path.join(out, "vtk_fixedpoint"), columns=columns, rows=rows
+            ),
+            write_quilt(
+                lf.images, os.path.join(out, f"lfdvr_{lfdvr_method}"), columns=columns, rows=rows
+            ),
         ]
     return result
 
@@ -314,8 +359,9 @@ if __name__ == "__main__":
     import argparse
     import json
 
-    p = argparse.ArgumentParser(description="VTK fixed-point caster vs lfdvr on a Looking Glass "
-                                            "Portrait quilt")
+    p = argparse.ArgumentParser(
+        description="VTK fixed-point caster vs lfdvr on a Looking Glass Portrait quilt"
+    )
     p.add_argument("--size", type=int, default=256)
     p.add_argument("--out", default=None, help="folder for the two quilt PNGs and result.json")
     a = p.parse_args()

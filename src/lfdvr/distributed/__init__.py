@@ -14,6 +14,22 @@ from .local import GlobalGrid, Partial, Settings, make_settings, render_local
 from .mpi_render import render
 from .stream import render_stream
 
-__all__ = ["BrickBox", "KdTree", "brick_grid", "kd_from_boxes", "kd_split", "composite_views", "over",
-           "render_sort_last", "render", "render_stream", "InSitu", "DistributedError", "GlobalGrid",
-           "Partial", "Settings", "make_settings", "render_local"]
+__all__ = [
+    "BrickBox",
+    "KdTree",
+    "brick_grid",
+    "kd_from_boxes",
+    "kd_split",
+    "composite_views",
+    "over",
+    "render_sort_last",
+    "render",
+    "render_stream",
+    "InSitu",
+    "DistributedError",
+    "GlobalGrid",
+    "Partial",
+    "Settings",
+    "make_settings",
+    "render_local",
+]

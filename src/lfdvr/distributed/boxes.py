@@ -37,15 +37,19 @@ class BrickBox:
     def cells(self, brick_size: int, dims) -> tuple[tuple[int, int], ...]:
         """Per axis the half-open cell range [c0, c1) the box owns (the last brick to n - 1)."""
         nb = brick_grid(dims, brick_size)
-        return tuple((lo * brick_size, (dims[a] - 1) if hi == nb[a] else hi * brick_size)
-                     for a, (lo, hi) in enumerate(zip(self.lo, self.hi)))
+        return tuple(
+            (lo * brick_size, (dims[a] - 1) if hi == nb[a] else hi * brick_size)
+            for a, (lo, hi) in enumerate(zip(self.lo, self.hi))
+        )
 
     def voxels(self, brick_size: int, dims, ghost: int = 0) -> tuple[tuple[int, int], ...]:
         """Per axis the half-open voxel range a rank needs for this box: its cells, the
         voxel layer past its upper faces, and `ghost` more layers either way (1 when shading
         reads gradients), clamped to the volume."""
-        return tuple((max(c0 - ghost, 0), min(c1 + 1 + ghost, dims[a]))
-                     for a, (c0, c1) in enumerate(self.cells(brick_size, dims)))
+        return tuple(
+            (max(c0 - ghost, 0), min(c1 + 1 + ghost, dims[a]))
+            for a, (c0, c1) in enumerate(self.cells(brick_size, dims))
+        )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -55,8 +59,8 @@ class KdNode:
 
     axis: int
     plane: int = 0
-    low: "KdNode | None" = None
-    high: "KdNode | None" = None
+    low: KdNode | None = None
+    high: KdNode | None = None
     rank: int = -1
 
 
@@ -101,8 +105,10 @@ def kd_from_boxes(boxes: list[BrickBox], nb, brick_size: int) -> KdTree:
         if not b.empty and any(l < 0 or h > n for l, h, n in zip(b.lo, b.hi, nb)):
             raise ValueError(f"rank {r}'s box {b} lies outside the brick grid {tuple(nb)}")
     if sum(boxes[r].count for r in ranks) != math.prod(nb):
-        raise ValueError(f"the ranks' boxes hold {sum(boxes[r].count for r in ranks)} bricks, the grid "
-                         f"{math.prod(nb)}: the boxes must tile the brick grid {tuple(nb)} exactly")
+        raise ValueError(
+            f"the ranks' boxes hold {sum(boxes[r].count for r in ranks)} bricks, the grid "
+            f"{math.prod(nb)}: the boxes must tile the brick grid {tuple(nb)} exactly"
+        )
 
     def build(members: list[int]) -> KdNode:
         if len(members) == 1:
@@ -113,8 +119,10 @@ def kd_from_boxes(boxes: list[BrickBox], nb, brick_size: int) -> KdTree:
                 high = [r for r in members if boxes[r].lo[axis] >= plane]
                 if low and high and len(low) + len(high) == len(members):
                     return KdNode(axis, plane, build(low), build(high))
-        raise ValueError("the ranks' boxes overlap, or no plane separates them (a pinwheel layout): "
-                         f"{[boxes[r] for r in members]}")
+        raise ValueError(
+            "the ranks' boxes overlap, or no plane separates them (a pinwheel layout): "
+            f"{[boxes[r] for r in members]}"
+        )
 
     return KdTree(build(ranks) if ranks else None, boxes, brick_size)
 
@@ -149,7 +157,7 @@ def kd_split(nonempty: np.ndarray, parts: int, brick_size: int) -> KdTree:
             return KdNode(-1, rank=first)
         n_low = n // 2
         # Non-empty bricks per slab along the axis, and the plane nearest the share.
-        sl = nonempty[lo[2]:hi[2], lo[1]:hi[1], lo[0]:hi[0]]
+        sl = nonempty[lo[2] : hi[2], lo[1] : hi[1], lo[0] : hi[0]]
         per = sl.sum(axis=tuple(a for a in range(3) if a != 2 - axis))
         total = per.sum()
         cum = np.cumsum(per)[:-1]  # work below plane lo + 1 ... hi - 1
@@ -163,8 +171,9 @@ def kd_split(nonempty: np.ndarray, parts: int, brick_size: int) -> KdTree:
         lo_hi, hi_lo = list(hi), list(lo)
         lo_hi[axis] = plane
         hi_lo[axis] = plane
-        return KdNode(axis, plane, build(lo, lo_hi, first, n_low),
-                      build(hi_lo, hi, first + n_low, n - n_low))
+        return KdNode(
+            axis, plane, build(lo, lo_hi, first, n_low), build(hi_lo, hi, first + n_low, n - n_low)
+        )
 
     root = build([0, 0, 0], list(nb), 0, parts)
     return KdTree(root, boxes, brick_size)

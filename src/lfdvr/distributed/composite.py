@@ -9,7 +9,15 @@ from .._camera import LightFieldCamera
 from .._transfer import TransferFunction
 from .._volume import Volume
 from .boxes import BrickBox, KdTree, brick_grid, kd_from_boxes, kd_split
-from .local import GlobalGrid, block_of, brick_work, make_settings, nonempty_bricks, render_local, view_eyes
+from .local import (
+    GlobalGrid,
+    block_of,
+    brick_work,
+    make_settings,
+    nonempty_bricks,
+    render_local,
+    view_eyes,
+)
 
 
 def over(front: np.ndarray, back: np.ndarray) -> np.ndarray:
@@ -30,8 +38,15 @@ def composite_views(partials: list[np.ndarray], orders: list[list[int]]) -> np.n
     return out
 
 
-def render_sort_last(volume: Volume, camera: LightFieldCamera, tf: TransferFunction, *,
-                     parts: int = 2, boxes: list[BrickBox] | None = None, **kw):
+def render_sort_last(
+    volume: Volume,
+    camera: LightFieldCamera,
+    tf: TransferFunction,
+    *,
+    parts: int = 2,
+    boxes: list[BrickBox] | None = None,
+    **kw,
+):
     """The data-parallel render with its ranks simulated in this process: the volume is split
     into `parts` balanced boxes of whole bricks (or the given `boxes`, which must tile the
     brick grid), each box rendered from its own block (ghost layers included where shading
@@ -44,8 +59,9 @@ def render_sort_last(volume: Volume, camera: LightFieldCamera, tf: TransferFunct
         work = brick_work(volume.data, settings) * nonempty_bricks(volume.data, settings)
         tree = kd_split(work, parts, settings.brick_size)
     else:
-        tree = kd_from_boxes(boxes, brick_grid(settings.grid.dims, settings.brick_size),
-                             settings.brick_size)
+        tree = kd_from_boxes(
+            boxes, brick_grid(settings.grid.dims, settings.brick_size), settings.brick_size
+        )
     partials = []
     for box in tree.boxes:
         block, lo = block_of(volume.data, box, settings)

@@ -27,7 +27,9 @@ def _mpi():
     try:
         from mpi4py import MPI
     except ImportError as e:  # pragma: no cover - the message is the point
-        raise ImportError("lfdvr's distributed rendering needs mpi4py: pip install 'lfdvr[mpi]'") from e
+        raise ImportError(
+            "lfdvr's distributed rendering needs mpi4py: pip install 'lfdvr[mpi]'"
+        ) from e
     return MPI
 
 
@@ -44,8 +46,10 @@ class Guard:
         pause = 1e-4
         while not request.Test():
             if time.monotonic() > deadline:
-                sys.stderr.write(f"lfdvr.distributed: rank {self.comm.Get_rank()}: another rank did not "
-                                 f"finish stage '{stage}' within {self.timeout:g} s; aborting the job\n")
+                sys.stderr.write(
+                    f"lfdvr.distributed: rank {self.comm.Get_rank()}: another rank did not "
+                    f"finish stage '{stage}' within {self.timeout:g} s; aborting the job\n"
+                )
                 sys.stderr.flush()
                 self.comm.Abort(3)
             time.sleep(pause)
@@ -63,8 +67,10 @@ class Guard:
         mine = None if error is None else f"{type(error).__name__}: {error}"
         messages = self.comm.allgather(mine)  # every rank is here: this cannot block
         failed = [f"rank {r}: {m}" for r, m in enumerate(messages) if m is not None]
-        raise DistributedError(f"stage '{stage}' failed on {len(failed)} of {self.comm.Get_size()} "
-                               "ranks: " + "; ".join(failed)) from error
+        raise DistributedError(
+            f"stage '{stage}' failed on {len(failed)} of {self.comm.Get_size()} "
+            "ranks: " + "; ".join(failed)
+        ) from error
 
     @contextlib.contextmanager
     def stage(self, name: str):

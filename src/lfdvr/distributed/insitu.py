@@ -4,7 +4,7 @@ of ParaView Catalyst's `execute`), and the light field lands on the root rank.""
 from __future__ import annotations
 
 import os
-from typing import Callable
+from collections.abc import Callable
 
 from .._render import LightField
 from .guard import Guard, _mpi
@@ -21,10 +21,23 @@ class InSitu:
     n-th step only. A failure on any rank, the output's included, is raised on every rank. The other keywords are `lfdvr.distributed.render`'s (shading, step, ...).
     """
 
-    def __init__(self, camera, tf, grid: GlobalGrid, *, comm=None, output: str | Callable | None = None,
-                 every: int = 1, root: int = 0, timeout: float = 300.0, **kw):
+    def __init__(
+        self,
+        camera,
+        tf,
+        grid: GlobalGrid,
+        *,
+        comm=None,
+        output: str | Callable | None = None,
+        every: int = 1,
+        root: int = 0,
+        timeout: float = 300.0,
+        **kw,
+    ):
         if not isinstance(grid, GlobalGrid):
-            raise TypeError(f"grid must be a lfdvr.distributed.GlobalGrid, got {type(grid).__name__}")
+            raise TypeError(
+                f"grid must be a lfdvr.distributed.GlobalGrid, got {type(grid).__name__}"
+            )
         if isinstance(every, bool) or not isinstance(every, int) or every < 1:
             raise ValueError(f"every must be a positive integer, got {every!r}")
         self.camera, self.tf, self.grid, self.comm = camera, tf, grid, comm
@@ -38,8 +51,18 @@ class InSitu:
         if step % self.every:
             return None
         comm = _mpi().COMM_WORLD if self.comm is None else self.comm
-        lf = render(self.camera, self.tf, block=block, block_lo=block_lo, cells=cells, grid=self.grid,
-                    comm=comm, root=self.root, timeout=self.timeout, **self.kw)
+        lf = render(
+            self.camera,
+            self.tf,
+            block=block,
+            block_lo=block_lo,
+            cells=cells,
+            grid=self.grid,
+            comm=comm,
+            root=self.root,
+            timeout=self.timeout,
+            **self.kw,
+        )
         with Guard(comm, self.timeout).stage(f"output of step {step}"):  # a failed write stops all
             if lf is not None and callable(self.output):
                 self.output(step, lf)
@@ -47,5 +70,7 @@ class InSitu:
                 from ..io.writers import write_quilt
 
                 os.makedirs(self.output, exist_ok=True)
-                self.written.append(write_quilt(lf.images, os.path.join(self.output, f"step{step:05d}")))
+                self.written.append(
+                    write_quilt(lf.images, os.path.join(self.output, f"step{step:05d}"))
+                )
         return lf

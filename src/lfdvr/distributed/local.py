@@ -16,8 +16,8 @@ import types
 import numpy as np
 
 from .. import _core
-from .._params import BRICK_LEAF, camera_params, default_brick_size, march_params
 from .._camera import LightFieldCamera
+from .._params import BRICK_LEAF, camera_params, default_brick_size, march_params
 from .._transfer import TransferFunction
 from .._volume import Volume, _orthonormal, _sample_array
 from .boxes import BrickBox, brick_grid
@@ -36,11 +36,19 @@ class GlobalGrid:
     dtype: np.dtype
 
     @classmethod
-    def make(cls, shape, spacing=(1.0, 1.0, 1.0), origin=(0.0, 0.0, 0.0), direction=None,
-             dtype=np.float32) -> "GlobalGrid":
+    def make(
+        cls,
+        shape,
+        spacing=(1.0, 1.0, 1.0),
+        origin=(0.0, 0.0, 0.0),
+        direction=None,
+        dtype=np.float32,
+    ) -> GlobalGrid:
         shape = tuple(int(n) for n in shape)
         if len(shape) != 3 or min(shape) < 2:
-            raise ValueError(f"shape must be (nz, ny, nx) with at least 2 voxels per axis, got {shape}")
+            raise ValueError(
+                f"shape must be (nz, ny, nx) with at least 2 voxels per axis, got {shape}"
+            )
         spacing = np.asarray(spacing, np.float64)
         origin = np.asarray(origin, np.float64)
         if spacing.shape != (3,) or not np.all(np.isfinite(spacing)) or np.any(spacing <= 0):
@@ -52,8 +60,10 @@ class GlobalGrid:
         return cls(shape, spacing, origin, d, dt)
 
     @classmethod
-    def of(cls, volume: Volume) -> "GlobalGrid":
-        return cls.make(volume.shape, volume.spacing, volume.origin, volume.direction, volume.data.dtype)
+    def of(cls, volume: Volume) -> GlobalGrid:
+        return cls.make(
+            volume.shape, volume.spacing, volume.origin, volume.direction, volume.data.dtype
+        )
 
     @property
     def dims(self) -> tuple[int, int, int]:
@@ -87,9 +97,19 @@ class Settings:
         return 1 if self.march.shading else 0
 
 
-def make_settings(grid: GlobalGrid, camera: LightFieldCamera, tf: TransferFunction, *, step=None,
-                  ref_step=None, ert: float = 1.0, shading=None, brick_size: int | None = None,
-                  leaf_skip: bool = True, jitter: bool = False) -> Settings:
+def make_settings(
+    grid: GlobalGrid,
+    camera: LightFieldCamera,
+    tf: TransferFunction,
+    *,
+    step=None,
+    ref_step=None,
+    ert: float = 1.0,
+    shading=None,
+    brick_size: int | None = None,
+    leaf_skip: bool = True,
+    jitter: bool = False,
+) -> Settings:
     """Validated settings, as `lfdvr.render` validates its arguments."""
     if not isinstance(camera, LightFieldCamera):
         raise TypeError(f"camera must be an lfdvr.LightFieldCamera, got {type(camera).__name__}")
@@ -99,11 +119,23 @@ def make_settings(grid: GlobalGrid, camera: LightFieldCamera, tf: TransferFuncti
     if brick_size is None:
         shim = types.SimpleNamespace(data=np.zeros(0, grid.dtype), dims=grid.dims)
         brick_size = default_brick_size(shim)
-    if isinstance(brick_size, bool) or not isinstance(brick_size, (int, np.integer)) or brick_size < 1:
+    if (
+        isinstance(brick_size, bool)
+        or not isinstance(brick_size, (int, np.integer))
+        or brick_size < 1
+    ):
         raise ValueError(f"brick_size must be a positive integer, got {brick_size!r}")
     leaf = BRICK_LEAF if leaf_skip else 0
-    return Settings(grid, tf, camera_params(camera, grid), march, int(brick_size), leaf,
-                    tuple(camera.views), tuple(camera.view_size))
+    return Settings(
+        grid,
+        tf,
+        camera_params(camera, grid),
+        march,
+        int(brick_size),
+        leaf,
+        tuple(camera.views),
+        tuple(camera.view_size),
+    )
 
 
 @dataclasses.dataclass
@@ -123,12 +155,25 @@ def render_local(settings: Settings, block: np.ndarray, block_lo, box: BrickBox)
     if block.ndim != 3:
         raise ValueError(f"block must be a 3D array (nz, ny, nx), got shape {block.shape}")
     if block.dtype != settings.grid.dtype:
-        raise TypeError(f"block dtype {block.dtype} differs from the volume's {settings.grid.dtype}")
+        raise TypeError(
+            f"block dtype {block.dtype} differs from the volume's {settings.grid.dtype}"
+        )
     lo = [int(v) for v in block_lo]
     lo_tf, hi_tf = settings.tf.value_range
     images, stats, bounds = _core.render_rank(
-        block, lo, *settings.grid.core_args(), settings.tf.table, lo_tf, hi_tf, settings.camera,
-        settings.march, settings.brick_size, settings.leaf_size, list(box.lo), list(box.hi))
+        block,
+        lo,
+        *settings.grid.core_args(),
+        settings.tf.table,
+        lo_tf,
+        hi_tf,
+        settings.camera,
+        settings.march,
+        settings.brick_size,
+        settings.leaf_size,
+        list(box.lo),
+        list(box.hi),
+    )
     return Partial(images, bounds, stats)
 
 
@@ -150,8 +195,17 @@ def nonempty_bricks(volume: np.ndarray, settings: Settings) -> np.ndarray:
     """(nbz, nby, nbx) bool: the bricks of the whole volume that are not TF-empty."""
     nb = brick_grid(settings.grid.dims, settings.brick_size)
     lo, hi = settings.tf.value_range
-    flags = _core.rank_brick_empty(np.ascontiguousarray(volume), [0, 0, 0], *settings.grid.core_args(),
-                                   settings.tf.table, lo, hi, settings.brick_size, [0, 0, 0], list(nb))
+    flags = _core.rank_brick_empty(
+        np.ascontiguousarray(volume),
+        [0, 0, 0],
+        *settings.grid.core_args(),
+        settings.tf.table,
+        lo,
+        hi,
+        settings.brick_size,
+        [0, 0, 0],
+        list(nb),
+    )
     return ~flags.astype(bool).reshape(nb[2], nb[1], nb[0])
 
 
@@ -173,11 +227,15 @@ def brick_work(volume: np.ndarray, settings: Settings, z_layers=None) -> np.ndar
         zs = slice(bz * B, (bz + 1) * B if bz < nb[2] - 1 else nz)
         v = np.asarray(volume[zs], np.float32)
         u = np.clip((v - lo) / (hi - lo), 0.0, 1.0) * (len(table) - 1)
-        opaque = np.interp(np.nan_to_num(u, nan=0.0).ravel(), np.arange(len(table)), table[:, 3]) > 0
+        opaque = (
+            np.interp(np.nan_to_num(u, nan=0.0).ravel(), np.arange(len(table)), table[:, 3]) > 0
+        )
         opaque = opaque.reshape(v.shape)
         py, px = -ny % B, -nx % B
         padded = np.pad(opaque, ((0, 0), (0, py), (0, px)))
-        per = padded.reshape(padded.shape[0], (ny + py) // B, B, (nx + px) // B, B).sum(axis=(0, 2, 4))
+        per = padded.reshape(padded.shape[0], (ny + py) // B, B, (nx + px) // B, B).sum(
+            axis=(0, 2, 4)
+        )
         out[bz] = _fold_last(_fold_last(per, nb[1], 0), nb[0], 1)
     return out + (out > 0)
 

@@ -14,8 +14,8 @@ import time
 
 import numpy as np
 
-from .._render import LightField
 from .._camera import LightFieldCamera
+from .._render import LightField
 from .._transfer import TransferFunction
 from .._volume import Volume
 from .boxes import BrickBox, brick_grid, kd_from_boxes, kd_split
@@ -55,8 +55,17 @@ def _nonempty_shared(volume: Volume, settings, comm) -> np.ndarray:
     size, rank = comm.Get_size(), comm.Get_rank()
     z0, z1 = nb[2] * rank // size, nb[2] * (rank + 1) // size
     lo, hi = settings.tf.value_range
-    flags = _core.rank_brick_empty(volume.data, [0, 0, 0], *settings.grid.core_args(), settings.tf.table,
-                                   lo, hi, settings.brick_size, [0, 0, z0], [nb[0], nb[1], z1])
+    flags = _core.rank_brick_empty(
+        volume.data,
+        [0, 0, 0],
+        *settings.grid.core_args(),
+        settings.tf.table,
+        lo,
+        hi,
+        settings.brick_size,
+        [0, 0, z0],
+        [nb[0], nb[1], z1],
+    )
     combined = np.empty_like(flags)
     comm.Allreduce(flags, combined, op=MPI.MIN)
     return ~combined.astype(bool).reshape(nb[2], nb[1], nb[0])
@@ -70,11 +79,14 @@ def _box_of_cells(cells, brick_size: int, dims) -> BrickBox:
     for a, (c0, c1) in enumerate(cells):
         n = dims[a] - 1
         if not (0 <= c0 <= c1 <= n):
-            raise ValueError(f"owned cells {tuple(cells)} lie outside the volume's {n} cells along "
-                             f"{'xyz'[a]}")
+            raise ValueError(
+                f"owned cells {tuple(cells)} lie outside the volume's {n} cells along {'xyz'[a]}"
+            )
         if c0 % brick_size or (c1 % brick_size and c1 != n):
-            raise ValueError(f"owned cells {c0}..{c1} along {'xyz'[a]} do not fall on planes of bricks "
-                             f"of {brick_size} cells: choose a brick_size that divides the decomposition")
+            raise ValueError(
+                f"owned cells {c0}..{c1} along {'xyz'[a]} do not fall on planes of bricks "
+                f"of {brick_size} cells: choose a brick_size that divides the decomposition"
+            )
         lo.append(c0 // brick_size)
         hi.append(nb[a] if c1 == n else c1 // brick_size)
     return BrickBox(tuple(lo), tuple(hi))
@@ -93,10 +105,22 @@ def _brick_size_for(all_cells, dims, default: int) -> int:
     return max(d for d in range(1, min(g, default) + 1) if g % d == 0)
 
 
-def render(camera: LightFieldCamera, tf: TransferFunction, *, volume: Volume | None = None,
-           block: np.ndarray | None = None, block_lo=None, cells=None, grid: GlobalGrid | None = None,
-           comm=None, root: int = 0, tile: int = TILE, timeout: float = 300.0,
-           brick_size: int | None = None, **kw) -> LightField | None:
+def render(
+    camera: LightFieldCamera,
+    tf: TransferFunction,
+    *,
+    volume: Volume | None = None,
+    block: np.ndarray | None = None,
+    block_lo=None,
+    cells=None,
+    grid: GlobalGrid | None = None,
+    comm=None,
+    root: int = 0,
+    tile: int = TILE,
+    timeout: float = 300.0,
+    brick_size: int | None = None,
+    **kw,
+) -> LightField | None:
     """Renders one step across the ranks of `comm` (default MPI.COMM_WORLD); a collective.
 
     Either `volume` (the whole Volume, on every rank: the ranks split its non-empty bricks
@@ -126,7 +150,9 @@ def render(camera: LightFieldCamera, tf: TransferFunction, *, volume: Volume | N
         if volume is not None:
             grid = GlobalGrid.of(volume)
         elif grid is None or block_lo is None or cells is None:
-            raise ValueError("a block needs block_lo=, cells= and grid= (the whole volume's geometry)")
+            raise ValueError(
+                "a block needs block_lo=, cells= and grid= (the whole volume's geometry)"
+            )
         settings = make_settings(grid, camera, tf, brick_size=brick_size, **kw)
         if block is not None:
             my_cells = tuple(tuple(int(c) for c in axis) for axis in cells)
@@ -144,7 +170,9 @@ def render(camera: LightFieldCamera, tf: TransferFunction, *, volume: Volume | N
                 b = _brick_size_for(all_cells, grid.dims, settings.brick_size)
                 settings = make_settings(grid, camera, tf, brick_size=b, **kw)
             boxes = [_box_of_cells(c, settings.brick_size, grid.dims) for c in all_cells]
-            tree = kd_from_boxes(boxes, brick_grid(grid.dims, settings.brick_size), settings.brick_size)
+            tree = kd_from_boxes(
+                boxes, brick_grid(grid.dims, settings.brick_size), settings.brick_size
+            )
             box = boxes[rank]
     t_split, cpu0 = time.perf_counter(), time.process_time()
     with guard.stage("render"):
@@ -161,21 +189,38 @@ def render(camera: LightFieldCamera, tf: TransferFunction, *, volume: Volume | N
     t_render, cpu_render = time.perf_counter(), time.process_time() - cpu0
     with guard.stage("exchange"):
         images, xstats = exchange(comm, partial_images, bounds, orders, tile, root)
-    mine = {"rank": rank, "box": (box.lo, box.hi), "t_split": t_split - t_start,
-            "t_render": t_render - t_split, "cpu_render": cpu_render, "samples": int(core["samples"]),
-            "nonempty_bricks": int(core["nonempty_bricks"]), "t_core_ess": core["t_ess"],
-            "t_core_render": core["t_render"], **xstats}
+    mine = {
+        "rank": rank,
+        "box": (box.lo, box.hi),
+        "t_split": t_split - t_start,
+        "t_render": t_render - t_split,
+        "cpu_render": cpu_render,
+        "samples": int(core["samples"]),
+        "nonempty_bricks": int(core["nonempty_bricks"]),
+        "t_core_ess": core["t_ess"],
+        "t_core_render": core["t_render"],
+        **xstats,
+    }
     ranks = comm.gather(mine, root=root)
     if rank != root:
         return None
-    stats = {key: max(r[key] for r in ranks)
-             for key in ("t_split", "t_render", "t_exchange", "t_composite", "t_gather")}
-    stats.update(samples=sum(r["samples"] for r in ranks),
-                 nonempty_bricks=sum(r["nonempty_bricks"] for r in ranks),
-                 bytes_sent=sum(r["bytes_sent"] for r in ranks),
-                 tiles_sent=sum(r["tiles_sent"] for r in ranks),
-                 tiles_skipped=sum(r["tiles_skipped"] for r in ranks),
-                 t_total=time.perf_counter() - t_start, method="bricked", backend="cpu",
-                 distributed={"ranks": size, "tile": tile}, brick_size=settings.brick_size,
-                 leaf_skip=settings.leaf_size > 0, leaf_size=settings.leaf_size, ranks=ranks)
+    stats = {
+        key: max(r[key] for r in ranks)
+        for key in ("t_split", "t_render", "t_exchange", "t_composite", "t_gather")
+    }
+    stats.update(
+        samples=sum(r["samples"] for r in ranks),
+        nonempty_bricks=sum(r["nonempty_bricks"] for r in ranks),
+        bytes_sent=sum(r["bytes_sent"] for r in ranks),
+        tiles_sent=sum(r["tiles_sent"] for r in ranks),
+        tiles_skipped=sum(r["tiles_skipped"] for r in ranks),
+        t_total=time.perf_counter() - t_start,
+        method="bricked",
+        backend="cpu",
+        distributed={"ranks": size, "tile": tile},
+        brick_size=settings.brick_size,
+        leaf_skip=settings.leaf_size > 0,
+        leaf_size=settings.leaf_size,
+        ranks=ranks,
+    )
     return LightField(images, stats)

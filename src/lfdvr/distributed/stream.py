@@ -9,7 +9,7 @@ each once. A failure on any rank in a round is raised on every rank.
 
 from __future__ import annotations
 
-from typing import Callable, Iterator
+from collections.abc import Callable, Iterator
 
 import numpy as np
 
@@ -18,8 +18,17 @@ from .guard import Guard, _mpi
 from .mpi_render import render as render_step
 
 
-def render_stream(source: Callable[[int], object], steps: int, camera, tf, *, comm=None,
-                  groups: int = 1, timeout: float = 300.0, **kw) -> Iterator[tuple[int, LightField]]:
+def render_stream(
+    source: Callable[[int], object],
+    steps: int,
+    camera,
+    tf,
+    *,
+    comm=None,
+    groups: int = 1,
+    timeout: float = 300.0,
+    **kw,
+) -> Iterator[tuple[int, LightField]]:
     """Yields (step, LightField) for steps 0..steps-1 in order on world rank 0 (nothing on the
     other ranks, which must still iterate to the end). `source(step)` returns the step's
     Volume on each rank of the group that renders it. The keywords are `distributed.render`'s."""
@@ -41,7 +50,9 @@ def render_stream(source: Callable[[int], object], steps: int, camera, tf, *, co
             lf = None
             with guard.stage(f"render of steps {base}..{min(base + groups, steps) - 1}"):
                 if step < steps:
-                    lf = render_step(camera, tf, volume=source(step), comm=sub, timeout=timeout, **kw)
+                    lf = render_step(
+                        camera, tf, volume=source(step), comm=sub, timeout=timeout, **kw
+                    )
             delivered = []
             with guard.stage(f"delivery of steps {base}..{min(base + groups, steps) - 1}"):
                 if rank == 0:

@@ -49,7 +49,7 @@ class TileGrid:
         img = images.reshape(self.views, self.height, self.width, 4)
         if self.height % T or self.width % T:
             padded = np.zeros((self.views, self.ty * T, self.tx * T, 4), np.float32)
-            padded[:, :self.height, :self.width] = img
+            padded[:, : self.height, : self.width] = img
             img = padded
         return img.reshape(self.views, self.ty, T, self.tx, T, 4)
 
@@ -80,8 +80,9 @@ def _alltoallv(comm, send, send_counts, recv_counts, mpi_type, per_item: int):
     return recv
 
 
-def exchange(comm, images: np.ndarray, bounds: np.ndarray, orders: list[list[int]], tile: int,
-             root: int = 0):
+def exchange(
+    comm, images: np.ndarray, bounds: np.ndarray, orders: list[list[int]], tile: int, root: int = 0
+):
     """Composites every rank's partial light field `images` (nv, nu, H, W, 4) across the ranks
     of `comm`, per view in `orders[view]` (front to back). Returns (light field on `root`, else
     None; this rank's stats: t_exchange, t_composite, t_gather, bytes_sent, tiles_sent,
@@ -139,15 +140,22 @@ def exchange(comm, images: np.ndarray, bounds: np.ndarray, orders: list[list[int
         full = np.zeros((grid.views, grid.ty, grid.tx, tile, tile, 4), np.float32)
         gv, gr, gc = grid.split(all_ids)
         full[gv, gr, gc] = all_tiles
-        img = full.transpose(0, 1, 3, 2, 4, 5).reshape(grid.views, grid.ty * tile, grid.tx * tile, 4)
+        img = full.transpose(0, 1, 3, 2, 4, 5).reshape(
+            grid.views, grid.ty * tile, grid.tx * tile, 4
+        )
         out = np.ascontiguousarray(img[:, :H, :W].reshape(nv, nu, H, W, 4))
     else:
         comm.Gatherv(owned.astype(np.int64), None, root=root)
         comm.Gatherv(acc, None, root=root)
     t3 = time.perf_counter()
     to_others = int(send_counts.sum() - send_counts[rank])
-    stats = {"t_exchange": t1 - t0, "t_composite": t2 - t1, "t_gather": t3 - t2,
-             "bytes_sent": to_others * (grid.floats * 4 + 8),
-             "bytes_gathered": 0 if rank == root else int(len(owned)) * (grid.floats * 4 + 8),
-             "tiles_sent": int(len(ids)), "tiles_skipped": int(grid.count - len(ids))}
+    stats = {
+        "t_exchange": t1 - t0,
+        "t_composite": t2 - t1,
+        "t_gather": t3 - t2,
+        "bytes_sent": to_others * (grid.floats * 4 + 8),
+        "bytes_gathered": 0 if rank == root else int(len(owned)) * (grid.floats * 4 + 8),
+        "tiles_sent": int(len(ids)),
+        "tiles_skipped": int(grid.count - len(ids)),
+    }
     return out, stats

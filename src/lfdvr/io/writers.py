@@ -253,7 +253,14 @@ def read_quilt_metadata(path) -> dict:
 
 
 def write_quilt_video(
-    frames, path, fps=30, *, columns=None, rows=None, background=(0.0, 0.0, 0.0), quality=8,
+    frames,
+    path,
+    fps=30,
+    *,
+    columns=None,
+    rows=None,
+    background=(0.0, 0.0, 0.0),
+    quality=8,
     size=None,
 ) -> str:
     """An H.264 MP4 of quilts, one per frame (each frame: a light field as for ``quilt``).
@@ -268,8 +275,9 @@ def write_quilt_video(
     multi-threaded OpenBLAS call (numpy in a source) deadlocks in OpenBLAS's
     fork handler.
     """
-    with QuiltVideoWriter(path, fps, columns=columns, rows=rows, background=background,
-                          quality=quality, size=size) as video:
+    with QuiltVideoWriter(
+        path, fps, columns=columns, rows=rows, background=background, quality=quality, size=size
+    ) as video:
         for fr in frames:
             video.write(fr)
     return os.fspath(path)
@@ -283,8 +291,17 @@ class QuiltVideoWriter:
     thread runs; without it, at the first frame. ``fps`` is any positive number.
     """
 
-    def __init__(self, path, fps=30, *, columns=None, rows=None, background=(0.0, 0.0, 0.0),
-                 quality=8, size=None):
+    def __init__(
+        self,
+        path,
+        fps=30,
+        *,
+        columns=None,
+        rows=None,
+        background=(0.0, 0.0, 0.0),
+        quality=8,
+        size=None,
+    ):
         try:
             import imageio_ffmpeg
         except ImportError as e:
@@ -293,8 +310,12 @@ class QuiltVideoWriter:
             ) from e
         if background is None:
             raise ValueError("video cannot keep alpha: pass a background colour")
-        if isinstance(fps, bool) or not isinstance(fps, (int, float, np.integer, np.floating)) \
-                or not np.isfinite(fps) or fps <= 0:
+        if (
+            isinstance(fps, bool)
+            or not isinstance(fps, (int, float, np.integer, np.floating))
+            or not np.isfinite(fps)
+            or fps <= 0
+        ):
             raise ValueError(f"fps must be a positive number, got {fps!r}")
         self._ffmpeg = imageio_ffmpeg
         self.path, self.fps, self.quality = os.fspath(path), float(fps), quality
@@ -312,8 +333,15 @@ class QuiltVideoWriter:
 
     def _start(self, w, h):
         enc = self._ffmpeg.write_frames(
-            self.path, self._even(w, h), fps=self.fps, codec="libx264", quality=self.quality,
-            macro_block_size=1, pix_fmt_in="rgb24", pix_fmt_out="yuv420p")
+            self.path,
+            self._even(w, h),
+            fps=self.fps,
+            codec="libx264",
+            quality=self.quality,
+            macro_block_size=1,
+            pix_fmt_in="rgb24",
+            pix_fmt_out="yuv420p",
+        )
         enc.send(None)  # runs ffmpeg now
         self._encoder, self._expected = enc, self._even(w, h)
 
@@ -331,8 +359,10 @@ class QuiltVideoWriter:
         if self._encoder is None:
             self._start(w, h)
         if (img.shape[1], img.shape[0]) != self._expected:
-            raise ValueError(f"frame {self.frames} is a {w}x{h} quilt, the video is "
-                             f"{self._expected[0]}x{self._expected[1]}")
+            raise ValueError(
+                f"frame {self.frames} is a {w}x{h} quilt, the video is "
+                f"{self._expected[0]}x{self._expected[1]}"
+            )
         self._encoder.send(np.ascontiguousarray(img))
         self.frames += 1
 
@@ -378,8 +408,10 @@ def parse_color(text):
     try:
         rgb = ImageColor.getrgb(t)
     except ValueError:
-        raise ValueError(f"unknown colour {text!r}: give a name (black, white), #rrggbb, "
-                         "r,g,b in [0, 1], or none") from None
+        raise ValueError(
+            f"unknown colour {text!r}: give a name (black, white), #rrggbb, "
+            "r,g,b in [0, 1], or none"
+        ) from None
     return tuple(c / 255.0 for c in rgb[:3])
 
 

@@ -11,7 +11,6 @@ from .server import ViewerServer
 from .timeline import Steps
 
 
-
 class ViewerHandle:
     """A running viewer: `url`, `close()`; shows itself inline in a notebook."""
 
@@ -55,15 +54,29 @@ class ViewerHandle:
         self.close()
 
     def _repr_html_(self):
-        return (f'<iframe src="{self.url}" width="100%" height="640" style="border:0"></iframe>'
-                f'<p><a href="{self.url}" target="_blank">{self.url}</a></p>')
+        return (
+            f'<iframe src="{self.url}" width="100%" height="640" style="border:0"></iframe>'
+            f'<p><a href="{self.url}" target="_blank">{self.url}</a></p>'
+        )
 
     def __repr__(self):
         return f"ViewerHandle({self.url})"
 
 
-def view(source, camera=None, tf=None, *, quilt=None, mode="latest", host="127.0.0.1", port=0,
-         calibration=None, playing=True, open_browser=False, **render_options) -> ViewerHandle:
+def view(
+    source,
+    camera=None,
+    tf=None,
+    *,
+    quilt=None,
+    mode="latest",
+    host="127.0.0.1",
+    port=0,
+    calibration=None,
+    playing=True,
+    open_browser=False,
+    **render_options,
+) -> ViewerHandle:
     """Serve a live view of `source` (a Volume, a 3D/4D array, a list of Volumes, a path,
     or any iterable of steps) and return its handle.
 
@@ -77,8 +90,11 @@ def view(source, camera=None, tf=None, *, quilt=None, mode="latest", host="127.0
 
     steps = source if isinstance(source, Steps) else Steps.from_source(source)
     first = steps.get(0)
-    orbit = Orbit(views=(8, 6), view_size=(128, 128)) if camera is None else \
-        Orbit.from_camera(camera, first)
+    orbit = (
+        Orbit(views=(8, 6), view_size=(128, 128))
+        if camera is None
+        else Orbit.from_camera(camera, first)
+    )
     lo, hi = first.finite_range()
     if hi <= lo:
         hi = lo + 1.0
@@ -91,14 +107,26 @@ def view(source, camera=None, tf=None, *, quilt=None, mode="latest", host="127.0
     if quilt is not None:
         cols, rows = quilt
         if orbit.views[1] != 1 or orbit.views[0] > cols * rows:
-            raise ValueError(f"a {cols}x{rows} quilt needs a horizontal rig of at most "
-                             f"{cols * rows} views, got {orbit.views[0]}x{orbit.views[1]}")
+            raise ValueError(
+                f"a {cols}x{rows} quilt needs a horizontal rig of at most "
+                f"{cols * rows} views, got {orbit.views[0]}x{orbit.views[1]}"
+            )
     if isinstance(calibration, str) or hasattr(calibration, "__fspath__"):
         calibration = load_calibration(calibration)
     elif calibration is not None:
         calibration = parse_calibration(calibration)
-    server = ViewerServer(steps, orbit, edit, quilt=quilt, mode=mode, host=host, port=port,
-                          calibration=calibration, playing=playing, **render_options)
+    server = ViewerServer(
+        steps,
+        orbit,
+        edit,
+        quilt=quilt,
+        mode=mode,
+        host=host,
+        port=port,
+        calibration=calibration,
+        playing=playing,
+        **render_options,
+    )
     handle = ViewerHandle(server)
     if open_browser:
         import webbrowser

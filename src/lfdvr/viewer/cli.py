@@ -12,28 +12,40 @@ VIEW_HEIGHT = 128  # default pixels per view: interactive on a CPU
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
-        "view", help="a live light field in the browser (or on a Looking Glass)",
+        "view",
+        help="a live light field in the browser (or on a Looking Glass)",
         description="Renders a volume stream and serves it to a browser page with parallax, "
-        "playback, camera and transfer-function controls; see docs/viewer.md.")
+        "playback, camera and transfer-function controls; see docs/viewer.md.",
+    )
     p.add_argument("input", nargs="?", help="volume file, 4D file, glob or printf pattern")
     p.add_argument("--scene", help="built-in scene: supernova, heart, vortex, marschner_lobb")
     p.add_argument("--size", type=int, default=96, help="voxels per side of a built-in scene")
     p.add_argument("--frames", type=int, default=24, help="time steps of a built-in scene")
     p.add_argument("--dataset", help="dataset path inside an HDF5/Zarr file, or DICOM series")
     rig = p.add_mutually_exclusive_group()
-    rig.add_argument("--quilt", type=pair("--quilt"), help="horizontal rig shown as a COLSxROWS quilt (8x6)")
+    rig.add_argument(
+        "--quilt", type=pair("--quilt"), help="horizontal rig shown as a COLSxROWS quilt (8x6)"
+    )
     rig.add_argument("--views", type=pair("--views"), help="a 2D grid of COLSxROWS views (5x5)")
-    rig.add_argument("--device", choices=sorted(DISPLAYS), help="a Looking Glass's quilt and aspect")
+    rig.add_argument(
+        "--device", choices=sorted(DISPLAYS), help="a Looking Glass's quilt and aspect"
+    )
     p.add_argument("--view-size", type=pair("--view-size"), help="pixels per view, WxH")
     p.add_argument("--tf", default="fire", help="starting preset: fire, bone, cool, grey")
     p.add_argument("--backend", choices=["auto", "cpu", "cuda"], default="auto")
     p.add_argument("--shading", action="store_true", help="headlight Blinn-Phong shading")
-    p.add_argument("--lossless", action="store_true",
-                   help="render every step (default: the latest, dropping steps that wait)")
+    p.add_argument(
+        "--lossless",
+        action="store_true",
+        help="render every step (default: the latest, dropping steps that wait)",
+    )
     p.add_argument("--fps", type=float, default=0.0, help="playback limit (0: as fast as rendered)")
     p.add_argument("--calibration", help="Looking Glass visual.json for the lenticular mode")
-    p.add_argument("--host", default="127.0.0.1",
-                   help="address to bind; anything but loopback requires the printed token")
+    p.add_argument(
+        "--host",
+        default="127.0.0.1",
+        help="address to bind; anything but loopback requires the printed token",
+    )
     p.add_argument("--port", type=int, default=0, help="port (default: a free one)")
     p.add_argument("--no-browser", action="store_true", help="do not open a browser")
     p.set_defaults(func=run)
@@ -73,13 +85,25 @@ def run(args) -> int:
     calibration = load_calibration(args.calibration) if args.calibration else None
     first = steps.get(0)
     camera = LightFieldCamera.orbit(first, views=views, view_size=size)
-    handle = view(steps, camera, args.tf, quilt=quilt, mode="lossless" if args.lossless else "latest",
-                  host=args.host, port=args.port, calibration=calibration,
-                  open_browser=not args.no_browser, backend=args.backend,
-                  shading=True if args.shading else None)
+    handle = view(
+        steps,
+        camera,
+        args.tf,
+        quilt=quilt,
+        mode="lossless" if args.lossless else "latest",
+        host=args.host,
+        port=args.port,
+        calibration=calibration,
+        open_browser=not args.no_browser,
+        backend=args.backend,
+        shading=True if args.shading else None,
+    )
     handle.server.player.set_fps(args.fps)
-    print(f"lfdvr view: serving {views[0]}x{views[1]} views of {size[0]}x{size[1]} px at\n"
-          f"  {handle.url}\n(Ctrl-C stops)", flush=True)
+    print(
+        f"lfdvr view: serving {views[0]}x{views[1]} views of {size[0]}x{size[1]} px at\n"
+        f"  {handle.url}\n(Ctrl-C stops)",
+        flush=True,
+    )
     try:
         while True:
             time.sleep(3600)

@@ -45,7 +45,7 @@ def atlas(images: np.ndarray, lay: dict) -> np.ndarray:
     out = np.zeros((rows * H, cols * W, 3), np.uint8)
     for k in range(nu):  # tile 0 bottom-left, left to right, then upward
         top = (rows - 1 - k // cols) * H
-        out[top:top + H, (k % cols) * W:(k % cols + 1) * W] = views[0, k]
+        out[top : top + H, (k % cols) * W : (k % cols + 1) * W] = views[0, k]
     return out
 
 
@@ -53,8 +53,9 @@ def encode_jpeg(rgb: np.ndarray, quality: int) -> bytes:
     from PIL import Image
 
     buf = io.BytesIO()
-    Image.fromarray(rgb, "RGB").save(buf, format="JPEG", quality=quality, subsampling=0
-                                     if quality >= 90 else 2)
+    Image.fromarray(rgb, "RGB").save(
+        buf, format="JPEG", quality=quality, subsampling=0 if quality >= 90 else 2
+    )
     return buf.getvalue()
 
 

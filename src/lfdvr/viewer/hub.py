@@ -57,9 +57,14 @@ class Client:
         return True
 
     def stats(self) -> dict:
-        ms = (lambda s: None if s is None else round(1000 * s, 2))
-        return {"type": "stats", "latency_ms": ms(self.latency), "send_ms": ms(self.send_time),
-                "replaced": self.replaced, "sent": self.sent}
+        ms = lambda s: None if s is None else round(1000 * s, 2)
+        return {
+            "type": "stats",
+            "latency_ms": ms(self.latency),
+            "send_ms": ms(self.send_time),
+            "replaced": self.replaced,
+            "sent": self.sent,
+        }
 
     async def run(self):
         """Send what the mailbox and the text queue hold, within the in-flight window."""
@@ -69,8 +74,9 @@ class Client:
                 if len(self.in_flight) >= MAX_IN_FLIGHT:
                     oldest = min(sent for _, sent in self.in_flight.values())
                     if time.monotonic() - oldest > self.ack_timeout:
-                        log.info("dropping a client: no acknowledgement for %.0f s",
-                                 self.ack_timeout)
+                        log.info(
+                            "dropping a client: no acknowledgement for %.0f s", self.ack_timeout
+                        )
                         break
                 try:
                     await asyncio.wait_for(self.wake.wait(), min(1.0, self.ack_timeout))

@@ -28,6 +28,7 @@ def _number(lo, hi):
         if not lo <= v <= hi:
             raise MessageError(f"{name} must lie in [{lo}, {hi}], got {v!r}")
         return float(v)
+
     return check
 
 
@@ -38,6 +39,7 @@ def _integer(lo, hi):
         if not lo <= v <= hi:
             raise MessageError(f"{name} must lie in [{lo}, {hi}], got {v!r}")
         return v
+
     return check
 
 
@@ -85,11 +87,19 @@ SCHEMA = {
     "step": {"delta": (_integer(-10_000, 10_000), True)},
     "seek": {"step": (_integer(0, 2**31), True)},
     "fps": {"fps": (_number(0.0, 240.0), True)},
-    "camera": {"azimuth": (_number(-1e6, 1e6), False), "elevation": (_number(-85.0, 85.0), False),
-               "zoom": (_number(0.1, 10.0), False), "cone": (_number(0.0, 90.0), False),
-               "interacting": (_boolean, False)},
-    "tf": {"preset": (_text, False), "points": (_points, False), "range": (_range, False),
-           "interacting": (_boolean, False)},
+    "camera": {
+        "azimuth": (_number(-1e6, 1e6), False),
+        "elevation": (_number(-85.0, 85.0), False),
+        "zoom": (_number(0.1, 10.0), False),
+        "cone": (_number(0.0, 90.0), False),
+        "interacting": (_boolean, False),
+    },
+    "tf": {
+        "preset": (_text, False),
+        "points": (_points, False),
+        "range": (_range, False),
+        "interacting": (_boolean, False),
+    },
 }
 
 
@@ -132,4 +142,4 @@ def unpack_frame(data: bytes) -> tuple[dict, bytes]:
     if data[:4] != MAGIC:
         raise ValueError("not a viewer frame (bad magic)")
     (n,) = struct.unpack_from("<I", data, 4)
-    return json.loads(data[8:8 + n]), data[8 + n:]
+    return json.loads(data[8 : 8 + n]), data[8 + n :]

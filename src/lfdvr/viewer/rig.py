@@ -20,10 +20,10 @@ class Orbit:
 
     views: tuple[int, int]
     view_size: tuple[int, int]
-    azimuth: float = 0.0     # degrees about +y
+    azimuth: float = 0.0  # degrees about +y
     elevation: float = 15.0  # degrees above the xz plane
-    zoom: float = 1.0        # > 1 moves the rig closer
-    cone: float = 40.0       # degrees spanned by the outermost cameras, seen from the focus
+    zoom: float = 1.0  # > 1 moves the rig closer
+    cone: float = 40.0  # degrees spanned by the outermost cameras, seen from the focus
     fov_y: float = 30.0
 
     def camera(self, volume: Volume, scale: float = 1.0) -> LightFieldCamera:
@@ -31,15 +31,23 @@ class Orbit:
         radius = 0.5 * float(np.linalg.norm(volume.extent))
         distance = 2.2 * radius / self.zoom
         az, el = math.radians(self.azimuth), math.radians(self.elevation)
-        direction = np.array([math.cos(el) * math.sin(az), math.sin(el), math.cos(el) * math.cos(az)])
+        direction = np.array(
+            [math.cos(el) * math.sin(az), math.sin(el), math.cos(el) * math.cos(az)]
+        )
         nu, nv = self.views
         spread = 2.0 * distance * math.tan(math.radians(self.cone) / 2.0)
         baseline = (spread / max(nu - 1, 1), spread / max(nv - 1, 1) if nv > 1 else 0.0)
         W, H = self.view_size
         size = (max(8, round(W * scale)), max(8, round(H * scale)))
-        return LightFieldCamera(volume.center + distance * direction, volume.center, up=(0, 1, 0),
-                                views=self.views, view_size=size, fov_y=self.fov_y,
-                                baseline=baseline)
+        return LightFieldCamera(
+            volume.center + distance * direction,
+            volume.center,
+            up=(0, 1, 0),
+            views=self.views,
+            view_size=size,
+            fov_y=self.fov_y,
+            baseline=baseline,
+        )
 
     @classmethod
     def from_camera(cls, camera: LightFieldCamera, volume: Volume) -> Orbit:
@@ -52,16 +60,23 @@ class Orbit:
         x, y, z = offset / distance
         nu, _ = camera.views
         spread = float(camera.baseline[0]) * max(nu - 1, 1)
-        return cls(views=camera.views, view_size=camera.view_size,
-                   azimuth=math.degrees(math.atan2(x, z)) % 360.0,
-                   elevation=float(np.clip(math.degrees(math.asin(y)), -85.0, 85.0)),
-                   zoom=float(np.clip(2.2 * radius / distance, 0.1, 10.0)),
-                   cone=float(np.clip(2 * math.degrees(math.atan(spread / 2 / distance)), 0, 90)),
-                   fov_y=camera.fov_y)
+        return cls(
+            views=camera.views,
+            view_size=camera.view_size,
+            azimuth=math.degrees(math.atan2(x, z)) % 360.0,
+            elevation=float(np.clip(math.degrees(math.asin(y)), -85.0, 85.0)),
+            zoom=float(np.clip(2.2 * radius / distance, 0.1, 10.0)),
+            cone=float(np.clip(2 * math.degrees(math.atan(spread / 2 / distance)), 0, 90)),
+            fov_y=camera.fov_y,
+        )
 
     def state(self) -> dict:
-        return {"azimuth": self.azimuth, "elevation": self.elevation, "zoom": self.zoom,
-                "cone": self.cone}
+        return {
+            "azimuth": self.azimuth,
+            "elevation": self.elevation,
+            "zoom": self.zoom,
+            "cone": self.cone,
+        }
 
 
 @dataclasses.dataclass
@@ -104,5 +119,8 @@ class TFEdit:
         return [[round(float(x), 4), round(float(a), 4)] for x, a in zip(xs, alphas)]
 
     def state(self) -> dict:
-        return {"preset": self.preset, "range": list(self.value_range),
-                "points": [list(p) for p in self.points] or self.default_points()}
+        return {
+            "preset": self.preset,
+            "range": list(self.value_range),
+            "points": [list(p) for p in self.points] or self.default_points(),
+        }

@@ -26,8 +26,8 @@ from .timeline import Player, Steps
 
 log = logging.getLogger("lfdvr.viewer")
 
-REDUCED_SCALE = 0.5   # view size while the user drags
-REFINE_AFTER = 0.3    # seconds without input before the full-size render
+REDUCED_SCALE = 0.5  # view size while the user drags
+REFINE_AFTER = 0.3  # seconds without input before the full-size render
 MAX_WS_BYTES = 1 << 20  # aiohttp closes above this; parse_message answers above 16 KiB
 
 
@@ -43,19 +43,37 @@ def is_loopback(host: str) -> bool:
 class ViewerServer:
     """Renders `steps` with an orbiting rig and serves them; start() returns at once."""
 
-    def __init__(self, steps: Steps, orbit: Orbit, tf: TFEdit, *, quilt=None, mode="latest",
-                 host="127.0.0.1", port=0, token=None, calibration=None, playing=True,
-                 send_timeout=10.0, ack_timeout=30.0, **render_options):
+    def __init__(
+        self,
+        steps: Steps,
+        orbit: Orbit,
+        tf: TFEdit,
+        *,
+        quilt=None,
+        mode="latest",
+        host="127.0.0.1",
+        port=0,
+        token=None,
+        calibration=None,
+        playing=True,
+        send_timeout=10.0,
+        ack_timeout=30.0,
+        **render_options,
+    ):
         self.steps, self.orbit, self.tf_edit = steps, orbit, tf
         self.quilt, self.mode, self.calibration = quilt, mode, calibration
         self.host, self.port = host, port
-        self.token = token if token is not None else (
-            None if is_loopback(host) else secrets.token_urlsafe(16))
+        self.token = (
+            token
+            if token is not None
+            else (None if is_loopback(host) else secrets.token_urlsafe(16))
+        )
         self.reference = steps.get(0)  # its extent places the rig
         self.scale = 1.0
         self._last_input = 0.0
-        self.renderer = Renderer(orbit.camera(self.reference), tf.transfer_function(),
-                                 **render_options)
+        self.renderer = Renderer(
+            orbit.camera(self.reference), tf.transfer_function(), **render_options
+        )
         self.player = Player(steps, playing=playing)
         self.hub = Hub(send_timeout=send_timeout, ack_timeout=ack_timeout)
         self.frame_id = 0
@@ -64,8 +82,9 @@ class ViewerServer:
         self._loop: asyncio.AbstractEventLoop | None = None
         self._runner: web.AppRunner | None = None
         self._closing = threading.Event()
-        self._render_thread = threading.Thread(target=self._render_loop, daemon=True,
-                                               name="lfdvr-viewer-render")
+        self._render_thread = threading.Thread(
+            target=self._render_loop, daemon=True, name="lfdvr-viewer-render"
+        )
 
     # -- the render side (its own thread) ---------------------------------------
     def _render_loop(self):
@@ -100,13 +119,24 @@ class ViewerServer:
         self.pipeline_dropped += frame.dropped
         self.frame_id += 1
         header = {
-            "frame": self.frame_id, "step": step, "steps": self.steps.count(),
-            "first": self.steps.first(), "time": self.steps.time_of(step),
-            "stamp": frame.timestamp, "done": done, "views": [nu, nv], "view_size": [W, H], "layout": lay,
-            "codec": "jpeg", "quality": quality, "full": full, "playing": self.player.playing,
+            "frame": self.frame_id,
+            "step": step,
+            "steps": self.steps.count(),
+            "first": self.steps.first(),
+            "time": self.steps.time_of(step),
+            "stamp": frame.timestamp,
+            "done": done,
+            "views": [nu, nv],
+            "view_size": [W, H],
+            "layout": lay,
+            "codec": "jpeg",
+            "quality": quality,
+            "full": full,
+            "playing": self.player.playing,
             "dropped": self.pipeline_dropped,
-            "timings": {k: round(1000 * v, 2) for k, v in
-                        {**frame.timings, "encode": t_encode}.items()},
+            "timings": {
+                k: round(1000 * v, 2) for k, v in {**frame.timings, "encode": t_encode}.items()
+            },
             "histogram": self._histogram(step),
         }
         self._call_soon(self.hub.publish, self.frame_id, pack_frame(header, payload), done)
@@ -144,16 +174,29 @@ class ViewerServer:
 
     def state(self) -> dict:
         p = self.player
-        return {"type": "state", "playing": p.playing, "step": p.current,
-                "steps": self.steps.count(), "first": self.steps.first(), "fps": p.fps,
-                "camera": self.orbit.state(), "tf": self.tf_edit.state()}
+        return {
+            "type": "state",
+            "playing": p.playing,
+            "step": p.current,
+            "steps": self.steps.count(),
+            "first": self.steps.first(),
+            "fps": p.fps,
+            "camera": self.orbit.state(),
+            "tf": self.tf_edit.state(),
+        }
 
     def info(self) -> dict:
         lo, hi = self.reference.finite_range()
-        return {**self.state(), "type": "info", "views": list(self.orbit.views),
-                "view_size": list(self.orbit.view_size),
-                "layout": encode.layout(self.orbit.views, self.quilt), "presets": list(self.tf_edit.presets),
-                "data_range": [lo, hi], "calibration": self.calibration}
+        return {
+            **self.state(),
+            "type": "info",
+            "views": list(self.orbit.views),
+            "view_size": list(self.orbit.view_size),
+            "layout": encode.layout(self.orbit.views, self.quilt),
+            "presets": list(self.tf_edit.presets),
+            "data_range": [lo, hi],
+            "calibration": self.calibration,
+        }
 
     def handle(self, client, msg: dict):
         """Apply one validated client message; raises MessageError for a bad value."""
@@ -187,8 +230,9 @@ class ViewerServer:
             edit = self.tf_edit
             if "preset" in msg:
                 if msg["preset"] not in edit.presets:
-                    raise MessageError(f"unknown preset {msg['preset']!r}; "
-                                       f"known: {', '.join(edit.presets)}")
+                    raise MessageError(
+                        f"unknown preset {msg['preset']!r}; known: {', '.join(edit.presets)}"
+                    )
                 if msg["preset"] != edit.preset and "points" not in msg:
                     edit.points = []  # a new preset brings its own opacity curve
                 edit.preset = msg["preset"]
@@ -202,11 +246,15 @@ class ViewerServer:
     # -- HTTP -----------------------------------------------------------------------
     def _check_access(self, request: web.Request):
         if self.token is not None and not secrets.compare_digest(
-                request.query.get("token", ""), self.token):
+            request.query.get("token", ""), self.token
+        ):
             raise web.HTTPForbidden(text="missing or wrong token: use the URL the server printed")
         host = request.host
         if self.token is None and host.rsplit(":", 1)[0].strip("[]") not in (
-                "127.0.0.1", "localhost", "::1"):
+            "127.0.0.1",
+            "localhost",
+            "::1",
+        ):
             raise web.HTTPForbidden(text="unexpected Host header")  # DNS rebinding
         origin = request.headers.get("Origin")
         if origin is not None and origin not in (f"http://{host}", f"https://{host}"):
@@ -245,8 +293,7 @@ class ViewerServer:
                     except MessageError as exc:
                         if request_type is None and isinstance(msg.data, str):
                             request_type = _type_of(msg.data)
-                        client.say({"type": "error", "message": str(exc),
-                                    "request": request_type})
+                        client.say({"type": "error", "message": str(exc), "request": request_type})
                 elif msg.type == WSMsgType.ERROR:
                     break
         finally:

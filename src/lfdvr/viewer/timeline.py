@@ -20,9 +20,15 @@ class Steps:
     """Volumes by index. Random-access sources regenerate evicted steps; a live
     iterator's evicted steps are gone (seeking to them is an error)."""
 
-    def __init__(self, *, get: Callable[[int], Volume] | None = None, count: int | None = None,
-                 iterator: Iterator[Volume] | None = None, times=None,
-                 cache_bytes: int = CACHE_BYTES):
+    def __init__(
+        self,
+        *,
+        get: Callable[[int], Volume] | None = None,
+        count: int | None = None,
+        iterator: Iterator[Volume] | None = None,
+        times=None,
+        cache_bytes: int = CACHE_BYTES,
+    ):
         self._get, self._iterator, self._times = get, iterator, times
         self._count = count if get is not None else 0
         self.finished = get is not None
@@ -56,7 +62,9 @@ class Steps:
         ts = np.linspace(0.0, 1.0, frames) if frames > 1 else np.zeros(1)
         if name == "marschner_lobb":  # a static scene
             return cls(get=lambda i: scenes.get(name, size=size), count=frames, times=ts)
-        return cls(get=lambda i: scenes.get(name, size=size, t=float(ts[i])), count=frames, times=ts)
+        return cls(
+            get=lambda i: scenes.get(name, size=size, t=float(ts[i])), count=frames, times=ts
+        )
 
     def count(self) -> int:
         """Steps known so far (all of them for a random-access source)."""
@@ -102,7 +110,9 @@ class Steps:
             self._count += 1
         with self._lock:
             if i not in self._cache:
-                raise IndexError(f"step {i} is no longer held (cache of {self._cache_bytes >> 20} MiB)")
+                raise IndexError(
+                    f"step {i} is no longer held (cache of {self._cache_bytes >> 20} MiB)"
+                )
             return self._cache[i]
 
     def _keep(self, i: int, vol: Volume):
@@ -199,8 +209,11 @@ class Player:
                     if self._pending:
                         break
                     if self.playing and self._in_flight < self.credits:
-                        wait = (self._last_yield + 1.0 / self.fps - time.perf_counter()
-                                if self.fps > 0 else 0.0)
+                        wait = (
+                            self._last_yield + 1.0 / self.fps - time.perf_counter()
+                            if self.fps > 0
+                            else 0.0
+                        )
                         if wait <= 0:
                             self.current = self._next_step()
                             break

@@ -46,9 +46,9 @@ import os
 import re
 from collections.abc import Iterator
 
-from ..._volume import Volume
 import numpy as np
 
+from ..._volume import Volume
 from ._common import ReadError, Source
 
 _FORMATS = [
@@ -78,8 +78,23 @@ def supported_formats() -> str:
 
 _DATASET_FORMATS = ("hdf5", "zarr", "npz", "vti", "dicom")
 _OPTIONS = ("allow_external", "allow_missing_chunks")
-_NOT_DATA = (".txt", ".md", ".json", ".xml", ".csv", ".html", ".pdf", ".png", ".jpg", ".raw",
-             ".zraw", ".gz", ".log", ".ini", ".py")
+_NOT_DATA = (
+    ".txt",
+    ".md",
+    ".json",
+    ".xml",
+    ".csv",
+    ".html",
+    ".pdf",
+    ".png",
+    ".jpg",
+    ".raw",
+    ".zraw",
+    ".gz",
+    ".log",
+    ".ini",
+    ".py",
+)
 
 
 def _by_extension(p: str):

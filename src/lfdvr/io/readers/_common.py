@@ -80,9 +80,7 @@ def wrap_errors(path, what: str):
     except RecursionError as e:
         raise ReadError(path, what, "its structure is nested too deeply (corrupt?)") from e
     except Exception as e:  # library errors: EOFError, OSError, zlib.error, KeyError, ...
-        raise ReadError(
-            path, what, f"truncated or corrupted? {type(e).__name__}: {e}"
-        ) from e
+        raise ReadError(path, what, f"truncated or corrupted? {type(e).__name__}: {e}") from e
 
 
 def nbytes_of(shape, dtype) -> int:
@@ -292,7 +290,13 @@ def to_volume(data: np.ndarray, src: Source) -> Volume:
     if data.dtype == np.bool_:
         data = data.astype(np.uint8)
     elif data.dtype.type not in (
-        np.uint8, np.uint16, np.int8, np.int16, np.float16, np.float32, np.float64,
+        np.uint8,
+        np.uint16,
+        np.int8,
+        np.int16,
+        np.float16,
+        np.float32,
+        np.float64,
     ):
         if data.dtype.kind not in "uif":
             raise ReadError(path, fmt, f"unsupported sample type {data.dtype}")

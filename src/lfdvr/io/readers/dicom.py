@@ -27,8 +27,26 @@ import numpy as np
 from ._common import LPS_TO_RAS, ReadError, array_source, require, wrap_errors
 
 WHAT = "DICOM"
-_SKIP_EXT = (".txt", ".md", ".json", ".xml", ".csv", ".html", ".htm", ".pdf", ".png", ".jpg",
-             ".jpeg", ".log", ".ini", ".py", ".zip", ".nii", ".gz", ".bak")
+_SKIP_EXT = (
+    ".txt",
+    ".md",
+    ".json",
+    ".xml",
+    ".csv",
+    ".html",
+    ".htm",
+    ".pdf",
+    ".png",
+    ".jpg",
+    ".jpeg",
+    ".log",
+    ".ini",
+    ".py",
+    ".zip",
+    ".nii",
+    ".gz",
+    ".bak",
+)
 
 #: Transfer syntax UID prefix -> (codec name, packages that decode it with pydicom).
 _CODECS = {
@@ -114,8 +132,18 @@ def _pixels(where, ds):
     except ReadError as e:
         codec = next((v for k, v in _CODECS.items() if tsyntax.startswith(k)), None)
         text = str(e).lower()
-        if codec and any(w in text for w in ("plugin", "missing", "dependenc", "install",
-                                             "decoder", "handler", "not supported")):
+        if codec and any(
+            w in text
+            for w in (
+                "plugin",
+                "missing",
+                "dependenc",
+                "install",
+                "decoder",
+                "handler",
+                "not supported",
+            )
+        ):
             raise ReadError(
                 where,
                 WHAT,
@@ -145,8 +173,11 @@ def _stack(where, iop, positions, names, fallback_sz):
     row = np.asarray(iop[:3], dtype=np.float64)
     col = np.asarray(iop[3:], dtype=np.float64)
     normal = np.cross(row, col)
-    if abs(np.linalg.norm(row) - 1) > 1e-3 or abs(np.linalg.norm(col) - 1) > 1e-3 \
-            or abs(np.dot(row, col)) > 1e-3:
+    if (
+        abs(np.linalg.norm(row) - 1) > 1e-3
+        or abs(np.linalg.norm(col) - 1) > 1e-3
+        or abs(np.dot(row, col)) > 1e-3
+    ):
         _fail(where, f"ImageOrientationPatient {list(iop)} is not two orthonormal vectors")
     pos = np.asarray(positions, dtype=np.float64)
     dist = pos @ normal
@@ -240,20 +271,29 @@ def _open_multiframe(path, ds):
     names = [f"frame {i}" for i in range(nframes)]
     slopes = []
     if per or shared is not None:  # Enhanced: orientation and positions per frame
-        iops = [getattr(group("PlaneOrientationSequence", i), "ImageOrientationPatient", None)
-                for i in range(nframes)]
+        iops = [
+            getattr(group("PlaneOrientationSequence", i), "ImageOrientationPatient", None)
+            for i in range(nframes)
+        ]
         if iops[0] is not None:
             first = _floats(path, "ImageOrientationPatient", iops[0], 6)
             for i, o in enumerate(iops):
-                if o is None or np.abs(np.subtract(_floats(path, "ImageOrientationPatient",
-                                                           o, 6), first)).max() > 1e-4:
-                    _fail(path, f"frames of different orientations (frame 0 and frame {i}); "
-                          "split them into one volume per orientation")
+                if (
+                    o is None
+                    or np.abs(
+                        np.subtract(_floats(path, "ImageOrientationPatient", o, 6), first)
+                    ).max()
+                    > 1e-4
+                ):
+                    _fail(
+                        path,
+                        f"frames of different orientations (frame 0 and frame {i}); "
+                        "split them into one volume per orientation",
+                    )
         positions = []
         for i in range(nframes):
             pp = getattr(group("PlanePositionSequence", i), "ImagePositionPatient", None)
-            positions.append(None if pp is None else _floats(path, "ImagePositionPatient",
-                                                              pp, 3))
+            positions.append(None if pp is None else _floats(path, "ImagePositionPatient", pp, 3))
         iop = None if iops[0] is None else _floats(path, "ImageOrientationPatient", iops[0], 6)
         for i in range(nframes):
             t = group("PixelValueTransformationSequence", i)
@@ -287,8 +327,12 @@ def _open_multiframe(path, ds):
     if len({s for s in slopes}) == 1:
         vol = _rescale(path, arr[order], slopes[0][0] * scale, slopes[0][1] * scale)
     else:
-        vol = np.stack([_rescale(path, arr[i], s * scale, b * scale)
-                        for i, (s, b) in ((i, slopes[i]) for i in order)]).astype(np.float32)
+        vol = np.stack(
+            [
+                _rescale(path, arr[i], s * scale, b * scale)
+                for i, (s, b) in ((i, slopes[i]) for i in order)
+            ]
+        ).astype(np.float32)
     ft = getattr(ds, "FrameTime", None)
     frame_time = float(ft) / 1000.0 if ft not in (None, "") and float(ft) > 0 else None
     return _source(path, vol, sx, sy, sz, origin, direction, frame_time)
@@ -316,16 +360,23 @@ def _scan(pydicom, folder, strict=True):
         except Exception as e:  # noqa: BLE001  (pydicom raises many types on bad files)
             if not strict:
                 continue
-            _fail(f, f"not a readable DICOM file (empty, truncated or corrupt: "
-                  f"{type(e).__name__}: {e}); remove it from the folder if it is not a slice")
+            _fail(
+                f,
+                f"not a readable DICOM file (empty, truncated or corrupt: "
+                f"{type(e).__name__}: {e}); remove it from the folder if it is not a slice",
+            )
         if not hasattr(ds, "Rows"):
             sop = getattr(ds, "SOPClassUID", None) or getattr(
-                getattr(ds, "file_meta", None), "MediaStorageSOPClassUID", None)
+                getattr(ds, "file_meta", None), "MediaStorageSOPClassUID", None
+            )
             is_image = sop is not None and "Image Storage" in str(getattr(sop, "name", ""))
             dicomdir = str(sop) == "1.2.840.10008.1.3.10"
             if strict and not dicomdir and (is_image or not hasattr(ds, "SeriesInstanceUID")):
-                _fail(f, "a DICOM file without image rows or a series (truncated or corrupt?); "
-                      "remove it from the folder if it is not a slice")
+                _fail(
+                    f,
+                    "a DICOM file without image rows or a series (truncated or corrupt?); "
+                    "remove it from the folder if it is not a slice",
+                )
             continue  # not an image (a DICOMDIR, a structured report...)
         series.setdefault(str(getattr(ds, "SeriesInstanceUID", "")), []).append((f, ds))
     return series

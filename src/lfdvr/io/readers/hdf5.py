@@ -31,8 +31,9 @@ def geometry(path, what, attr_sources):
         if "spacing" in attrs:
             spacing = geometry_vector(path, what, "spacing", attrs["spacing"], positive=True)
         elif "element_size_um" in attrs:
-            zyx = geometry_vector(path, what, "element_size_um", attrs["element_size_um"],
-                                  positive=True)
+            zyx = geometry_vector(
+                path, what, "element_size_um", attrs["element_size_um"], positive=True
+            )
             spacing = zyx[::-1]
         if "origin" in attrs:
             origin = geometry_vector(path, what, "origin", attrs["origin"])
@@ -98,8 +99,14 @@ def open_hdf5(path, dataset=None, allow_external=False, **_):
                 return ds[idx]
 
         return array_source(
-            p, WHAT, _Checked(), time_axis=0, spacing=spacing, origin=origin,
-            direction=direction, close=f.close,
+            p,
+            WHAT,
+            _Checked(),
+            time_axis=0,
+            spacing=spacing,
+            origin=origin,
+            direction=direction,
+            close=f.close,
         )
     except BaseException:
         f.close()

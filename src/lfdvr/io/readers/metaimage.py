@@ -13,7 +13,6 @@ data are inflated to the declared size and no further.
 from __future__ import annotations
 
 import os
-import zlib
 
 import numpy as np
 
@@ -111,7 +110,9 @@ def open_metaimage(path, dataset=None, allow_external=False, **_):
     etype = fields.get("ELEMENTTYPE", "").upper()
     if etype not in MET_TYPES:
         raise ReadError(
-            path, WHAT, f"unsupported ElementType {etype[:40]!r} (supported: {', '.join(MET_TYPES)})"
+            path,
+            WHAT,
+            f"unsupported ElementType {etype[:40]!r} (supported: {', '.join(MET_TYPES)})",
         )
     channels = _numbers(fields, "ELEMENTNUMBEROFCHANNELS", 1, path, default=(1,), cast=int)[0]
     if channels != 1:

@@ -121,6 +121,4 @@ def _check_size(p, offset, sizeof_hdr, shape, dtype):
     if p.endswith(".gz"):
         check_compressed_size(p, WHAT, offset + need, have)
     elif have < offset + need:
-        raise ReadError(
-            p, WHAT, f"truncated: {have} bytes, the header needs {offset + need}"
-        )
+        raise ReadError(p, WHAT, f"truncated: {have} bytes, the header needs {offset + need}")

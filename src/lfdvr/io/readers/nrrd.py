@@ -59,8 +59,10 @@ def _geometry(p, header, ndim):
         dirs = np.asarray(dirs, dtype=np.float64)
         if dirs.ndim != 2 or dirs.shape[0] != ndim:
             raise ReadError(
-                p, WHAT, f"'space directions' has {dirs.shape[0] if dirs.ndim else 0} entries "
-                f"for {ndim} axes"
+                p,
+                WHAT,
+                f"'space directions' has {dirs.shape[0] if dirs.ndim else 0} entries "
+                f"for {ndim} axes",
             )
         if dirs.shape[1] != 3:
             raise ReadError(p, WHAT, f"'space directions' are {dirs.shape[1]}D; only 3D spaces")
@@ -117,8 +119,10 @@ def _read_data(p, header, fh, dtype, shape, allow_external):
             raise ReadError(p, WHAT, f"its data file {dpath!r} is missing")
         if not allow_external and not inside_folder(p, dpath):
             raise ReadError(
-                p, WHAT, f"data file {datafile!r} lies outside the header's folder; pass "
-                "allow_external=True if that is intended"
+                p,
+                WHAT,
+                f"data file {datafile!r} lies outside the header's folder; pass "
+                "allow_external=True if that is intended",
             )
         fh = open(dpath, "rb")  # noqa: SIM115 (closed below)
     else:
@@ -136,8 +140,10 @@ def _read_data(p, header, fh, dtype, shape, allow_external):
             if size - start != need:
                 problem = "truncated" if size - start < need else "larger than declared"
                 raise ReadError(
-                    p, WHAT, f"raw data in {dpath!r} are {problem}: {max(size - start, 0)} "
-                    f"bytes, the header needs {need}"
+                    p,
+                    WHAT,
+                    f"raw data in {dpath!r} are {problem}: {max(size - start, 0)} "
+                    f"bytes, the header needs {need}",
                 )
             return np.memmap(dpath, dtype=dtype, mode="r", offset=start, shape=(count,))
         if encoding in ("gzip", "gz", "bzip2", "bz2"):
@@ -190,9 +196,7 @@ def open_nrrd(path, dataset=None, allow_external=False, **_):
             header = nrrd.read_header(fh)
             sizes = [int(s) for s in np.asarray(header["sizes"]).reshape(-1)]
             if int(header["dimension"]) != len(sizes):
-                raise ReadError(
-                    p, WHAT, f"dimension {header['dimension']} but {len(sizes)} sizes"
-                )
+                raise ReadError(p, WHAT, f"dimension {header['dimension']} but {len(sizes)} sizes")
             dtype = nrrd.reader._determine_datatype(header)
         ndim = len(sizes)
         if ndim not in (3, 4):

@@ -36,15 +36,13 @@ def _ome_spacing(p, xml):
         root = ET.fromstring(xml)
     except ET.ParseError as e:
         raise ReadError(p, WHAT, f"bad OME-XML: {e}") from None
-    px = next((el for el in root.iter() if el.tag.endswith("}Pixels") or el.tag == "Pixels"),
-              None)
+    px = next((el for el in root.iter() if el.tag.endswith("}Pixels") or el.tag == "Pixels"), None)
     if px is None:
         return None, None, None
     out = []
     for a in ("PhysicalSizeX", "PhysicalSizeY", "PhysicalSizeZ"):
         v = px.get(a)
-        out.append(None if v is None else geometry_vector(p, WHAT, a, [v], n=1,
-                                                           positive=True)[0])
+        out.append(None if v is None else geometry_vector(p, WHAT, a, [v], n=1, positive=True)[0])
     return tuple(out)
 
 
@@ -56,8 +54,10 @@ def _check_pages(p, tif):
         for off, n in zip(offsets, counts):
             if n and (off < 8 or off + n > size):
                 raise ReadError(
-                    p, WHAT, f"page {i}: strip/tile at byte {off} ({n} bytes) lies outside the "
-                    f"{size}-byte file's data (StripOffsets/TileOffsets corrupt)"
+                    p,
+                    WHAT,
+                    f"page {i}: strip/tile at byte {off} ({n} bytes) lies outside the "
+                    f"{size}-byte file's data (StripOffsets/TileOffsets corrupt)",
                 )
 
 
@@ -71,8 +71,12 @@ def _check_page_chain(p, tif):
     seen = set()
     for i, page in enumerate(tif.pages):
         if page.offset in seen:
-            raise ReadError(p, WHAT, f"page {i} repeats the page at byte {page.offset}: the chain "
-                            "of image file directories loops (corrupt file)")
+            raise ReadError(
+                p,
+                WHAT,
+                f"page {i} repeats the page at byte {page.offset}: the chain "
+                "of image file directories loops (corrupt file)",
+            )
         seen.add(page.offset)
         if i >= MAX_PAGES:
             raise ReadError(p, WHAT, f"more than {MAX_PAGES} pages (corrupt file)")
@@ -95,11 +99,19 @@ def _check_declared_size(p, series):
         stored += n
         compressed += n if getattr(page, "compression", 1) != 1 else 0
     if compressed == 0 and stored < need:
-        raise ReadError(p, WHAT, f"the pages declare {need} bytes of pixels {tuple(series.shape)} "
-                        f"but store {stored} (truncated or corrupt)")
+        raise ReadError(
+            p,
+            WHAT,
+            f"the pages declare {need} bytes of pixels {tuple(series.shape)} "
+            f"but store {stored} (truncated or corrupt)",
+        )
     if need > MAX_EXPANSION * max(stored, 1) + (1 << 20):
-        raise ReadError(p, WHAT, f"the pages declare {need} bytes of pixels {tuple(series.shape)} "
-                        f"from {stored} stored bytes: no codec expands that much (corrupt file)")
+        raise ReadError(
+            p,
+            WHAT,
+            f"the pages declare {need} bytes of pixels {tuple(series.shape)} "
+            f"from {stored} stored bytes: no codec expands that much (corrupt file)",
+        )
 
 
 def open_tiff(path, dataset=None, **_):
@@ -139,8 +151,9 @@ def open_tiff(path, dataset=None, **_):
         )
     if axes not in ("ZYX", "TZYX", "ZTYX"):
         raise ReadError(
-            p, WHAT, f"expected a z stack (ZYX) or a TZYX hyperstack, got axes {axes!r} "
-            f"shape {data.shape}"
+            p,
+            WHAT,
+            f"expected a z stack (ZYX) or a TZYX hyperstack, got axes {axes!r} shape {data.shape}",
         )
     if axes == "ZTYX":
         data = np.moveaxis(data, 1, 0)

@@ -297,6 +297,4 @@ def _open_vti(path, dataset):
         out[k0 : k0 + pd[2], j0 : j0 + pd[1], i0 : i0 + pd[0]] = vals
     if out.shape != tuple(dims[::-1]):
         ctx.fail(f"piece extent {out.shape[::-1]} does not match WholeExtent {dims}")
-    return array_source(
-        path, WHAT, out, spacing=spacing, origin=tuple(origin), direction=direction
-    )
+    return array_source(path, WHAT, out, spacing=spacing, origin=tuple(origin), direction=direction)

@@ -45,8 +45,9 @@ def _transform(p, transforms, n):
         if kind == "scale":
             scale = np.asarray(geometry_vector(p, WHAT, "OME scale", t.get("scale"), n=n))
         elif kind == "translation":
-            shift = np.asarray(geometry_vector(p, WHAT, "OME translation", t.get("translation"),
-                                               n=n))
+            shift = np.asarray(
+                geometry_vector(p, WHAT, "OME translation", t.get("translation"), n=n)
+            )
         elif kind != "identity":
             raise ReadError(p, WHAT, f"OME coordinateTransformation {kind!r} is not supported")
     return scale, shift
@@ -80,8 +81,10 @@ class _Axes:
         big = [i for i in extra if arr.shape[i] != 1]
         if big:
             raise ReadError(
-                p, WHAT, f"axis {big[0]} has {arr.shape[big[0]]} channels; only scalar volumes "
-                "are supported (pass one channel's array)"
+                p,
+                WHAT,
+                f"axis {big[0]} has {arr.shape[big[0]]} channels; only scalar volumes "
+                "are supported (pass one channel's array)",
             )
         keep = ([tax] if tax is not None else []) + spatial
         self.shape = tuple(int(arr.shape[i]) for i in keep)
@@ -114,7 +117,9 @@ def open_zarr(path, dataset=None, allow_missing_chunks=False, **_):
                 found = [q for q, a in _arrays(node) if a.ndim in (3, 4)]
                 if len(found) != 1:
                     what = "no 3D/4D array" if not found else f"several arrays {found}"
-                    raise ReadError(p, WHAT, f"the store holds {what}; pass dataset='path/in/store'")
+                    raise ReadError(
+                        p, WHAT, f"the store holds {what}; pass dataset='path/in/store'"
+                    )
                 dataset = found[0]
             try:
                 arr = node[dataset]
