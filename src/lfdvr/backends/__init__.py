@@ -16,7 +16,8 @@ __all__ = ["Backend", "select"]
 
 
 def select(name: str) -> Backend:
-    """The backend called `name`: "cpu", "cuda", or "auto" (CUDA where a device works, else the CPU)."""
+    """The backend called `name`: "cpu", "cuda", or "auto" (CUDA where a device works, else
+    the CPU)."""
     if name == "cpu":
         return cpu.CPU
     if name in ("cuda", "auto"):
