@@ -1,9 +1,9 @@
 """The CUDA backend: CuPy + NVRTC over the shared kernel headers.
 
-`CUDA.run(job, prepared)` mirrors the CPU backend: naive and octree ray casters (a thread per pixel) and the
-brick-major pipeline (CPU plan, brick pool upload, one launch per brick or
-per wave of bricks with disjoint sub-buffer pixels, in render order on one
-stream, then tile compositing). Device stages are timed with CUDA events.
+`CUDA.run(job, prepared)` mirrors the CPU backend: naive and octree ray casters
+(a thread per pixel) and the brick-major pipeline (CPU plan, brick pool upload,
+one launch per brick or per wave of bricks with disjoint sub-buffer pixels, in
+render order on one stream, then tile compositing). Device stages are timed with CUDA events.
 
 Everything up to the first device allocation (planning, launch records, the
 memory check) is `host_work`, which needs no GPU and is tested everywhere.
@@ -255,7 +255,8 @@ def host_work(job, prepared=None, max_tex3d: int = 2048) -> HostWork:
 
 # ---------------------------------------------------------- device half
 def _texture(cp, array: np.ndarray, stream):
-    """A 3D texture (linear filtering, clamp, unnormalised coordinates) holding `array` (z, y, x)."""
+    """A 3D texture (linear filtering, clamp, unnormalised coordinates) holding `array`
+    (z, y, x)."""
     from cupy.cuda import runtime as rt
     from cupy.cuda import texture as tx
 
@@ -330,7 +331,8 @@ class CupyDevice:
         arr.get(stream=self.stream, out=out)
 
     def finish(self) -> dict[str, float]:
-        """Waits for the stream; the durations between marks, in seconds, by the later mark's name."""
+        """Waits for the stream; the durations between marks, in seconds, by the later mark's
+        name."""
         self.stream.synchronize()
         out: dict[str, float] = {}
         for (_, a), (name, b) in zip(self.marks, self.marks[1:]):
@@ -399,7 +401,8 @@ def execute(dev, work: HostWork, job) -> tuple[np.ndarray, dict]:
         sub = dev.zeros(
             max(L.sub_buffer_floats, 4), np.float32
         )  # transparent: bricks composite under
-        # ERT across sub-buffers: per view pixel, the frontmost saturated sub-buffer (all ones: none).
+        # ERT across sub-buffers: per view pixel, the frontmost saturated sub-buffer
+        # (all ones: none).
         ended = np.uint64(0)
         if float(job.march.ert) < 1.0:
             ended = dev.upload(np.full(views * H * W, 0xFFFFFFFF, np.uint32))

@@ -101,7 +101,7 @@ def cache_key(
 ) -> str:
     """Name of a compiled module: kernel sources + defines + target + compiler."""
     src_hash = source_hash() if src_hash is None else src_hash
-    text = "\0".join((src_hash, *BASE_OPTIONS, *defines, arch, "%d.%d" % tuple(nvrtc_version)))
+    text = "\0".join((src_hash, *BASE_OPTIONS, *defines, arch, "{:d}.{:d}".format(*nvrtc_version)))
     return hashlib.sha256(text.encode()).hexdigest()[:24]
 
 
@@ -285,7 +285,8 @@ def compile_variant(
 
 # ------------------------------------------------------------- module cache
 def cache_dir() -> Path | None:
-    """$LFDVR_CUDA_CACHE, else $XDG_CACHE_HOME/lfdvr/cuda or ~/.cache/lfdvr/cuda; None when disabled."""
+    """$LFDVR_CUDA_CACHE, else $XDG_CACHE_HOME/lfdvr/cuda or ~/.cache/lfdvr/cuda; None when
+    disabled."""
     env = os.environ.get(CACHE_ENV)
     if env is not None:
         return Path(env) if env else None
