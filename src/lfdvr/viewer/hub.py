@@ -57,7 +57,9 @@ class Client:
         return True
 
     def stats(self) -> dict:
-        ms = lambda s: None if s is None else round(1000 * s, 2)
+        def ms(s):
+            return None if s is None else round(1000 * s, 2)
+
         return {
             "type": "stats",
             "latency_ms": ms(self.latency),

@@ -176,11 +176,10 @@ def open_source(path, *, dataset=None, format=None, **options) -> Source:
     if not os.path.exists(p):
         raise FileNotFoundError(f"no such file or folder: {p!r}")
     fmt = format or detect_format(p)
-    for name, _, module, fn in _FORMATS:
-        if name == fmt:
-            break
-    else:
+    entry = next((e for e in _FORMATS if e[0] == fmt), None)
+    if entry is None:
         raise ValueError(f"unknown format {fmt!r}; supported: {supported_formats()}")
+    _, _, module, fn = entry
     if dataset is not None and fmt not in _DATASET_FORMATS:
         raise ValueError(
             f"{p!r} is a {fmt} file, which holds one array: dataset={dataset!r} does not "

@@ -6,8 +6,9 @@ ElementByteOrderMSB, Offset (or Position / Origin), HeaderSize, CompressedData (
 ElementNumberOfChannels (must be 1), TransformMatrix (or Rotation / Orientation).
 4D files (x, y, z, t) are time series. With a TransformMatrix, the world is ITK's LPS:
 direction and origin are turned to RAS (x and y negated). Without one, the grid is
-read in the file's own frame (identity direction, origin as written, not oriented). The data's size must match the header exactly; compressed
-data are inflated to the declared size and no further.
+read in the file's own frame (identity direction, origin as written, not oriented).
+The data's size must match the header exactly; compressed data are inflated to the
+declared size and no further.
 """
 
 from __future__ import annotations

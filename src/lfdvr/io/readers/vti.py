@@ -2,12 +2,13 @@
 
 Reads ``ImageData`` with ``WholeExtent``, ``Origin``, ``Spacing`` and ``Direction``
 (nine numbers, row by row; its columns are the world directions of x, y, z; VTK has no
-anatomical convention, so the world is taken as it is), one or more ``Piece``s, and a scalar ``DataArray`` of ``PointData`` (or, when
-there is none, ``CellData``, placed at the cell centres) in any of VTK's encodings:
-``ascii``, inline ``binary`` (base64) and ``appended`` (``raw`` or ``base64``), with
-``UInt32``/``UInt64`` headers, uncompressed or ``vtkZLibDataCompressor``. Every data
-block must declare exactly the bytes that the array's type and extent need; compressed
-blocks are inflated to their declared size and no further.
+anatomical convention, so the world is taken as it is), one or more ``Piece``s, and a
+scalar ``DataArray`` of ``PointData`` (or, when there is none, ``CellData``, placed at
+the cell centres) in any of VTK's encodings: ``ascii``, inline ``binary`` (base64) and
+``appended`` (``raw`` or ``base64``), with ``UInt32``/``UInt64`` headers, uncompressed
+or ``vtkZLibDataCompressor``. Every data block must declare exactly the bytes that the
+array's type and extent need; compressed blocks are inflated to their declared size and
+no further.
 """
 
 from __future__ import annotations
