@@ -136,7 +136,8 @@ def driver(args):
     for n, r in res.items():
         print(
             f"{n:>5} {r['t_render']:8.3f} {r['t_exchange']:9.4f} {r['t_composite']:10.4f} "
-            f"{r['t_gather']:8.4f} {r['t_total']:8.3f} {r['bytes_sent'] / 1e6:8.2f} {r['tiles_sent']:>10} "
+            f"{r['t_gather']:8.4f} {r['t_total']:8.3f} {r['bytes_sent'] / 1e6:8.2f} "
+            f"{r['tiles_sent']:>10} "
             f"{r['tiles_skipped']:>8}"
         )
     one, two = res[1], res[2]
@@ -145,12 +146,15 @@ def driver(args):
         f"speed-up 2 ranks / 1 rank: total {one['t_total'] / two['t_total']:.2f}x, "
         f"render {one['t_render'] / two['t_render']:.2f}x"
     )
-    # Cost model: render = c_s * samples of the slowest rank; exchange = a + b * bytes of the busiest.
+    # Cost model: render = c_s * samples of the slowest rank; exchange = a + b * bytes of the
+    # busiest.
     c_s = one["t_render"] / one["samples"]
     worst = max(two["per_rank"], key=lambda r: r["samples"])
     print(
-        f"model: {c_s * 1e9:.1f} ns/sample; 2-rank render predicted {c_s * worst['samples']:.3f} s "
-        f"(slowest rank {worst['samples']} of {two['samples']} samples), measured {two['t_render']:.3f} s"
+        f"model: {c_s * 1e9:.1f} ns/sample; "
+        f"2-rank render predicted {c_s * worst['samples']:.3f} s "
+        f"(slowest rank {worst['samples']} of {two['samples']} samples), "
+        f"measured {two['t_render']:.3f} s"
     )
     print(
         "CPU seconds of each rank's render (1 rank / 2 ranks): "
@@ -160,10 +164,12 @@ def driver(args):
     busiest = max(r["bytes_sent"] for r in two["per_rank"])
     print(
         f"exchange: busiest rank sent {busiest / 1e6:.2f} MB in {two['t_exchange']:.4f} s "
-        f"(tiling, packing and Alltoallv together: {busiest / max(two['t_exchange'], 1e-9) / 1e9:.2f} GB/s)"
+        "(tiling, packing and Alltoallv together: "
+        f"{busiest / max(two['t_exchange'], 1e-9) / 1e9:.2f} GB/s)"
     )
     print(
-        f"composite: {two['t_composite'] / max(two['pixels'], 1) * 1e9:.1f} ns per light-field pixel; "
+        f"composite: {two['t_composite'] / max(two['pixels'], 1) * 1e9:.1f} ns "
+        "per light-field pixel; "
         f"gather {two['t_gather']:.4f} s for {two['pixels'] * 16 / 1e6:.1f} MB"
     )
 

@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Cache hit rates and DRAM traffic of each CUDA renderer, from Nsight Compute.
 
-    python bench/gpu_ncu.py --size 512 --total 2048 --views 32 --brick-size 64 --out results/ncu.json
+    python bench/gpu_ncu.py --size 512 --total 2048 --views 32 --brick-size 64 \\
+        --out results/ncu.json
     python bench/gpu_ncu.py --show results/ncu.json      # the table of an earlier run
 
 Runs every renderer of `lfdvr bench` (the same names, volume, rig and transfer
@@ -273,7 +274,8 @@ def table(rows: list[dict]) -> str:
             continue
         a = r["all"]
         lines.append(
-            f"{r['renderer']:13} {a['launches']:>8} {_pct(a['l2_hit_pct'])} {_pct(a['l1_hit_pct'])} "
+            f"{r['renderer']:13} {a['launches']:>8} "
+            f"{_pct(a['l2_hit_pct'])} {_pct(a['l1_hit_pct'])} "
             f"{a['dram_read_bytes'] / 1e6:13.1f}"
             + ("  (first launches only)" if r["truncated"] else "")
         )

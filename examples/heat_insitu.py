@@ -43,9 +43,10 @@ class HeatSlab:
         n, c = self.n, self.n / 2
         a = 0.1 * self.t
         z, y, x = np.mgrid[self.lo : self.hi, 0:n, 0:n].astype(np.float32)
-        for k, (px, py, pz) in enumerate(
-            [(c + 0.25 * n * np.cos(a), c + 0.25 * n * np.sin(a), c), (c, c, 0.3 * n)]
-        ):
+        for px, py, pz in [
+            (c + 0.25 * n * np.cos(a), c + 0.25 * n * np.sin(a), c),
+            (c, c, 0.3 * n),
+        ]:
             r2 = (x - px) ** 2 + (y - py) ** 2 + (z - pz) ** 2
             self.u += 0.5 * np.exp(-r2 / (0.004 * n * n)).astype(np.float32)
 

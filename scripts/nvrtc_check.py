@@ -88,7 +88,8 @@ def main(argv=None) -> int:
     except OSError as exc:
         print(f"nvrtc_check: {exc}", file=sys.stderr)
         return 2
-    print(f"NVRTC {'%d.%d' % nvrtc.version()} ({nvrtc.path}); kernel sources {cc.source_hash()}")
+    major, minor = nvrtc.version()
+    print(f"NVRTC {major:d}.{minor:d} ({nvrtc.path}); kernel sources {cc.source_hash()}")
     supported = nvrtc.supported_archs()
     for a in archs:
         if int(a.split("_")[-1]) not in supported:
@@ -131,12 +132,14 @@ def main(argv=None) -> int:
     warned = [r for r in rows if r["warnings"]]
     for r in failed:
         print(
-            f"\nFAILED {r['arch']} {r['dtype']} shading={r['shading']} {r['sampling']}: {r['error']}\n{r['log']}",
+            f"\nFAILED {r['arch']} {r['dtype']} shading={r['shading']} {r['sampling']}: "
+            f"{r['error']}\n{r['log']}",
             file=sys.stderr,
         )
     for r in missing:
         print(
-            f"\nMISSING KERNELS {r['arch']} {r['dtype']} {r['sampling']}: got {sorted(r['kernels'])}",
+            f"\nMISSING KERNELS {r['arch']} {r['dtype']} {r['sampling']}: "
+            f"got {sorted(r['kernels'])}",
             file=sys.stderr,
         )
     for r in warned[:3]:

@@ -1,4 +1,5 @@
-"""The light-field camera of docs/conventions.md: a plane of cameras sharing one window on the focal plane."""
+"""The light-field camera of docs/conventions.md: a plane of cameras sharing one window on the
+focal plane."""
 
 from __future__ import annotations
 
@@ -130,7 +131,8 @@ class LightFieldCamera:
             raise ValueError(
                 f"a pixel spans {pixel:.3g} world units on the focal plane "
                 f"(focus={self.focus:.3g}, fov_y={self.fov_y:.3g}), below what float32 rays "
-                f"resolve at coordinates of {reach:.3g}: raise focus or fov_y, or bring the cameras (center, baseline) "
+                f"resolve at coordinates of {reach:.3g}: raise focus or fov_y, or bring the "
+                "cameras (center, baseline) "
                 "closer to what they look at"
             )
 

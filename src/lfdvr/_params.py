@@ -42,7 +42,8 @@ class Shading:
 
 
 def shading_values(shading) -> Shading | None:
-    """`shading` (None, False, True or an object with ka, kd, ks, shininess) as a Shading or None."""
+    """`shading` (None, False, True or an object with ka, kd, ks, shininess) as a Shading or
+    None."""
     if shading is None or shading is False:
         return None
     if shading is True:

@@ -90,7 +90,8 @@ def copy_bandwidth(nbytes: int = COPY_BYTES, repeats: int = 3) -> float:
 
 
 def machine_info(argv: list[str] | None = None, copy_bytes: int = COPY_BYTES) -> dict:
-    """The machine, versions, command and commit of a run; `copy_bytes` 0 skips the copy bandwidth."""
+    """The machine, versions, command and commit of a run; `copy_bytes` 0 skips the copy
+    bandwidth."""
     info = {
         "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         "command": " ".join(["lfdvr"] + list(sys.argv[1:] if argv is None else argv)),

@@ -128,8 +128,8 @@ PRESETS: dict[str, tuple[Study, ...]] = {
             bricks=(16, 32, 64, 128, 256),
             renderers=("octree", "bricked"),
         ),
-        # Shading off and on at the same configurations: the shaded sample's cost over the flat one's
-        # (3 repetitions: a single render's time swings by 10-30 % on a shared machine).
+        # Shading off and on at the same configurations: the shaded sample's cost over the flat
+        # one's (3 repetitions: a single render's time swings by 10-30 % on a shared machine).
         Study(
             "shading",
             size=256,

@@ -232,7 +232,8 @@ def text(doc: dict) -> list[str]:
         lines.append(f"peer: skipped ({peer['error']})")
     if s:
         lines.append(
-            f"stream: {s['steps']} steps of a {s['size']}^3 supernova, {s['views']} views at {s['total']}²: "
+            f"stream: {s['steps']} steps of a {s['size']}^3 supernova, "
+            f"{s['views']} views at {s['total']}²: "
             f"simulated source {s['cpu_sequential_seconds']:.2f} s step after step, "
             f"{s['cpu_pipelined_seconds']:.2f} s pipelined: {s['cpu_speedup']:.2f}x (bound on "
             f"{s['threads']} cores {s['cpu_ideal_speedup']:.2f}x); waiting source "
@@ -254,7 +255,8 @@ def text(doc: dict) -> list[str]:
     for c in shading_cost(summary):
         brick = f" (brick {c['brick']})" if c["brick"] else ""
         lines.append(
-            f"shading cost {c['study']} {c['dims']} {c['views']} views {c['total']}²: {c['renderer']}{brick} "
+            f"shading cost {c['study']} {c['dims']} {c['views']} views {c['total']}²: "
+            f"{c['renderer']}{brick} "
             f"{c['shaded_core_ns']:.3g} core-ns/sample shaded vs {c['flat_core_ns']:.3g} flat: "
             f"{c['shaded_over_flat']:.2f}x"
         )

@@ -18,7 +18,8 @@ class InSitu:
     `grid` is the whole volume's GlobalGrid; `output` is None (execute returns the light
     field on the root), a callable `output(step, light_field)` called on the root, or a
     folder, where the root writes each step's Looking Glass quilt PNG. `every` renders every
-    n-th step only. A failure on any rank, the output's included, is raised on every rank. The other keywords are `lfdvr.distributed.render`'s (shading, step, ...).
+    n-th step only. A failure on any rank, the output's included, is raised on every rank.
+    The other keywords are `lfdvr.distributed.render`'s (shading, step, ...).
     """
 
     def __init__(

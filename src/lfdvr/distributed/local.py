@@ -140,8 +140,9 @@ def make_settings(
 
 @dataclasses.dataclass
 class Partial:
-    """One rank's partial light field: `images` (nv, nu, H, W, 4) premultiplied RGBA, `bounds`
-    (views, 4) the pixel box (x0, y0, x1, y1) each view's sub-buffers cover, and the core's stats."""
+    """One rank's partial light field: `images` (nv, nu, H, W, 4) premultiplied RGBA,
+    `bounds` (views, 4) the pixel box (x0, y0, x1, y1) each view's sub-buffers cover, and the
+    core's stats."""
 
     images: np.ndarray
     bounds: np.ndarray

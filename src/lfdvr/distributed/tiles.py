@@ -110,7 +110,8 @@ def exchange(
     recv = recv.reshape(-1, tile, tile, 4)
     t1 = time.perf_counter()
 
-    # Front to back per owned tile: sort the pieces by (tile, the source's place in the view's order).
+    # Front to back per owned tile: sort the pieces by (tile, the source's place in the view's
+    # order).
     source = np.repeat(np.arange(size), recv_counts)
     place = np.full((grid.views, size), size, np.int64)
     for view, order in enumerate(orders):
