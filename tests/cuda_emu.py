@@ -131,7 +131,8 @@ class EmuDevice:
 
 
 class EmuBackend(Backend):
-    """The CUDA backend with the emulated device: its host code, its kernels, run serially on the CPU."""
+    """The CUDA backend with the emulated device: its host code, its kernels, run serially on
+    the CPU."""
 
     name = "cuda-emulated"
     sampling_modes = ("software",)

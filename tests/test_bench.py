@@ -388,7 +388,8 @@ def test_ncu_csv_is_read_in_both_layouts():
     raw = "\n".join(
         [
             "==PROF== Connected to process 123",
-            '"ID","Process ID","Process Name","Host Name","Kernel Name","Context","Stream","Block Size",'
+            '"ID","Process ID","Process Name","Host Name","Kernel Name","Context","Stream",'
+            '"Block Size",'
             '"Grid Size","Device","CC","dram__bytes_read.sum","l1tex__t_sector_hit_rate.pct",'
             '"l1tex__t_sectors.sum","lts__t_sector_hit_rate.pct","lts__t_sectors.sum"',
             '"","","","","","","","","","","","Mbyte","%","sector","%","sector"',
@@ -396,7 +397,8 @@ def test_ncu_csv_is_read_in_both_layouts():
             '"2.5","50","1,000","90","3,000"',
             '"1","1","python3","h","lfdvr_bricked","1","7","(256, 1, 1)","(40, 1, 1)","0","9.0",'
             '"1.5","80","3,000","60","1,000"',
-            '"2","1","python3","h","lfdvr_composite","1","7","(16, 16, 1)","(4, 4, 1024)","0","9.0",'
+            '"2","1","python3","h","lfdvr_composite","1","7","(16, 16, 1)","(4, 4, 1024)",'
+            '"0","9.0",'
             '"0.5","10","1,000","20","1,000"',
         ]
     )
@@ -411,11 +413,14 @@ def test_ncu_csv_is_read_in_both_layouts():
     assert agg["dram_read_bytes"] == pytest.approx(4e6) and agg["weighted"]
     details = "\n".join(
         [
-            '"ID","Process ID","Process Name","Host Name","Kernel Name","Context","Stream","Block Size",'
+            '"ID","Process ID","Process Name","Host Name","Kernel Name","Context","Stream",'
+            '"Block Size",'
             '"Grid Size","Device","CC","Section Name","Metric Name","Metric Unit","Metric Value"',
-            '"0","1","p","h","lfdvr_naive","1","7","(16, 16, 1)","(8, 8, 1024)","0","9.0","Command line profiler '
+            '"0","1","p","h","lfdvr_naive","1","7","(16, 16, 1)","(8, 8, 1024)","0","9.0",'
+            '"Command line profiler '
             'metrics","dram__bytes_read.sum","Gbyte","1.25"',
-            '"0","1","p","h","lfdvr_naive","1","7","(16, 16, 1)","(8, 8, 1024)","0","9.0","Command line profiler '
+            '"0","1","p","h","lfdvr_naive","1","7","(16, 16, 1)","(8, 8, 1024)","0","9.0",'
+            '"Command line profiler '
             'metrics","lts__t_sector_hit_rate.pct","%","71.5"',
         ]
     )

@@ -106,7 +106,8 @@ def test_an_address_space_limit_is_a_memory_error_not_a_crash():
         import lfdvr
         from lfdvr import scenes
         vol = scenes.supernova(16)
-        cam = lfdvr.LightFieldCamera.orbit(vol, views=(64, 64), view_size=(64, 64))  # 268 MB of images
+        # 268 MB of images
+        cam = lfdvr.LightFieldCamera.orbit(vol, views=(64, 64), view_size=(64, 64))
         resource.setrlimit(resource.RLIMIT_AS, (1 << 30, resource.RLIM_INFINITY))
         try:
             lfdvr.render(vol, cam, lfdvr.TransferFunction.preset("fire"), method="naive")

@@ -57,7 +57,8 @@ def broken_copy(tmp_path, name, old, new):
 @pytest.mark.parametrize(
     "name, old, new, texture, message",
     [
-        # A type error in a shared header (the CPU build compiles it too, but NVRTC must say so here).
+        # A type error in a shared header (the CPU build compiles it too, but NVRTC must say so
+        # here).
         ("sample.h", "float fx = q.x - (float)i", "float fx = q - (float)i", False, "sample.h"),
         # A syntax error in the CUDA entry file.
         ("cuda_entry.cu", "int taken = 0;", "int taken = 0", False, "cuda_entry.cu"),
@@ -120,7 +121,7 @@ def layout_probe(records) -> str:
     for name, (size, fields) in records.items():
         lines.append(f'static_assert(sizeof({name}) == {size}, "{name} size");')
         lines.append(f'extern "C" __global__ void probe_{name}({name}* p) {{')
-        for i, (field, fmt, _, shape, member) in enumerate(fields):
+        for i, (_field, fmt, _, shape, member) in enumerate(fields):
             ctype = "long long" if fmt[-1] == "8" else "int"
             lines.append(f"    *(volatile {ctype}*)&p->{member}{'[0]' * len(shape)} = {i};")
         lines.append("}")

@@ -1,4 +1,5 @@
-"""The CPU's SIMD sample runs and ray packets give bitwise the scalar kernel's images and sample counts.
+"""The CPU's SIMD sample runs and ray packets give bitwise the scalar kernel's images and sample
+counts.
 
 The SIMD code repeats the scalar kernel's operations in its order (no fused
 multiply-adds), so equality is exact, not a tolerance; any reordering,
@@ -81,8 +82,8 @@ def float_scenes(draw):
 def test_simd_is_bitwise_scalar(scene):
     vol, tf, cam, brick, same_ref, ert, renderer, jitter, shading = scene
     note(
-        f"{vol!r} {tf!r} {cam!r} brick={brick} same_ref={same_ref} ert={ert} {renderer} jitter={jitter} "
-        f"shading={shading}"
+        f"{vol!r} {tf!r} {cam!r} brick={brick} same_ref={same_ref} ert={ert} {renderer} "
+        f"jitter={jitter} shading={shading}"
     )
     step = float(min(vol.spacing)) * 0.5
     kw = dict(

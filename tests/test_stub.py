@@ -22,5 +22,6 @@ def test_core_stub_is_current(tmp_path):
     )
     assert res.returncode == 0, res.stderr
     assert out.read_text() == STUB.read_text(), (
-        "the core's Python surface changed: regenerate src/lfdvr/_core.pyi (see this module's docstring)"
+        "the core's Python surface changed: regenerate src/lfdvr/_core.pyi "
+        "(see this module's docstring)"
     )

@@ -121,7 +121,8 @@ def test_no_vertical_parallax():
 
 
 def test_vertical_rig():
-    """Rows of views (j top to bottom, docs/conventions.md) map to the window's vertical shift too."""
+    """Rows of views (j top to bottom, docs/conventions.md) map to the window's vertical shift
+    too."""
     vol = scenes.supernova(32, t=0.5)
     tf = lfdvr.TransferFunction.preset("fire", (0.0, 1.0))
     c = vol.center

@@ -73,7 +73,7 @@ def case_insitu():
             cam,
             scene.tf(),
             grid,
-            output=lambda s, lf: got.append(s),
+            output=lambda s, lf, got=got: got.append(s),
             brick_size=scene.BRICK,
             shading=shading,
         )

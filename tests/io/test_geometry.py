@@ -58,9 +58,10 @@ def voxel_world(v: Volume):
     return (v.index_to_world @ ijk1)[:3].T, v.data.ravel()
 
 
-def assert_same_world(v: Volume, rot=np.eye(3)):
+def assert_same_world(v: Volume, rot=None):
     """Every voxel of v sits where the RAS reference's voxel of the same value sits
-    (after the world rotation `rot` of an oblique copy)."""
+    (after the world rotation `rot` of an oblique copy; none by default)."""
+    rot = np.eye(3) if rot is None else rot
     d = base_data().astype(np.float64)
     ref = Volume(d, SPACING, ORIGIN)
     pos, val = voxel_world(v)
@@ -281,7 +282,7 @@ def test_rtdose_grid_frame_offsets():
 def test_enhanced_multiframe_functional_groups(tmp_path):
     """An Enhanced MR file written with pydicom: spacing, positions and orientation from
     the shared and per-frame functional groups, frames stored out of order."""
-    pydicom = pytest.importorskip("pydicom")
+    pytest.importorskip("pydicom")
     from pydicom.dataset import Dataset, FileMetaDataset
     from pydicom.sequence import Sequence
     from pydicom.uid import EnhancedMRImageStorage, ExplicitVRLittleEndian, generate_uid
@@ -338,7 +339,7 @@ def test_dicom_missing_codec_named(tmp_path):
     pydicom = pytest.importorskip("pydicom")
     ds = pydicom.dcmread(pydicom_file("MR_small_jpeg_ls_lossless.dcm"))
     try:
-        ds.pixel_array
+        _ = ds.pixel_array
         pytest.skip("a JPEG-LS decoder is installed")
     except Exception:  # noqa: BLE001
         pass

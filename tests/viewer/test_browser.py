@@ -12,7 +12,10 @@ CANVAS_DIGEST = """() => {
   const c = document.getElementById('view');
   const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
   let sum = 0, hash = 0;
-  for (let i = 0; i < d.length; i++) { if (i % 4 !== 3) sum += d[i]; hash = (hash * 31 + d[i]) | 0; }
+  for (let i = 0; i < d.length; i++) {
+    if (i % 4 !== 3) sum += d[i];
+    hash = (hash * 31 + d[i]) | 0;
+  }
   return [sum, hash];
 }"""
 
@@ -92,7 +95,8 @@ def test_play_pause_step_and_scrub(page, viewer):
     page.click("#play")  # pause
     page.wait_for_function("lfv.state.playing === false")
     page.evaluate("""() => { const s = document.getElementById('scrub');
-        s.value = 5; s.dispatchEvent(new Event('input')); s.dispatchEvent(new Event('change')); }""")
+        s.value = 5; s.dispatchEvent(new Event('input'));
+        s.dispatchEvent(new Event('change')); }""")
     page.wait_for_function("lfv.header.step === 5 && lfv.state.step === 5", timeout=30_000)
     assert "step 5 / 7" in page.inner_text("#steplabel")
     page.click("#next")

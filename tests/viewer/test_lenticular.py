@@ -58,7 +58,8 @@ INTERLEAVE = """async ([quiltUrl, doc, cols, rows]) => {
   const gl = lent.gl, px = new Uint8Array(canvas.width * canvas.height * 4);
   gl.readPixels(0, 0, canvas.width, canvas.height, gl.RGBA, gl.UNSIGNED_BYTE, px);
   let s = '';
-  for (let i = 0; i < px.length; i += 0x8000) s += String.fromCharCode.apply(null, px.subarray(i, i + 0x8000));
+  for (let i = 0; i < px.length; i += 0x8000)
+    s += String.fromCharCode.apply(null, px.subarray(i, i + 0x8000));
   return btoa(s);
 }"""
 
