@@ -18,7 +18,7 @@ from ._volume import Volume
 from .backends import Backend, select
 
 Method = Literal["naive", "octree", "bricked"]
-BackendName = Literal["cpu", "cuda", "auto"]
+BackendName = Literal["cpu", "cuda", "webgpu", "auto"]
 METHODS = ("naive", "octree", "bricked")
 
 

@@ -9,21 +9,31 @@ which a stream overlaps with the previous step's render) and
 
 from __future__ import annotations
 
-from . import cpu, cuda  # cuda imports CuPy only when it runs
+from . import cpu, cuda, webgpu  # cuda imports CuPy and webgpu imports wgpu only when they run
 from ._base import Backend
 
 __all__ = ["Backend", "select"]
 
+NAMES = ("cpu", "cuda", "webgpu", "auto")
+
 
 def select(name: str) -> Backend:
-    """The backend called `name`: "cpu", "cuda", or "auto" (CUDA where a device works, else
-    the CPU)."""
+    """The backend called `name`: "cpu", "cuda", "webgpu", or "auto" (CUDA where a device
+    works, else WebGPU on a hardware adapter, else the CPU; a software WebGPU adapter is
+    taken only when asked for, by backend="webgpu")."""
     if name == "cpu":
         return cpu.CPU
+    if name == "webgpu":
+        reason = webgpu.unavailable_reason()
+        if reason:
+            raise RuntimeError(f"backend='webgpu' is not available: {reason}")
+        return webgpu.WEBGPU
     if name in ("cuda", "auto"):
         if cuda.CUDA.available():
             return cuda.CUDA
         if name == "cuda":
             raise RuntimeError(f"backend='cuda' is not available: {cuda.CUDA.unavailable_reason()}")
+        if not webgpu.unavailable_reason(hardware_only=True):
+            return webgpu.WEBGPU
         return cpu.CPU
-    raise ValueError(f"backend must be 'cpu', 'cuda' or 'auto', got {name!r}")
+    raise ValueError(f"backend must be one of {', '.join(NAMES)}, got {name!r}")
