@@ -76,7 +76,8 @@ def is_software(adapter) -> bool:
 def describe_adapter(adapter) -> str:
     i = adapter.info
     kind = "software" if is_software(adapter) else "hardware"
-    return f"{i.get('device') or i.get('vendor')} ({i.get('backend_type')}, {i.get('adapter_type')}, {kind})"
+    name = i.get("device") or i.get("vendor")
+    return f"{name} ({i.get('backend_type')}, {i.get('adapter_type')}, {kind})"
 
 
 def choose_adapter(spec: str | None = None, hardware_only: bool = False):
@@ -138,9 +139,10 @@ class Gpu:
             "max-compute-workgroups-per-dimension",
         )
         if lim["max-storage-buffers-per-shader-stage"] < STORAGE_BINDINGS_NEEDED:
+            have = lim["max-storage-buffers-per-shader-stage"]
             raise RuntimeError(
-                f"{describe_adapter(adapter)} binds {lim['max-storage-buffers-per-shader-stage']} "
-                f"storage buffers per shader stage; the brick kernel needs {STORAGE_BINDINGS_NEEDED}"
+                f"{describe_adapter(adapter)} binds {have} storage buffers per shader stage; "
+                f"the brick kernel needs {STORAGE_BINDINGS_NEEDED}"
             )
         self.device = adapter.request_device_sync(required_limits={k: lim[k] for k in want})
         self.limits = {k: int(self.device.limits[k]) for k in want}
@@ -239,7 +241,6 @@ def _u32(values: np.ndarray, what: str) -> np.ndarray:
 
 def execute(g: Gpu, work, job) -> tuple[np.ndarray, dict]:
     """The device half of one render (the plan in `work`, from cuda.host_work)."""
-    wgpu = g.wgpu
     method, volume, tf = work.method, job.volume, job.tf
     data = volume.data
     c = job.camera

@@ -81,7 +81,7 @@ def kernel_sources() -> dict[str, str]:
     return {f: (KERNEL_DIR / f).read_text() for f in (*SOURCES, ENTRY)}
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def module_source(dtype_name: str, shading: bool) -> str:
     """The WGSL source of one variant."""
     kind = voxel_kind(dtype_name)
