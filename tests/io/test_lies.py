@@ -319,14 +319,17 @@ def test_hdf5_external_storage_outside_folder(tmp_path):
     for name, ext in (("bad.h5", "../outside.bin"), ("good.h5", "inside.bin")):
         with h5py.File(tmp_path / "sub" / name, "w") as f:
             f.create_dataset("v", shape=(2, 2, 2), dtype="<f4", external=[(ext, 0, 32)])
+    for name in ("bad.h5", "good.h5"):  # never followed unless asked for
+        with pytest.raises(ReadError, match="external raw files.*allow_external"):
+            read_volume(tmp_path / "sub" / name)
     with pytest.raises(ReadError, match="outside the HDF5 file's folder.*allow_external"):
-        read_volume(tmp_path / "sub" / "bad.h5")
+        read_volume(tmp_path / "sub" / "bad.h5", allow_external=True)
     cwd = os.getcwd()
     try:
         os.chdir(tmp_path)  # external names resolve against the file's folder, not here
-        v = read_volume(tmp_path / "sub" / "good.h5")
+        v = read_volume(tmp_path / "sub" / "good.h5", allow_external=True)
         np.testing.assert_array_equal(v.data.ravel(), np.arange(8))
-        v = read_volume(tmp_path / "sub" / "bad.h5", allow_external=True)
+        v = read_volume(tmp_path / "sub" / "bad.h5", allow_external=str(tmp_path))
         np.testing.assert_array_equal(v.data.ravel(), np.arange(8))
     finally:
         os.chdir(cwd)

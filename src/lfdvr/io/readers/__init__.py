@@ -49,7 +49,7 @@ from collections.abc import Iterator
 import numpy as np
 
 from ..._volume import Volume
-from ._common import ReadError, Source
+from ._common import ReadError, Source, check_regular_file
 
 _FORMATS = [
     # (format name, extensions, opener module, opener function)
@@ -165,9 +165,13 @@ def _check_options(options):
 def open_source(path, *, dataset=None, format=None, **options) -> Source:
     """Open one file (or Zarr store, or DICOM folder) as a lazy :class:`Source`.
 
-    ``format`` overrides the extension. ``options``: ``allow_external=True`` lets HDF5
-    external storage, MetaImage and detached NRRD data files outside the file's folder be
-    read; ``allow_missing_chunks=True`` reads absent Zarr chunks as the fill value.
+    ``format`` overrides the extension. ``options``: ``allow_external`` lets a file make
+    the reader open other files: HDF5 external links, virtual datasets and external raw
+    storage are followed only with ``allow_external=True`` (inside the HDF5 file's folder)
+    or a folder (inside that folder); MetaImage and detached NRRD data files may lie
+    outside the header's folder with ``True`` (anywhere) or a folder (that one).
+    ``allow_missing_chunks=True`` reads absent Zarr chunks and unwritten HDF5 chunks as the
+    fill value.
     """
     import importlib
 
@@ -185,8 +189,11 @@ def open_source(path, *, dataset=None, format=None, **options) -> Source:
             f"{p!r} is a {fmt} file, which holds one array: dataset={dataset!r} does not "
             f"apply (dataset= picks an array in {', '.join(_DATASET_FORMATS)} files)"
         )
-    opener = getattr(importlib.import_module(f".{module}", __name__), fn)
-    return opener(p, dataset=dataset, **options)
+    mod = importlib.import_module(f".{module}", __name__)
+    if not os.path.isdir(p):  # a FIFO would block the first open, a device never end
+        what = getattr(mod, "WHAT", {"npy": "NumPy .npy", "npz": "NumPy .npz"}.get(fmt, fmt))
+        check_regular_file(p, what, p, role="file")
+    return getattr(mod, fn)(p, dataset=dataset, **options)
 
 
 def _steps(files, dataset, format, options) -> Iterator[tuple[Source, int | None]]:

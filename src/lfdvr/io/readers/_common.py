@@ -5,12 +5,14 @@ from __future__ import annotations
 
 import contextlib
 import os
+import stat
 import zlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from ... import _memory
 from ..._volume import Volume
 
 EXTRAS = {
@@ -91,6 +93,111 @@ def nbytes_of(shape, dtype) -> int:
     return n * np.dtype(dtype).itemsize
 
 
+#: Largest finite float32: float64 data beyond it would become infinite when converted.
+FLOAT32_MAX = float(np.finfo(np.float32).max)
+
+_KINDS = (
+    (stat.S_ISFIFO, "a FIFO (named pipe)"),
+    (stat.S_ISCHR, "a character device"),
+    (stat.S_ISBLK, "a block device"),
+    (stat.S_ISSOCK, "a socket"),
+    (stat.S_ISDIR, "a folder"),
+)
+
+
+def check_regular_file(path, what, target, role="data file"):
+    """`target`'s stat when it is a regular file; else a ReadError, before it is opened.
+
+    Opening a FIFO for reading blocks until a writer comes, and a device has no end:
+    neither is ever opened. ``role`` names what the file is to `path` ("data file",
+    "external link"...).
+    """
+    t = os.fspath(target)
+    try:
+        st = os.stat(t)
+    except FileNotFoundError:
+        raise ReadError(path, what, f"its {role} {t!r} is missing") from None
+    except OSError as e:
+        raise ReadError(path, what, f"its {role} {t!r} cannot be read: {e}") from None
+    if not stat.S_ISREG(st.st_mode):
+        kind = next((k for test, k in _KINDS if test(st.st_mode)), "not a plain file")
+        own = os.path.abspath(t) == os.path.abspath(os.fspath(path))
+        name = "it" if own else f"its {role} {t!r}"
+        raise ReadError(path, what, f"{name} is {kind}, not a regular file")
+    return st
+
+
+def check_not_itself(path, what, target, role="data file"):
+    """A detached data file that is the header itself would read its text as voxels."""
+    try:
+        same = os.path.samefile(path, target)
+    except OSError:
+        same = False
+    if same:
+        raise ReadError(
+            path, what, f"its {role} {os.fspath(target)!r} is the header itself (text, not data)"
+        )
+
+
+def allowed_folders(path, allow_external, *, default_own=True) -> list[str] | None:
+    """The folders a file may make the reader open other files in (None: anywhere).
+
+    ``allow_external``: False (the file's own folder when ``default_own``, else none),
+    True (anywhere when ``default_own``, else the file's own folder) or a folder path (that
+    folder, and the file's own one when ``default_own``).
+    """
+    own = os.path.dirname(os.path.realpath(path))
+    if allow_external is False or allow_external is None:
+        return [own] if default_own else []
+    if allow_external is True:
+        return None if default_own else [own]
+    named = os.path.realpath(os.fspath(allow_external))
+    return [own, named] if default_own else [named]
+
+
+def inside_any(target, folders) -> bool:
+    """Whether `target` (resolved) lies inside one of `folders` (None: anywhere)."""
+    if folders is None:
+        return True
+    t = os.path.realpath(target)
+    return any(os.path.commonpath([f, t]) == f for f in folders)
+
+
+def reserve(path, what, needs: dict, detail: str = ""):
+    """Asks the memory guard for `needs` (bytes by part) before they are allocated.
+
+    A request beyond what this process may use is a ReadError saying how much the file
+    declares and how much is available; nothing has been allocated then.
+    """
+    needs = {k: int(v) for k, v in needs.items()}
+    advice = detail or "read a smaller file, or free memory"
+    try:
+        _memory.check(needs, "reading it", advice)
+    except MemoryError as e:
+        raise ReadError(path, what, f"not enough memory: {e}") from None
+
+
+def to_float32(path, what, data: np.ndarray) -> np.ndarray:
+    """float64 (or wider) data as float32, refusing finite values beyond float32's range
+    (they would silently become infinite, and be rendered as nothing)."""
+    reserve(path, what, {"float32 copy": data.size * 4})
+    with np.errstate(over="ignore", invalid="ignore"):
+        out = data.astype(np.float32)
+    inf = np.isinf(out)
+    if inf.any():
+        lost = data[inf]
+        lost = lost[np.isfinite(lost)]
+        if lost.size:
+            worst = float(lost[np.argmax(np.abs(lost))])
+            raise ReadError(
+                path,
+                what,
+                f"{lost.size} value(s) lie beyond float32's range (+-{FLOAT32_MAX:.4g}), e.g. "
+                f"{worst:.6g}: as float32 they would be infinite; rescale the data first",
+            )
+    return out
+
+
 def check_dims(path, what, dims):
     """Declared voxel counts: positive integers."""
     if any(int(d) < 1 for d in dims):
@@ -114,6 +221,7 @@ def inflate(path, what, data: bytes, expected: int, *, wbits=zlib.MAX_WBITS) -> 
     little) or less (truncated) is refused; memory never passes `expected`.
     """
     check_compressed_size(path, what, expected, len(data))
+    reserve(path, what, {"decompressed data": expected})
     d = zlib.decompressobj(wbits)
     try:
         out = d.decompress(data, expected)
@@ -242,6 +350,9 @@ def array_source(
         if extra is not None:
             ax, t = extra
             idx[ax] = t
+        if not isinstance(arr, np.ndarray):  # h5py, zarr, nibabel: the frame is allocated
+            need = nbytes_of(spatial, arr.dtype)
+            reserve(path, fmt, {"frame": need}, f"the file declares a {spatial} frame")
         with wrap_errors(path, fmt):
             a = np.asarray(arr[tuple(idx)])
         return a.transpose(2, 1, 0) if xyz else a
@@ -285,21 +396,17 @@ def to_volume(data: np.ndarray, src: Source) -> Volume:
         raise ReadError(path, fmt, f"expected a 3D volume, got shape {data.shape}")
     if data.shape != tuple(src.shape):
         raise ReadError(path, fmt, f"a frame is {data.shape}, the header says {tuple(src.shape)}")
-    if not data.dtype.isnative:
+    if data.dtype.kind not in "uifb":
+        raise ReadError(path, fmt, f"unsupported sample type {data.dtype}")
+    if data.dtype.kind == "f" and data.dtype.itemsize > 4:
+        data = to_float32(path, fmt, data)  # float64: refused where it would overflow
+    elif not data.dtype.isnative:
+        reserve(path, fmt, {"native byte order copy": data.nbytes})
         data = data.astype(data.dtype.newbyteorder("="))
     if data.dtype == np.bool_:
         data = data.astype(np.uint8)
-    elif data.dtype.type not in (
-        np.uint8,
-        np.uint16,
-        np.int8,
-        np.int16,
-        np.float16,
-        np.float32,
-        np.float64,
-    ):
-        if data.dtype.kind not in "uif":
-            raise ReadError(path, fmt, f"unsupported sample type {data.dtype}")
+    elif data.dtype.type not in (np.uint8, np.uint16, np.int8, np.int16, np.float16, np.float32):
+        reserve(path, fmt, {"float32 copy": data.size * 4})
         data = data.astype(np.float32)  # int32, uint32, int64...: no native kernel
     spacing = geometry_vector(path, fmt, "spacing", src.spacing, positive=True)
     origin = geometry_vector(path, fmt, "origin", src.origin)
