@@ -5,7 +5,9 @@
   `cuda.execute`) driving the kernels of cuda_entry.cu built by g++ as a
   serial emulation (tests/cuda_emu.py): everything but CuPy, NVRTC and the
   hardware, on any machine;
-- "cuda": the real thing, skipped where no CUDA device works.
+- "cuda": the real thing, skipped where no CUDA device works;
+- "webgpu": the WebGPU backend on the adapter it picks (LFDVR_WEBGPU_ADAPTER; in CI Mesa's
+  lavapipe, a software Vulkan device), skipped where wgpu finds none.
 """
 
 from __future__ import annotations
@@ -14,9 +16,9 @@ import dataclasses
 
 import lfdvr
 from lfdvr._render import make_job, run_job
-from lfdvr.backends import cuda
+from lfdvr.backends import cuda, webgpu
 
-BACKENDS = ("cpu", "cuda-emulated", "cuda")
+BACKENDS = ("cpu", "cuda-emulated", "cuda", "webgpu")
 
 
 @dataclasses.dataclass
@@ -32,6 +34,10 @@ class TestBackend:
         """Whether its sample counts equal the CPU's everywhere: the GPU's powf (an opacity
         exponent other than 1 or 1/2) may differ by an ulp from glibc's, which can stop a
         saturating ray one sample apart."""
+        if self.name == "webgpu":
+            # A software Vulkan device rounds as the CPU does; a GPU's compiler may fuse
+            # multiply-adds, which WGSL cannot forbid.
+            return webgpu.is_software(webgpu.gpu().adapter)
         return self.name != "cuda"
 
     def render(self, vol, cam, tf, **kw) -> lfdvr.LightField:
@@ -59,6 +65,8 @@ def skip_reason(name: str) -> str:
     """Why backend `name` cannot run here ('' when it can)."""
     if name == "cuda":
         return cuda.unavailable_reason() and f"no CUDA device: {cuda.unavailable_reason()}"
+    if name == "webgpu":
+        return webgpu.unavailable_reason() and f"no WebGPU adapter: {webgpu.unavailable_reason()}"
     if name == "cuda-emulated":
         import cuda_emu
 

@@ -29,7 +29,7 @@ USER_ERRORS = (
 
 # Modules that add a subcommand with `add_parser(subparsers)` (each sets `func` on its parser);
 # a module that is not there (an optional part) is skipped.
-SUBCOMMAND_MODULES = ("lfdvr.render_cli", "lfdvr.viewer.cli")
+SUBCOMMAND_MODULES = ("lfdvr.render_cli", "lfdvr.viewer.cli", "lfdvr.interleave_cli")
 
 
 def cmd_demo(args) -> int:
@@ -88,7 +88,7 @@ def _add_demo(sub):
     p.add_argument("--out", default="out")
     p.add_argument("--size", type=A.positive_int, default=128, help="voxels per side (128)")
     p.add_argument("--steps", type=A.positive_int, default=12, help="time steps (12)")
-    p.add_argument("--backend", choices=["auto", "cpu", "cuda"], default="auto")
+    p.add_argument("--backend", choices=["auto", "cpu", "cuda", "webgpu"], default="auto")
     p.set_defaults(func=cmd_demo)
 
 
@@ -105,7 +105,7 @@ def _add_bench(sub):
         default="quick",
         help="quick: CI smoke run; cpu: ~6 min on 2 cores; gpu, paper: for a GPU",
     )
-    p.add_argument("--backend", choices=["cpu", "cuda", "auto"], default="cpu")
+    p.add_argument("--backend", choices=["cpu", "cuda", "webgpu", "auto"], default="cpu")
     p.add_argument("--out", help="results folder (default out/bench-PRESET)")
     p.add_argument("--scene", default="supernova", help="built-in scene (default supernova)")
     p.add_argument("--input", help="a volume file instead of the built-in scene")

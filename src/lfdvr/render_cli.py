@@ -171,7 +171,7 @@ def add_parser(subparsers):
         "rings (docs/conventions.md)",
     )
     opt.add_argument("--method", choices=["bricked", "octree", "naive"], default="bricked")
-    opt.add_argument("--backend", choices=["auto", "cpu", "cuda"], default="auto")
+    opt.add_argument("--backend", choices=["auto", "cpu", "cuda", "webgpu"], default="auto")
     opt.add_argument("--brick-size", type=A.positive_int)
     opt.add_argument(
         "--sampling",

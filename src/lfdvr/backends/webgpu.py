@@ -34,6 +34,7 @@ from ._base import Backend
 ADAPTER_ENV = "LFDVR_WEBGPU_ADAPTER"
 SOFTWARE_TYPES = ("CPU",)  # adapter_type of software devices (lavapipe, SwiftShader, WARP)
 MAX_VIEWS = 65535  # the ray casters' and the compositor's dispatch z
+MIN_BYTES = 512  # the smallest buffer: more than the largest record (OctreeParams)
 WAVE_STRIDE = 256  # bytes between the waves' uniform records (offset alignment)
 
 #: The bindings of group 0 each kernel reads (webgpu_entry.wgsl); group 1 is the wave.
@@ -166,10 +167,11 @@ class Gpu:
         return self.pipelines[key]
 
     def buffer(self, data: np.ndarray | bytes, name: str, writable: bool = False, uniform=False):
-        """A device buffer holding `data` (at least 16 bytes), checked against the limits."""
+        """A device buffer holding `data`, checked against the limits; at least MIN_BYTES
+        (an empty array of records still binds one record's size)."""
         raw = data.tobytes() if isinstance(data, np.ndarray) else bytes(data)
-        if len(raw) < 16:
-            raw = raw + bytes(16 - len(raw))
+        if len(raw) < MIN_BYTES:
+            raw = raw + bytes(MIN_BYTES - len(raw))
         raw = raw + bytes(-len(raw) % 4)
         self.check_size(len(raw), name)
         u = self.wgpu.BufferUsage
@@ -177,7 +179,7 @@ class Gpu:
         return self.device.create_buffer_with_data(data=raw, usage=usage)
 
     def zeros(self, nbytes: int, name: str):
-        nbytes = max(16, -(-int(nbytes) // 4) * 4)
+        nbytes = max(MIN_BYTES, -(-int(nbytes) // 4) * 4)
         self.check_size(nbytes, name)
         u = self.wgpu.BufferUsage
         return self.device.create_buffer(size=nbytes, usage=u.STORAGE | u.COPY_DST | u.COPY_SRC)

@@ -32,7 +32,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     )
     p.add_argument("--view-size", type=pair("--view-size"), help="pixels per view, WxH")
     p.add_argument("--tf", default="fire", help="starting preset: fire, bone, cool, grey")
-    p.add_argument("--backend", choices=["auto", "cpu", "cuda"], default="auto")
+    p.add_argument("--backend", choices=["auto", "cpu", "cuda", "webgpu"], default="auto")
     p.add_argument("--shading", action="store_true", help="headlight Blinn-Phong shading")
     p.add_argument(
         "--lossless",
