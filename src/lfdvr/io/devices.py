@@ -1,10 +1,12 @@
-"""Looking Glass displays: the quilt each one expects (layout, quilt and tile size, aspect)
-and its view cone.
+"""Looking Glass displays: the quilt each one expects (layout, quilt and tile size, aspect),
+its view cone and the serial prefix its calibration carries.
 
 A quilt holds `columns * rows` horizontal-only views (tile 0 bottom-left is the leftmost
-view). The aspect is the display's width / height, the one Looking Glass software reads
-from the file name (`_qs{columns}x{rows}a{aspect}`); the tiles are the quilt divided by
-the layout (rounded down), as Looking Glass's own tools make them.
+view). The layouts and quilt sizes are the ones Looking Glass's own software picks by the
+calibration's serial prefix. The aspect is the display's width / height (screenW / screenH),
+the one Looking Glass software reads from the file name (`_qs{columns}x{rows}a{aspect}`);
+the tiles are the quilt divided by the layout (rounded down), as Looking Glass's own tools
+make them, so a few pixels at the right and top of a quilt may go unused.
 """
 
 from __future__ import annotations
@@ -20,7 +22,10 @@ class Display:
     rows: int
     quilt_size: tuple[int, int]  # quilt width, height in pixels
     aspect: float  # the display's width / height
+    serial_prefix: str  # what the calibration's `serial` starts with
+    generation: int  # 1: the first displays, 2: Portrait and Gen2, 3: Go and Spatial Displays
     view_cone: float = 40.0  # degrees
+    aliases: tuple[str, ...] = ()
 
     @property
     def views(self) -> int:
@@ -31,26 +36,92 @@ class Display:
         return self.quilt_size[0] // self.columns, self.quilt_size[1] // self.rows
 
 
-DISPLAYS = {
-    d.name: d
-    for d in (
-        Display("portrait", "Looking Glass Portrait", 8, 6, (3360, 3360), 0.75),
-        Display("go", "Looking Glass Go", 11, 6, (4092, 4092), 0.5625),
-        Display("16", 'Looking Glass 16" (Gen2, landscape)', 5, 9, (4096, 4096), 16 / 9),
-        Display("32", 'Looking Glass 32" (Gen2)', 5, 9, (8192, 8192), 16 / 9),
-        Display("16-spatial", 'Looking Glass 16" Spatial (portrait)', 11, 6, (5995, 6000), 0.5625),
-        Display("16-gen1", 'Looking Glass 16" (first generation)', 7, 7, (4096, 4096), 16 / 9),
-        Display("32-gen1", 'Looking Glass 32" (first generation)', 7, 7, (8192, 8192), 16 / 9),
-        Display("65", 'Looking Glass 65"', 8, 9, (8192, 8192), 16 / 9),
-    )
-}
+_TABLE = (
+    Display("8.9", 'Looking Glass 8.9" (first generation)', 5, 9, (4096, 4096), 1.6, "LKG-2K", 1),
+    Display(
+        "15.6",
+        'Looking Glass 15.6" (first generation)',
+        5,
+        9,
+        (4096, 4096),
+        16 / 9,
+        "LKG-4K",
+        1,
+        aliases=("16-gen1",),
+    ),
+    Display(
+        "32-gen1", 'Looking Glass 32" (first generation)', 5, 9, (8192, 8192), 16 / 9, "LKG-8K", 1
+    ),
+    Display("portrait", "Looking Glass Portrait", 8, 6, (3360, 3360), 0.75, "LKG-P", 2),
+    Display("kiosk", "Looking Glass Kiosk", 8, 6, (3360, 3360), 0.75, "LKG-F", 2),
+    Display("16", 'Looking Glass 16" (Gen2)', 5, 9, (4096, 4096), 16 / 9, "LKG-A", 2),
+    Display("32", 'Looking Glass 32" (Gen2)', 5, 9, (8192, 8192), 16 / 9, "LKG-B", 2),
+    Display("65", 'Looking Glass 65"', 8, 9, (8192, 8192), 16 / 9, "LKG-D", 2),
+    Display("go", "Looking Glass Go", 11, 6, (4092, 4092), 0.5625, "LKG-E", 3),
+    Display(
+        "16-spatial",
+        'Looking Glass 16" Spatial Display (portrait)',
+        11,
+        6,
+        (5995, 6000),
+        0.5625,
+        "LKG-H",
+        3,
+        aliases=("16-spatial-portrait",),
+    ),
+    Display(
+        "16-spatial-landscape",
+        'Looking Glass 16" Spatial Display (landscape)',
+        7,
+        7,
+        (5999, 5999),
+        16 / 9,
+        "LKG-J",
+        3,
+    ),
+    Display(
+        "32-spatial",
+        'Looking Glass 32" Spatial Display (portrait)',
+        11,
+        6,
+        (8184, 8184),
+        0.5625,
+        "LKG-K",
+        3,
+        aliases=("32-spatial-portrait",),
+    ),
+    Display(
+        "32-spatial-landscape",
+        'Looking Glass 32" Spatial Display (landscape)',
+        7,
+        7,
+        (8190, 8190),
+        16 / 9,
+        "LKG-L",
+        3,
+    ),
+)
+
+NAMES = tuple(d.name for d in _TABLE)  # the displays, each once, in the table's order
+# Every accepted name, the aliases included (for argparse choices and lookups).
+DISPLAYS = {name: d for d in _TABLE for name in (d.name, *d.aliases)}
 
 
 def display(name: str) -> Display:
-    """The display called `name` (see DISPLAYS), or a ValueError listing them."""
+    """The display called `name` (see NAMES; an alias works too), or a ValueError listing them."""
     key = str(name).lower()
     if key not in DISPLAYS:
         raise ValueError(
-            f"unknown Looking Glass display {name!r}; choose one of {', '.join(DISPLAYS)}"
+            f"unknown Looking Glass display {name!r}; choose one of {', '.join(NAMES)}"
         )
     return DISPLAYS[key]
+
+
+def display_for_serial(serial) -> Display | None:
+    """The display whose calibration serial starts as `serial` does (`LKG-P...` is a
+    Portrait), or None for a serial of no known display."""
+    s = str(serial or "").strip().upper()
+    for d in sorted(_TABLE, key=lambda d: -len(d.serial_prefix)):
+        if s.startswith(d.serial_prefix):
+            return d
+    return None
