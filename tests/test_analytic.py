@@ -18,11 +18,11 @@ def constant_tf(rgb=(1.0, 0.5, 0.25), alpha=0.05, n=4):
 
 
 @pytest.mark.parametrize("method", METHODS)
-def test_empty_volume_renders_zero(method):
+def test_empty_volume_renders_zero(backend, method):
     vol = lfdvr.Volume(np.zeros((9, 10, 11), np.float32))
     tf = lfdvr.TransferFunction.ramp(opacity=0.9, threshold=0.5)
     cam = lfdvr.LightFieldCamera.orbit(vol, step=3, views=(3, 2), view_size=(8, 6))
-    lf = lfdvr.render(vol, cam, tf, method=method, brick_size=4)
+    lf = backend.render(vol, cam, tf, method=method, brick_size=4)
     assert lf.images.shape == (2, 3, 6, 8, 4)
     assert lf.images.dtype == np.float32
     assert not lf.images.any()
@@ -38,7 +38,7 @@ def slab_samples(z0, zmin, zmax, step):
 @pytest.mark.parametrize("method", METHODS)
 @pytest.mark.parametrize("shading", [None, True])
 @pytest.mark.parametrize("step", [0.5, 0.37, 1.3])
-def test_constant_slab_is_beer_lambert(method, shading, step):
+def test_constant_slab_is_beer_lambert(backend, method, shading, step):
     # A constant field seen head-on through the centre pixel: every sample has
     # the same alpha, so A = 1 - (1 - alpha)^N for the N samples in the slab.
     spacing = (1.0, 1.0, 0.8)
@@ -47,7 +47,7 @@ def test_constant_slab_is_beer_lambert(method, shading, step):
     tf = constant_tf(alpha=a_tf)
     z0 = -4.123
     cam = lfdvr.LightFieldCamera((0, 0, z0), (0, 0, 10), views=(1, 1), view_size=(5, 5), fov_y=20)
-    lf = lfdvr.render(vol, cam, tf, method=method, step=step, shading=shading, brick_size=3)
+    lf = backend.render(vol, cam, tf, method=method, step=step, shading=shading, brick_size=3)
     zmin, zmax = 2.0, 2.0 + 11 * 0.8
     n = slab_samples(z0, zmin, zmax, step)
     alpha = 1 - (1 - a_tf) ** (step / 0.8)
@@ -62,15 +62,15 @@ def test_constant_slab_is_beer_lambert(method, shading, step):
 
 
 @pytest.mark.parametrize("method", METHODS)
-def test_ert_stops_once_alpha_reaches_threshold(method):
+def test_ert_stops_once_alpha_reaches_threshold(backend, method):
     # alpha 0.6 per sample: A = 1 - 0.4^n reaches 0.9 at the third sample.
     vol = lfdvr.Volume(np.full((8, 8, 8), 0.5, np.float32))
     tf = constant_tf(alpha=0.6)
     cam = lfdvr.LightFieldCamera(
         (3.5, 3.5, -5), (3.5, 3.5, 3), views=(1, 1), view_size=(1, 1), fov_y=10
     )
-    full = lfdvr.render(vol, cam, tf, method=method, step=1.0, ref_step=1.0, brick_size=4)
-    stopped = lfdvr.render(
+    full = backend.render(vol, cam, tf, method=method, step=1.0, ref_step=1.0, brick_size=4)
+    stopped = backend.render(
         vol, cam, tf, method=method, step=1.0, ref_step=1.0, ert=0.9, brick_size=4
     )
     assert stopped.stats["samples"] == 3
@@ -80,7 +80,7 @@ def test_ert_stops_once_alpha_reaches_threshold(method):
 
 
 @pytest.mark.parametrize("method", METHODS)
-def test_single_view_equals_centre_of_odd_rig(method, rng):
+def test_single_view_equals_centre_of_odd_rig(backend, method, rng):
     vol = lfdvr.Volume(rng.random((13, 11, 9), dtype=np.float32), spacing=(1.0, 1.2, 0.9))
     tf = lfdvr.TransferFunction.ramp(opacity=0.3, threshold=0.3)
     common = dict(
@@ -88,13 +88,13 @@ def test_single_view_equals_centre_of_odd_rig(method, rng):
     )
     single = lfdvr.LightFieldCamera(**common, views=(1, 1))
     rig = lfdvr.LightFieldCamera(**common, views=(5, 3), baseline=(1.5, 2.5))
-    a = lfdvr.render(vol, single, tf, method=method, brick_size=4).images[0, 0]
-    b = lfdvr.render(vol, rig, tf, method=method, brick_size=4).images[1, 2]
+    a = backend.render(vol, single, tf, method=method, brick_size=4).images[0, 0]
+    b = backend.render(vol, rig, tf, method=method, brick_size=4).images[1, 2]
     np.testing.assert_allclose(a, b, atol=PARITY)
     assert a[..., 3].max() > 0.05  # the case is not trivially empty
 
 
-def test_views_are_sheared_not_rotated():
+def test_views_are_sheared_not_rotated(backend):
     # A single bright voxel on the focal plane lands on the same pixel in every view.
     data = np.zeros((21, 21, 21), np.float32)
     data[10, 10, 10] = 1.0
@@ -103,7 +103,7 @@ def test_views_are_sheared_not_rotated():
     cam = lfdvr.LightFieldCamera(
         (0, 0, -30), (0, 0, 0), views=(5, 5), view_size=(21, 21), fov_y=20, baseline=(1.0, 1.0)
     )
-    img = lfdvr.render(vol, cam, tf, method="naive").images[..., 3]
+    img = backend.render(vol, cam, tf, method="naive").images[..., 3]
     peaks = {
         np.unravel_index(np.argmax(img[j, i]), img[j, i].shape) for j in range(5) for i in range(5)
     }
@@ -112,7 +112,7 @@ def test_views_are_sheared_not_rotated():
     data[10, 10, 10] = 0.0
     data[0, 10, 10] = 1.0
     vol = lfdvr.Volume(data, origin=(-10, -10, -10))
-    img = lfdvr.render(vol, cam, tf, method="naive").images[..., 3]
+    img = backend.render(vol, cam, tf, method="naive").images[..., 3]
     left = np.unravel_index(np.argmax(img[2, 0]), img[2, 0].shape)
     right = np.unravel_index(np.argmax(img[2, 4]), img[2, 4].shape)
     top = np.unravel_index(np.argmax(img[0, 2]), img[0, 2].shape)
@@ -132,7 +132,7 @@ def test_views_are_sheared_not_rotated():
         (0.0, 0.2, 1.0, 300.0),
     ],
 )
-def test_naive_matches_float64_reference(rng, shading):
+def test_naive_matches_float64_reference(backend, rng, shading):
     data = rng.random((9, 8, 10), dtype=np.float32)
     data[2:5, 3:6, 1:4] += 1.0
     vol = lfdvr.Volume(data, spacing=(0.9, 1.1, 1.0), origin=(0.3, -0.2, 0.1))
@@ -148,13 +148,13 @@ def test_naive_matches_float64_reference(rng, shading):
         baseline=(0.7, 0.4),
     )
     coefficients = None if shading is None else lfdvr.Shading(*shading)
-    ours = lfdvr.render(vol, cam, tf, method="naive", step=0.41, shading=coefficients).images
+    ours = backend.render(vol, cam, tf, method="naive", step=0.41, shading=coefficients).images
     ref = reference_render(vol, cam, tf, step=0.41, shading=shading)
     np.testing.assert_allclose(ours, ref, atol=REFERENCE)
     assert ref[..., 3].max() > 0.2
 
 
-def test_jitter_moves_each_rays_samples_by_less_than_a_step():
+def test_jitter_moves_each_rays_samples_by_less_than_a_step(backend):
     # A slab whose opacity grows linearly along z: a ray's colour depends on where
     # its samples fall, so jitter changes pixels, each ray by its own amount, but
     # only within what one step of the ramp can change; off, nothing moves.
@@ -170,9 +170,9 @@ def test_jitter_moves_each_rays_samples_by_less_than_a_step():
         baseline=(1.0, 1.0),
         fov_y=20,
     )
-    plain = lfdvr.render(vol, cam, tf, method="naive").images
+    plain = backend.render(vol, cam, tf, method="naive").images
     jit = {
-        m: lfdvr.render(vol, cam, tf, method=m, jitter=True).images
+        m: backend.render(vol, cam, tf, method=m, jitter=True).images
         for m in ("naive", "octree", "bricked")
     }
     diff = np.abs(jit["naive"] - plain)[..., 3]
@@ -180,5 +180,5 @@ def test_jitter_moves_each_rays_samples_by_less_than_a_step():
     for m in ("octree", "bricked"):
         np.testing.assert_allclose(jit[m], jit["naive"], atol=1e-4)
     np.testing.assert_array_equal(
-        lfdvr.render(vol, cam, tf, method="naive", jitter=False).images, plain
+        backend.render(vol, cam, tf, method="naive", jitter=False).images, plain
     )

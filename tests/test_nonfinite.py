@@ -25,11 +25,11 @@ def scene(data):
 
 @pytest.mark.parametrize("method", METHODS)
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
-def test_one_bad_voxel_only_blanks_its_neighbourhood(method, bad):
+def test_one_bad_voxel_only_blanks_its_neighbourhood(backend, method, bad):
     data = np.full((13, 13, 13), 0.5, np.float32)
-    clean = lfdvr.render(*scene(data), method=method, brick_size=4, shading=True).images
+    clean = backend.render(*scene(data), method=method, brick_size=4, shading=True).images
     data[6, 6, 6] = bad
-    dirty = lfdvr.render(*scene(data), method=method, brick_size=4, shading=True).images
+    dirty = backend.render(*scene(data), method=method, brick_size=4, shading=True).images
     assert np.isfinite(dirty).all()
     diff = np.abs(dirty - clean).max(axis=-1)
     # Rays that pass within the bad voxel's stencil change; the rest do not.
@@ -39,15 +39,15 @@ def test_one_bad_voxel_only_blanks_its_neighbourhood(method, bad):
 
 
 @pytest.mark.parametrize("method", METHODS)
-def test_all_nan_volume_is_empty(method):
+def test_all_nan_volume_is_empty(backend, method):
     data = np.full((6, 7, 8), np.nan, np.float32)
-    lf = lfdvr.render(*scene(data), method=method, brick_size=4)
+    lf = backend.render(*scene(data), method=method, brick_size=4)
     assert not lf.images.any()
 
 
-def test_float16_nan_matches_float32_nan():
+def test_float16_nan_matches_float32_nan(backend):
     data = np.random.default_rng(3).random((9, 9, 9)).astype(np.float16)
     data[4, 2:6, 3] = np.nan
-    a = lfdvr.render(*scene(data), method="bricked", brick_size=4).images
-    b = lfdvr.render(*scene(data.astype(np.float32)), method="bricked", brick_size=4).images
+    a = backend.render(*scene(data), method="bricked", brick_size=4).images
+    b = backend.render(*scene(data.astype(np.float32)), method="bricked", brick_size=4).images
     np.testing.assert_array_equal(a, b)
