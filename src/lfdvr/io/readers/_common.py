@@ -351,7 +351,8 @@ def array_source(
             ax, t = extra
             idx[ax] = t
         if not isinstance(arr, np.ndarray):  # h5py, zarr, nibabel: the frame is allocated
-            need = nbytes_of(spatial, arr.dtype)
+            per = getattr(arr, "bytes_per_voxel", np.dtype(arr.dtype).itemsize)
+            need = nbytes_of(spatial, np.uint8) * int(per)
             reserve(path, fmt, {"frame": need}, f"the file declares a {spatial} frame")
         with wrap_errors(path, fmt):
             a = np.asarray(arr[tuple(idx)])

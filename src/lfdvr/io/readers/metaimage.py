@@ -8,7 +8,9 @@ ElementNumberOfChannels (must be 1), TransformMatrix (or Rotation / Orientation)
 direction and origin are turned to RAS (x and y negated). Without one, the grid is
 read in the file's own frame (identity direction, origin as written, not oriented).
 The data's size must match the header exactly; compressed data are inflated to the
-declared size and no further.
+declared size and no further. A separate data file must be a regular file (a FIFO or a
+device is refused before it is opened) other than the header, in the header's folder
+unless ``allow_external`` says otherwise; ``HeaderSize`` must lie inside it.
 """
 
 from __future__ import annotations
@@ -20,13 +22,17 @@ import numpy as np
 from ._common import (
     LPS_TO_RAS,
     ReadError,
+    allowed_folders,
     array_source,
     check_compressed_size,
     check_dims,
+    check_not_itself,
+    check_regular_file,
     geometry_vector,
     inflate,
-    inside_folder,
+    inside_any,
     nbytes_of,
+    reserve,
     split_axes,
 )
 
@@ -146,25 +152,36 @@ def open_metaimage(path, dataset=None, allow_external=False, **_):
     else:
         datapath = os.path.join(os.path.dirname(path), datafile)
         offset = 0
-        if not os.path.isfile(datapath):
-            raise ReadError(path, WHAT, f"its data file {datapath!r} is missing")
-        if not allow_external and not inside_folder(path, datapath):
+        if not inside_any(datapath, allowed_folders(path, allow_external)):
             raise ReadError(
                 path,
                 WHAT,
                 f"ElementDataFile {datafile!r} lies outside the header's folder; pass "
-                "allow_external=True if that is intended",
+                "allow_external=True (anywhere) or allow_external='/a/folder' if that is "
+                "intended",
             )
+        # before it is opened: a FIFO would block, a device never end, and the header
+        # itself would be read as voxels (LOCAL says that)
+        check_regular_file(path, WHAT, datapath)
+        check_not_itself(path, WHAT, datapath)
     count = int(np.prod([int(d) for d in dims], dtype=object))
     nbytes = nbytes_of(dims, dtype)
     shape = tuple(dims[::-1])  # (t,) z, y, x
     have = os.path.getsize(datapath)
     compressed = fields.get("COMPRESSEDDATA", "False").lower() in _TRUE
+    if header_size > have - offset:
+        raise ReadError(
+            path,
+            WHAT,
+            f"HeaderSize = {header_size} lies beyond the end of the {have - offset}-byte "
+            f"data in {datapath!r}",
+        )
     start = offset + max(header_size, 0)
     if compressed:
         if header_size == -1:
             raise ReadError(path, WHAT, "HeaderSize = -1 with CompressedData is ambiguous")
         check_compressed_size(path, WHAT, nbytes, have - start)
+        reserve(path, WHAT, {"compressed data": have - start})
         with open(datapath, "rb") as f:
             f.seek(start)
             comp = f.read()
@@ -172,7 +189,7 @@ def open_metaimage(path, dataset=None, allow_external=False, **_):
         arr = np.frombuffer(buf, dtype=dtype, count=count).reshape(shape)
     else:
         if header_size == -1:  # data at the end of the file
-            start = have - nbytes
+            start = max(have - nbytes, offset)
         payload = have - start
         if payload != nbytes:
             problem = "truncated" if payload < nbytes else "larger than the header declares"

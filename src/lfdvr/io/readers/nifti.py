@@ -14,6 +14,7 @@ import os
 import numpy as np
 
 from ._common import (
+    FLOAT32_MAX,
     ReadError,
     array_source,
     check_compressed_size,
@@ -39,7 +40,9 @@ def open_nifti(path, dataset=None, **_):
         codes = (int(hdr["sform_code"]), int(hdr["qform_code"]))
         offset = int(getattr(img.dataobj, "offset", 0))
         sizeof_hdr = int(hdr["sizeof_hdr"])
-        slope, inter = float(hdr["scl_slope"]), float(hdr["scl_inter"])
+        # nibabel moves the scaling from the header (left NaN) to the data proxy
+        slope = float(getattr(img.dataobj, "slope", hdr["scl_slope"]))
+        inter = float(getattr(img.dataobj, "inter", hdr["scl_inter"]))
         pixdim4 = float(hdr["pixdim"][4]) if len(shape) > 3 else 0.0
         tunits = int(hdr["xyzt_units"]) & 0x38
     if len(shape) < 3:
@@ -57,12 +60,20 @@ def open_nifti(path, dataset=None, **_):
     spacing, direction = split_axes(p, WHAT, affine[:3, :3])
     proxy = img.dataobj
 
+    scaled = np.isfinite(slope) and slope != 0 and (slope, inter) != (1.0, 0.0)
+
     class _Checked:
         shape = proxy.shape
         dtype = np.dtype(img.get_data_dtype())
+        # what a frame costs: the stored values, and nibabel's float64 copy when scaled
+        bytes_per_voxel = dtype.itemsize + (8 if scaled else 0)
 
         def __getitem__(self, idx):
-            return np.asarray(proxy[idx])
+            if not scaled:
+                return np.asarray(proxy[idx])
+            out = np.asarray(proxy[idx])
+            _check_scaled(p, out, slope, inter, self.dtype)
+            return out
 
     frame_time = pixdim4 * _TIME_UNITS[tunits] if pixdim4 > 0 and tunits in _TIME_UNITS else None
     return array_source(
@@ -76,6 +87,24 @@ def open_nifti(path, dataset=None, **_):
         xyz=True,
         frame_time=frame_time,
     )
+
+
+def _check_scaled(p, out, slope, inter, stored):
+    """scl_slope/scl_inter must not scale a stored value beyond float32 (as which lfdvr
+    renders it): an int16 with scl_slope = 1e38 would be infinite, a blank image."""
+    if out.dtype.kind != "f" or out.size == 0:
+        return
+    with np.errstate(invalid="ignore"):
+        lo, hi = float(np.nanmin(out)), float(np.nanmax(out))
+    worst = lo if abs(lo) >= abs(hi) else hi
+    if abs(worst) > FLOAT32_MAX and (np.isfinite(worst) or stored.kind in "iu"):
+        raise ReadError(
+            p,
+            WHAT,
+            f"scl_slope = {slope:.6g}, scl_inter = {inter:.6g} scale the stored {stored} "
+            f"values to {worst:.6g}, beyond float32's range (+-{FLOAT32_MAX:.4g}): those "
+            "voxels would be infinite",
+        )
 
 
 def require_nibabel():

@@ -4,7 +4,10 @@ The data are read here rather than by pynrrd so that every size is checked first
 raw data must be exactly as large as the header declares (memory-mapped), gzip/bzip2
 data are decompressed to the declared size and no further, and ASCII data must hold
 exactly the declared count of numbers and end with whitespace (a file cut mid-number
-is refused).
+is refused). A detached data file must be a regular file (a FIFO or a device is refused
+before it is opened) other than the header itself, in the header's folder unless
+``allow_external`` says otherwise; ``line skip`` and ``byte skip`` are checked against the
+data file's size before any line is skipped.
 
 Geometry: ``space directions`` (one vector per spatial axis; ``none`` marks the time
 axis) give spacing (lengths) and direction (unit vectors, mirroring kept), ``space
@@ -23,14 +26,19 @@ import zlib
 import numpy as np
 
 from ._common import (
+    MAX_DEFLATE_RATIO,
     ReadError,
+    allowed_folders,
     array_source,
     check_dims,
+    check_not_itself,
+    check_regular_file,
     geometry_vector,
     inflate,
-    inside_folder,
+    inside_any,
     nbytes_of,
     require,
+    reserve,
     split_axes,
     wrap_errors,
 )
@@ -115,25 +123,50 @@ def _read_data(p, header, fh, dtype, shape, allow_external):
         if datafile.startswith("LIST") or "%" in datafile or " " in datafile.strip():
             raise ReadError(p, WHAT, f"data file lists ({datafile[:60]!r}) are not supported")
         dpath = os.path.join(os.path.dirname(p), datafile)
-        if not os.path.isfile(dpath):
-            raise ReadError(p, WHAT, f"its data file {dpath!r} is missing")
-        if not allow_external and not inside_folder(p, dpath):
+        if not inside_any(dpath, allowed_folders(p, allow_external)):
             raise ReadError(
                 p,
                 WHAT,
                 f"data file {datafile!r} lies outside the header's folder; pass "
-                "allow_external=True if that is intended",
+                "allow_external=True (anywhere) or allow_external='/a/folder' if that is "
+                "intended",
             )
+        # before it is opened: a FIFO would block, a device never end, the header be
+        # read as voxels
+        check_regular_file(p, WHAT, dpath)
+        check_not_itself(p, WHAT, dpath)
         fh = open(dpath, "rb")  # noqa: SIM115 (closed below)
     else:
         dpath = p
     try:
-        for _ in range(line_skip):
-            fh.readline()
-        start = fh.tell()
         size = os.fstat(fh.fileno()).st_size
+        left = size - fh.tell()
+        if line_skip > left:
+            raise ReadError(
+                p, WHAT, f"line skip: {line_skip}, but only {left} bytes follow in {dpath!r}"
+            )
+        for i in range(line_skip):  # at most one line per byte of the file
+            if not fh.readline():
+                raise ReadError(
+                    p, WHAT, f"line skip: {line_skip}, but {dpath!r} ends after {i} lines"
+                )
+        start = fh.tell()
         if encoding == "raw":
-            if byte_skip == -1:
+            if byte_skip > size - start:
+                raise ReadError(
+                    p,
+                    WHAT,
+                    f"byte skip: {byte_skip} lies beyond the end of the {size}-byte data "
+                    f"file {dpath!r}",
+                )
+            if byte_skip == -1:  # the data end the file
+                if need > size - start:
+                    raise ReadError(
+                        p,
+                        WHAT,
+                        f"raw data in {dpath!r} are truncated: {size - start} bytes, the "
+                        f"header needs {need}",
+                    )
                 start = size - need
             else:
                 start += byte_skip
@@ -147,16 +180,28 @@ def _read_data(p, header, fh, dtype, shape, allow_external):
                 )
             return np.memmap(dpath, dtype=dtype, mode="r", offset=start, shape=(count,))
         if encoding in ("gzip", "gz", "bzip2", "bz2"):
-            skip = max(byte_skip, 0)
+            skip = max(byte_skip, 0)  # counted in the decompressed data
+            gz = encoding in ("gzip", "gz")
+            if gz and skip > MAX_DEFLATE_RATIO * (size - start) + 4096:
+                raise ReadError(
+                    p,
+                    WHAT,
+                    f"byte skip: {byte_skip} is more than the {size - start} compressed "
+                    f"bytes of {dpath!r} can hold",
+                )
+            reserve(p, WHAT, {"compressed data": size - start})
             comp = fh.read()
-            if encoding in ("gzip", "gz"):
+            if gz:
                 buf = inflate(p, WHAT, comp, skip + need, wbits=zlib.MAX_WBITS | 16)
             else:
+                reserve(p, WHAT, {"decompressed data": skip + need})
                 buf = _bunzip(p, comp, skip + need)
             return np.frombuffer(buf, dtype=dtype, count=count, offset=skip)
         if encoding in ("ascii", "text", "txt"):
             if size - start > 64 * need + (1 << 20):
                 raise ReadError(p, WHAT, "ASCII data far larger than the declared count")
+            # the text, its words (about 60 bytes each in Python) and the numbers
+            reserve(p, WHAT, {"text": size - start, "words": count * 72, "numbers": count * 8})
             text = fh.read()
             if text and not text[-1:].isspace():
                 raise ReadError(p, WHAT, "ASCII data end in the middle of a number (truncated?)")
