@@ -46,17 +46,18 @@ void emu_octree(DIMS, const LaunchParams* P, const float* table, const Voxel* vo
 
 void emu_bricked(DIMS, const LaunchParams* P, const float* table, const Voxel* pool, unsigned long long tex,
                  const BrickLaunch* bricks, const EntryLaunch* entries, const i64* pixel_start, i64 e0, i64 e1,
-                 const SubBuffer* buffers, float* subbuffers, unsigned* ended, const u8* leaf_empty, int leaf,
-                 int lnx, int lny, int lnz, unsigned long long* samples) {
+                 const SubBuffer* buffers, float* subbuffers, unsigned* ended, const u8* leaf_empty, int leaf, int lnx,
+                 int lny, int lnz, unsigned long long* samples) {
     launch(gx, gy, gz, bx, by, bz, [&] {
-        lfdvr_bricked(P, table, pool, tex, bricks, entries, pixel_start, e0, e1, buffers, subbuffers, ended,
-                      leaf_empty, leaf, lnx, lny, lnz, samples);
+        lfdvr_bricked(P, table, pool, tex, bricks, entries, pixel_start, e0, e1, buffers, subbuffers, ended, leaf_empty,
+                      leaf, lnx, lny, lnz, samples);
     });
 }
 
-void emu_composite(DIMS, const SubBuffer* buffers, const i64* view_buffer_offset, const float* subbuffers,
-                   int width, int height, float* image) {
-    launch(gx, gy, gz, bx, by, bz, [&] { lfdvr_composite(buffers, view_buffer_offset, subbuffers, width, height, image); });
+void emu_composite(DIMS, const SubBuffer* buffers, const i64* view_buffer_offset, const float* subbuffers, int width,
+                   int height, float* image) {
+    launch(gx, gy, gz, bx, by, bz,
+           [&] { lfdvr_composite(buffers, view_buffer_offset, subbuffers, width, height, image); });
 }
 #undef DIMS
 

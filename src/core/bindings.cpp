@@ -196,7 +196,8 @@ Plan plan_from_arrays(const BrickGrid& bg, int views, const IntArray& order, con
     const int32_t* e = entries.data();
     p.view_entry_offset.assign(views + 1, 0);
     for (size_t k = 0; k < entries.shape(0); ++k) {
-        PlanEntry pe{e[7 * k], e[7 * k + 1], e[7 * k + 2], PixelRect{e[7 * k + 3], e[7 * k + 4], e[7 * k + 5], e[7 * k + 6]}};
+        PlanEntry pe{e[7 * k], e[7 * k + 1], e[7 * k + 2],
+                     PixelRect{e[7 * k + 3], e[7 * k + 4], e[7 * k + 5], e[7 * k + 6]}};
         if (pe.view < 0 || pe.view >= views || pe.brick < 0 || pe.brick >= bg.count() || pe.buffer < 0 ||
             pe.buffer >= (int)p.buffers.size())
             throw std::invalid_argument("entries: view, brick or buffer out of range");
@@ -204,7 +205,8 @@ Plan plan_from_arrays(const BrickGrid& bg, int views, const IntArray& order, con
         p.entries.push_back(pe);
         p.view_entry_offset[pe.view + 1] = (i64)k + 1;
     }
-    for (int v = 0; v < views; ++v) p.view_entry_offset[v + 1] = std::max(p.view_entry_offset[v + 1], p.view_entry_offset[v]);
+    for (int v = 0; v < views; ++v)
+        p.view_entry_offset[v + 1] = std::max(p.view_entry_offset[v + 1], p.view_entry_offset[v]);
     assign_buffer_offsets(p);
     return p;
 }
@@ -231,14 +233,18 @@ NB_MODULE(_core, m) {
     // (lfdvr/_params.py) and read by both backends: one writer of each.
     nb::class_<CameraParams>(m, "CameraParams", "kernels/shared.h CameraParams: the rig in its own frame.")
         .def(nb::init<>())
-        .def_prop_rw("center", [](const CameraParams& c) { return arr(c.center); },
-                     [](CameraParams& c, std::array<float, 3> v) { c.center = vec3(v); })
-        .def_prop_rw("forward", [](const CameraParams& c) { return arr(c.forward); },
-                     [](CameraParams& c, std::array<float, 3> v) { c.forward = vec3(v); })
-        .def_prop_rw("right", [](const CameraParams& c) { return arr(c.right); },
-                     [](CameraParams& c, std::array<float, 3> v) { c.right = vec3(v); })
-        .def_prop_rw("up", [](const CameraParams& c) { return arr(c.up); },
-                     [](CameraParams& c, std::array<float, 3> v) { c.up = vec3(v); })
+        .def_prop_rw(
+            "center", [](const CameraParams& c) { return arr(c.center); },
+            [](CameraParams& c, std::array<float, 3> v) { c.center = vec3(v); })
+        .def_prop_rw(
+            "forward", [](const CameraParams& c) { return arr(c.forward); },
+            [](CameraParams& c, std::array<float, 3> v) { c.forward = vec3(v); })
+        .def_prop_rw(
+            "right", [](const CameraParams& c) { return arr(c.right); },
+            [](CameraParams& c, std::array<float, 3> v) { c.right = vec3(v); })
+        .def_prop_rw(
+            "up", [](const CameraParams& c) { return arr(c.up); },
+            [](CameraParams& c, std::array<float, 3> v) { c.up = vec3(v); })
         .def_rw("focus", &CameraParams::focus)
         .def_rw("half_w", &CameraParams::half_w)
         .def_rw("half_h", &CameraParams::half_h)
@@ -254,47 +260,51 @@ NB_MODULE(_core, m) {
         .def_rw("step", &MarchParams::step)
         .def_rw("opacity_exponent", &MarchParams::opacity_exponent)
         .def_rw("ert", &MarchParams::ert)
-        .def_prop_rw("jitter", [](const MarchParams& p) { return p.jitter != 0; },
-                     [](MarchParams& p, bool on) { p.jitter = on ? 1 : 0; })
-        .def_prop_rw("shading", [](const MarchParams& p) { return p.shading.enabled != 0; },
-                     [](MarchParams& p, bool on) { p.shading.enabled = on ? 1 : 0; })
-        .def_prop_rw("ka", [](const MarchParams& p) { return p.shading.ka; },
-                     [](MarchParams& p, float v) { p.shading.ka = v; })
-        .def_prop_rw("kd", [](const MarchParams& p) { return p.shading.kd; },
-                     [](MarchParams& p, float v) { p.shading.kd = v; })
-        .def_prop_rw("ks", [](const MarchParams& p) { return p.shading.ks; },
-                     [](MarchParams& p, float v) { p.shading.ks = v; })
-        .def_prop_rw("shininess", [](const MarchParams& p) { return p.shading.shininess; },
-                     [](MarchParams& p, float v) { p.shading.shininess = v; });
+        .def_prop_rw(
+            "jitter", [](const MarchParams& p) { return p.jitter != 0; },
+            [](MarchParams& p, bool on) { p.jitter = on ? 1 : 0; })
+        .def_prop_rw(
+            "shading", [](const MarchParams& p) { return p.shading.enabled != 0; },
+            [](MarchParams& p, bool on) { p.shading.enabled = on ? 1 : 0; })
+        .def_prop_rw(
+            "ka", [](const MarchParams& p) { return p.shading.ka; }, [](MarchParams& p, float v) { p.shading.ka = v; })
+        .def_prop_rw(
+            "kd", [](const MarchParams& p) { return p.shading.kd; }, [](MarchParams& p, float v) { p.shading.kd = v; })
+        .def_prop_rw(
+            "ks", [](const MarchParams& p) { return p.shading.ks; }, [](MarchParams& p, float v) { p.shading.ks = v; })
+        .def_prop_rw(
+            "shininess", [](const MarchParams& p) { return p.shading.shininess; },
+            [](MarchParams& p, float v) { p.shading.shininess = v; });
 
-    m.def("render",
-          [](const std::string& method, AnyArray volume, std::vector<double> spacing, std::vector<double> origin,
-             FloatArray table, double lo, double hi, const CameraParams& camera, const MarchParams& march,
-             int octree_leaf, const PreparedBricks* prepared, Progress* progress) {
-              RenderInputs in{volume_from(volume, spacing, origin), tf_from(table, lo, hi), march, camera, progress};
-              const CameraParams& c = in.camera;
-              const size_t nfloat = (size_t)c.nu * c.nv * c.height * c.width * 4;
-              // Every renderer writes every pixel: the pages need no zeroing.
-              BigBuffer<float> image = BufferCache<float>::shared(BufferUse::image).take((i64)nfloat, false);
-              RenderStats st;
-              {
-                  nb::gil_scoped_release release;
-                  if (method == "naive") render_naive(in, image.get(), st);
-                  else if (method == "octree") render_octree(in, octree_leaf, image.get(), st);
-                  else if (method == "bricked") {
-                      // The planning half runs first (_core.prepare), so that its size can be checked.
-                      if (!prepared) throw std::invalid_argument("method 'bricked' needs prepared= (_core.prepare)");
-                      st = prepared->stats;
-                      execute_bricked(in, *prepared, image.get(), st);
-                  } else throw std::invalid_argument("unknown method " + method);
-              }
-              auto arr = owned_image(std::move(image), nfloat,
-                                     {(size_t)c.nv, (size_t)c.nu, (size_t)c.height, (size_t)c.width, 4});
-              return nb::make_tuple(arr, stats_dict(st));
-          },
-          nb::arg("method"), nb::arg("volume"), nb::arg("spacing"), nb::arg("origin"), nb::arg("table"),
-          nb::arg("lo"), nb::arg("hi"), nb::arg("camera"), nb::arg("march"), nb::arg("octree_leaf"),
-          nb::arg("prepared") = nb::none(), nb::arg("progress") = nb::none());
+    m.def(
+        "render",
+        [](const std::string& method, AnyArray volume, std::vector<double> spacing, std::vector<double> origin,
+           FloatArray table, double lo, double hi, const CameraParams& camera, const MarchParams& march,
+           int octree_leaf, const PreparedBricks* prepared, Progress* progress) {
+            RenderInputs in{volume_from(volume, spacing, origin), tf_from(table, lo, hi), march, camera, progress};
+            const CameraParams& c = in.camera;
+            const size_t nfloat = (size_t)c.nu * c.nv * c.height * c.width * 4;
+            // Every renderer writes every pixel: the pages need no zeroing.
+            BigBuffer<float> image = BufferCache<float>::shared(BufferUse::image).take((i64)nfloat, false);
+            RenderStats st;
+            {
+                nb::gil_scoped_release release;
+                if (method == "naive") render_naive(in, image.get(), st);
+                else if (method == "octree") render_octree(in, octree_leaf, image.get(), st);
+                else if (method == "bricked") {
+                    // The planning half runs first (_core.prepare), so that its size can be checked.
+                    if (!prepared) throw std::invalid_argument("method 'bricked' needs prepared= (_core.prepare)");
+                    st = prepared->stats;
+                    execute_bricked(in, *prepared, image.get(), st);
+                } else throw std::invalid_argument("unknown method " + method);
+            }
+            auto arr = owned_image(std::move(image), nfloat,
+                                   {(size_t)c.nv, (size_t)c.nu, (size_t)c.height, (size_t)c.width, 4});
+            return nb::make_tuple(arr, stats_dict(st));
+        },
+        nb::arg("method"), nb::arg("volume"), nb::arg("spacing"), nb::arg("origin"), nb::arg("table"), nb::arg("lo"),
+        nb::arg("hi"), nb::arg("camera"), nb::arg("march"), nb::arg("octree_leaf"), nb::arg("prepared") = nb::none(),
+        nb::arg("progress") = nb::none());
 
     nb::class_<Progress>(m, "Progress", "How far a render has come: done of total work units, read from any thread.")
         .def(nb::init<>())
@@ -304,224 +314,239 @@ NB_MODULE(_core, m) {
     nb::class_<PreparedBricks>(m, "PreparedBricks",
                                "The plan of one time step for the brick renderer (ESS, order, lists, sub-buffers).")
         .def_prop_ro("stats", [](const PreparedBricks& p) { return stats_dict(p.stats); })
-        .def_prop_ro("brick_grid", [](const PreparedBricks& p) {
-            return nb::make_tuple(p.plan.bricks.nb[0], p.plan.bricks.nb[1], p.plan.bricks.nb[2]);
-        })
+        .def_prop_ro("brick_grid",
+                     [](const PreparedBricks& p) {
+                         return nb::make_tuple(p.plan.bricks.nb[0], p.plan.bricks.nb[1], p.plan.bricks.nb[2]);
+                     })
         .def("to_dict", [](const PreparedBricks& p) { return prepared_dict(p); })
-        .def("launch_arrays",
-             [](const PreparedBricks& p, int apron) {
-                 return launch_dict(make_launch_arrays(p.grid, p.plan, p.camera.nu * p.camera.nv, apron));
-             },
-             nb::arg("apron"), "The brick pass's launch records for the CUDA backend (cuda_launch.h), as bytes.");
+        .def(
+            "launch_arrays",
+            [](const PreparedBricks& p, int apron) {
+                return launch_dict(make_launch_arrays(p.grid, p.plan, p.camera.nu * p.camera.nv, apron));
+            },
+            nb::arg("apron"), "The brick pass's launch records for the CUDA backend (cuda_launch.h), as bytes.");
 
-    m.def("prepare",
-          [](AnyArray volume, std::vector<double> spacing, std::vector<double> origin, FloatArray table, double lo,
-             double hi, const CameraParams& cam, int brick_size, int leaf_size) {
-              VolumeRef v = volume_from(volume, spacing, origin);
-              TFParams tf = tf_from(table, lo, hi);
-              nb::gil_scoped_release release;
-              return new PreparedBricks(prepare_bricked(v, tf, cam, brick_size, leaf_size));
-          },
-          nb::arg("volume"), nb::arg("spacing"), nb::arg("origin"), nb::arg("table"), nb::arg("lo"), nb::arg("hi"),
-          nb::arg("camera"), nb::arg("brick_size"), nb::arg("leaf_size") = 0);
+    m.def(
+        "prepare",
+        [](AnyArray volume, std::vector<double> spacing, std::vector<double> origin, FloatArray table, double lo,
+           double hi, const CameraParams& cam, int brick_size, int leaf_size) {
+            VolumeRef v = volume_from(volume, spacing, origin);
+            TFParams tf = tf_from(table, lo, hi);
+            nb::gil_scoped_release release;
+            return new PreparedBricks(prepare_bricked(v, tf, cam, brick_size, leaf_size));
+        },
+        nb::arg("volume"), nb::arg("spacing"), nb::arg("origin"), nb::arg("table"), nb::arg("lo"), nb::arg("hi"),
+        nb::arg("camera"), nb::arg("brick_size"), nb::arg("leaf_size") = 0);
 
-    m.def("pack_pool",
-          [](AnyArray volume, std::vector<double> spacing, std::vector<double> origin, const PreparedBricks& p,
-             int apron) {
-              VolumeRef v = volume_from(volume, spacing, origin);
-              check_prepared_for(p, v.grid);
-              const PoolLayout layout = pool_layout(v.grid, p.plan, apron);
-              // Bytes, viewed with the volume's dtype in Python (numpy has float16, nanobind not Half).
-              const size_t bytes = (size_t)layout.size() * volume.itemsize();
-              BigBuffer<uint8_t> pool(bytes);
-              {
-                  nb::gil_scoped_release release;
-                  with_voxels(v, [&](auto data) {
-                      using T = std::remove_const_t<std::remove_pointer_t<decltype(data)>>;
-                      fill_pool(data, v.grid, layout, reinterpret_cast<T*>(pool.get()));
-                      return 0;
-                  });
-              }
-              return owned_array(std::move(pool), {bytes});
-          },
-          nb::arg("volume"), nb::arg("spacing"), nb::arg("origin"), nb::arg("prepared"), nb::arg("apron"),
-          "The brick pool of a prepared plan (every non-empty brick with its apron, in render order), as "
-          "bytes: the CPU's working set, for the CUDA backend to upload.");
+    m.def(
+        "pack_pool",
+        [](AnyArray volume, std::vector<double> spacing, std::vector<double> origin, const PreparedBricks& p,
+           int apron) {
+            VolumeRef v = volume_from(volume, spacing, origin);
+            check_prepared_for(p, v.grid);
+            const PoolLayout layout = pool_layout(v.grid, p.plan, apron);
+            // Bytes, viewed with the volume's dtype in Python (numpy has float16, nanobind not Half).
+            const size_t bytes = (size_t)layout.size() * volume.itemsize();
+            BigBuffer<uint8_t> pool(bytes);
+            {
+                nb::gil_scoped_release release;
+                with_voxels(v, [&](auto data) {
+                    using T = std::remove_const_t<std::remove_pointer_t<decltype(data)>>;
+                    fill_pool(data, v.grid, layout, reinterpret_cast<T*>(pool.get()));
+                    return 0;
+                });
+            }
+            return owned_array(std::move(pool), {bytes});
+        },
+        nb::arg("volume"), nb::arg("spacing"), nb::arg("origin"), nb::arg("prepared"), nb::arg("apron"),
+        "The brick pool of a prepared plan (every non-empty brick with its apron, in render order), as "
+        "bytes: the CPU's working set, for the CUDA backend to upload.");
 
-    m.def("launch_params",
-          [](AnyArray volume, std::vector<double> spacing, std::vector<double> origin, FloatArray table, double lo,
-             double hi, const CameraParams& camera, const MarchParams& march) {
-              RenderInputs in{volume_from(volume, spacing, origin), tf_from(table, lo, hi), march, camera};
-              LaunchParams p = make_launch_params(in);
-              return record_bytes(&p, 1);
-          },
-          nb::arg("volume"), nb::arg("spacing"), nb::arg("origin"), nb::arg("table"), nb::arg("lo"), nb::arg("hi"),
-          nb::arg("camera"), nb::arg("march"), "kernels/cuda_launch.h LaunchParams of a render, as bytes.");
+    m.def(
+        "launch_params",
+        [](AnyArray volume, std::vector<double> spacing, std::vector<double> origin, FloatArray table, double lo,
+           double hi, const CameraParams& camera, const MarchParams& march) {
+            RenderInputs in{volume_from(volume, spacing, origin), tf_from(table, lo, hi), march, camera};
+            LaunchParams p = make_launch_params(in);
+            return record_bytes(&p, 1);
+        },
+        nb::arg("volume"), nb::arg("spacing"), nb::arg("origin"), nb::arg("table"), nb::arg("lo"), nb::arg("hi"),
+        nb::arg("camera"), nb::arg("march"), "kernels/cuda_launch.h LaunchParams of a render, as bytes.");
 
-    m.def("record_layouts",
-          []() {
-              nb::dict out;
-              for (const RecordLayout& r : record_layouts()) {
-                  nb::list fields;
-                  for (const RecordField& f : r.fields) {
-                      nb::list shape;
-                      for (long n : f.shape) shape.append(n);
-                      fields.append(nb::make_tuple(f.name, f.format, f.offset, nb::tuple(shape), f.member));
-                  }
-                  out[r.name.c_str()] = nb::make_tuple(r.size, fields);
-              }
-              return out;
-          },
-          "Every launch record's size and fields (name, numpy format, offset, shape, C++ member) as this "
-          "compiler lays them out.");
+    m.def(
+        "record_layouts",
+        []() {
+            nb::dict out;
+            for (const RecordLayout& r : record_layouts()) {
+                nb::list fields;
+                for (const RecordField& f : r.fields) {
+                    nb::list shape;
+                    for (long n : f.shape) shape.append(n);
+                    fields.append(nb::make_tuple(f.name, f.format, f.offset, nb::tuple(shape), f.member));
+                }
+                out[r.name.c_str()] = nb::make_tuple(r.size, fields);
+            }
+            return out;
+        },
+        "Every launch record's size and fields (name, numpy format, offset, shape, C++ member) as this "
+        "compiler lays them out.");
 
-    m.def("plan",
-          [](AnyArray volume, std::vector<double> spacing, std::vector<double> origin, FloatArray table, double lo,
-             double hi, const CameraParams& cam, int brick_size, int leaf_size) {
-              VolumeRef v = volume_from(volume, spacing, origin);
-              TFParams tf = tf_from(table, lo, hi);
-              PreparedBricks p;
-              {
-                  nb::gil_scoped_release release;
-                  p = prepare_bricked(v, tf, cam, brick_size, leaf_size);
-              }
-              return prepared_dict(p);
-          },
-          nb::arg("volume"), nb::arg("spacing"), nb::arg("origin"), nb::arg("table"), nb::arg("lo"), nb::arg("hi"),
-          nb::arg("camera"), nb::arg("brick_size"), nb::arg("leaf_size") = 0);
+    m.def(
+        "plan",
+        [](AnyArray volume, std::vector<double> spacing, std::vector<double> origin, FloatArray table, double lo,
+           double hi, const CameraParams& cam, int brick_size, int leaf_size) {
+            VolumeRef v = volume_from(volume, spacing, origin);
+            TFParams tf = tf_from(table, lo, hi);
+            PreparedBricks p;
+            {
+                nb::gil_scoped_release release;
+                p = prepare_bricked(v, tf, cam, brick_size, leaf_size);
+            }
+            return prepared_dict(p);
+        },
+        nb::arg("volume"), nb::arg("spacing"), nb::arg("origin"), nb::arg("table"), nb::arg("lo"), nb::arg("hi"),
+        nb::arg("camera"), nb::arg("brick_size"), nb::arg("leaf_size") = 0);
 
-    m.def("check_plan",
-          [](std::vector<int> shape_xyz, std::vector<double> spacing, std::vector<double> origin,
-             const CameraParams& cam, const MarchParams& mp, int brick_size, IntArray order, IntArray entries,
-             IntArray buffers, nb::ndarray<const uint8_t, nb::c_contig, nb::device::cpu> brick_empty,
-             int max_report) {
-              GridParams g = grid_from(shape_xyz[0], shape_xyz[1], shape_xyz[2], spacing, origin);
-              BrickGrid bg = make_brick_grid(g, brick_size);
-              if ((int)brick_empty.shape(0) != bg.count()) throw std::invalid_argument("brick_empty: wrong length");
-              Plan p = plan_from_arrays(bg, cam.nu * cam.nv, order, entries, buffers);
-              std::vector<u8> empty(brick_empty.data(), brick_empty.data() + bg.count());
-              std::vector<std::string> report;
-              i64 bad;
-              {
-                  nb::gil_scoped_release release;
-                  bad = check_plan(g, mp, cam, p, empty, max_report, report);
-              }
-              return nb::make_tuple(bad, report);
-          },
-          nb::arg("shape_xyz"), nb::arg("spacing"), nb::arg("origin"), nb::arg("camera"), nb::arg("march"),
-          nb::arg("brick_size"), nb::arg("render_order"), nb::arg("entries"), nb::arg("buffers"),
-          nb::arg("brick_empty"), nb::arg("max_report") = 10);
+    m.def(
+        "check_plan",
+        [](std::vector<int> shape_xyz, std::vector<double> spacing, std::vector<double> origin, const CameraParams& cam,
+           const MarchParams& mp, int brick_size, IntArray order, IntArray entries, IntArray buffers,
+           nb::ndarray<const uint8_t, nb::c_contig, nb::device::cpu> brick_empty, int max_report) {
+            GridParams g = grid_from(shape_xyz[0], shape_xyz[1], shape_xyz[2], spacing, origin);
+            BrickGrid bg = make_brick_grid(g, brick_size);
+            if ((int)brick_empty.shape(0) != bg.count()) throw std::invalid_argument("brick_empty: wrong length");
+            Plan p = plan_from_arrays(bg, cam.nu * cam.nv, order, entries, buffers);
+            std::vector<u8> empty(brick_empty.data(), brick_empty.data() + bg.count());
+            std::vector<std::string> report;
+            i64 bad;
+            {
+                nb::gil_scoped_release release;
+                bad = check_plan(g, mp, cam, p, empty, max_report, report);
+            }
+            return nb::make_tuple(bad, report);
+        },
+        nb::arg("shape_xyz"), nb::arg("spacing"), nb::arg("origin"), nb::arg("camera"), nb::arg("march"),
+        nb::arg("brick_size"), nb::arg("render_order"), nb::arg("entries"), nb::arg("buffers"), nb::arg("brick_empty"),
+        nb::arg("max_report") = 10);
 
-    m.def("octree",
-          [](AnyArray volume, std::vector<double> spacing, std::vector<double> origin, FloatArray table, double lo,
-             double hi, int leaf) {
-              VolumeRef v = volume_from(volume, spacing, origin);
-              TFParams tf = tf_from(table, lo, hi);
-              Octree o;
-              {
-                  nb::gil_scoped_release release;
-                  o = build_octree(v, leaf);
-                  classify_octree(o, tf);
-              }
-              auto flags = std::make_unique<uint8_t[]>(o.empty.size());
-              std::copy(o.empty.begin(), o.empty.end(), flags.get());
-              OctreeParams rec = octree_params(o);
-              rec.empty = nullptr;  // the device address of the flags, filled in by the CUDA backend
-              nb::dict d;
-              d["leaf"] = leaf, d["levels"] = o.levels;
-              d["empty"] = owned_array(std::move(flags), {o.empty.size()});
-              d["record"] = record_bytes(&rec, 1);
-              return d;
-          },
-          nb::arg("volume"), nb::arg("spacing"), nb::arg("origin"), nb::arg("table"), nb::arg("lo"), nb::arg("hi"),
-          nb::arg("leaf"),
-          "The octree baseline's empty flags per node, level after level (level 0 = leaves), and its "
-          "OctreeParams record.");
+    m.def(
+        "octree",
+        [](AnyArray volume, std::vector<double> spacing, std::vector<double> origin, FloatArray table, double lo,
+           double hi, int leaf) {
+            VolumeRef v = volume_from(volume, spacing, origin);
+            TFParams tf = tf_from(table, lo, hi);
+            Octree o;
+            {
+                nb::gil_scoped_release release;
+                o = build_octree(v, leaf);
+                classify_octree(o, tf);
+            }
+            auto flags = std::make_unique<uint8_t[]>(o.empty.size());
+            std::copy(o.empty.begin(), o.empty.end(), flags.get());
+            OctreeParams rec = octree_params(o);
+            rec.empty = nullptr;  // the device address of the flags, filled in by the CUDA backend
+            nb::dict d;
+            d["leaf"] = leaf, d["levels"] = o.levels;
+            d["empty"] = owned_array(std::move(flags), {o.empty.size()});
+            d["record"] = record_bytes(&rec, 1);
+            return d;
+        },
+        nb::arg("volume"), nb::arg("spacing"), nb::arg("origin"), nb::arg("table"), nb::arg("lo"), nb::arg("hi"),
+        nb::arg("leaf"),
+        "The octree baseline's empty flags per node, level after level (level 0 = leaves), and its "
+        "OctreeParams record.");
 
     m.def("max_threads", []() { return omp_get_max_threads(); });
     // OpenMP's thread count is per calling thread: a stream's planning thread
     // takes fewer, so that its team does not preempt the render's at barriers.
-    m.def("set_threads", [](int n) {
-        if (n < 1) throw std::invalid_argument("threads must be at least 1");
-        omp_set_num_threads(n);
-    }, nb::arg("n"));
-    m.def("simd_isa", []() { return std::string(simd_isa()); },
-          "The instruction set of the CPU renderers' SIMD paths: 'avx512', 'avx2' or 'none' (scalar).");
+    m.def(
+        "set_threads",
+        [](int n) {
+            if (n < 1) throw std::invalid_argument("threads must be at least 1");
+            omp_set_num_threads(n);
+        },
+        nb::arg("n"));
+    m.def(
+        "simd_isa", []() { return std::string(simd_isa()); },
+        "The instruction set of the CPU renderers' SIMD paths: 'avx512', 'avx2' or 'none' (scalar).");
     m.def("simd_isas", &simd_isas, "The instruction sets this CPU can run, 'none' (scalar) first.");
     m.def("set_simd", &set_simd, nb::arg("isa"),
           "Choose the SIMD instruction set: one of simd_isas() or 'auto' (the best); the images are bitwise "
           "the same with every choice. A render in progress keeps the set it started with.");
 
     // Distributed rendering (rank_render.cpp, lfdvr/distributed): one rank's bricks of the global grid.
-    m.def("render_rank",
-          [](AnyArray block, std::array<int, 3> block_lo, std::array<int, 3> shape_xyz, std::vector<double> spacing,
-             std::vector<double> origin, FloatArray table, double lo, double hi, const CameraParams& camera,
-             const MarchParams& march, int brick_size, int leaf_size, std::array<int, 3> box_lo,
-             std::array<int, 3> box_hi) {
-              VolumeRef v = volume_from(block, spacing, origin);
-              LocalBlock b{{block_lo[0], block_lo[1], block_lo[2]}, {v.grid.nx, v.grid.ny, v.grid.nz}};
-              v.grid = grid_from(shape_xyz[0], shape_xyz[1], shape_xyz[2], spacing, origin);
-              RenderInputs in{v, tf_from(table, lo, hi), march, camera};
-              in.block = &b;
-              const CameraParams& c = in.camera;
-              const int views = c.nu * c.nv;
-              BigBuffer<float> image((size_t)views * c.height * c.width * 4);
-              RenderStats st;
-              std::vector<PixelRect> bounds;
-              {
-                  nb::gil_scoped_release release;
-                  PreparedBricks p = prepare_rank(v, b, in.tf, camera, brick_size, leaf_size, box_lo.data(),
-                                                  box_hi.data());
-                  st = p.stats;
-                  execute_rank(in, p, image.get(), st);
-                  bounds = view_bounds(p.plan, views);
-              }
-              auto rects = std::make_unique<int32_t[]>((size_t)views * 4);
-              for (int k = 0; k < views; ++k) {
-                  const PixelRect& r = bounds[k];
-                  int32_t row[4] = {r.x0, r.y0, r.x1, r.y1};
-                  std::copy(row, row + 4, &rects[(size_t)k * 4]);
-              }
-              auto arr = owned_array(std::move(image), {(size_t)c.nv, (size_t)c.nu, (size_t)c.height, (size_t)c.width, 4});
-              return nb::make_tuple(arr, stats_dict(st), owned_array(std::move(rects), {(size_t)views, 4}));
-          },
-          nb::arg("block"), nb::arg("block_lo"), nb::arg("shape_xyz"), nb::arg("spacing"), nb::arg("origin"),
-          nb::arg("table"), nb::arg("lo"), nb::arg("hi"), nb::arg("camera"), nb::arg("march"), nb::arg("brick_size"),
-          nb::arg("leaf_size"), nb::arg("box_lo"), nb::arg("box_hi"),
-          "One rank's bricks (box [box_lo, box_hi) of the global brick grid, x first) rendered from its block of "
-          "voxels (at voxel block_lo of a volume of shape_xyz): per view the composite of its sub-buffers, the "
-          "stats, and per view the pixel bounds (x0, y0, x1, y1) of its sub-buffers.");
+    m.def(
+        "render_rank",
+        [](AnyArray block, std::array<int, 3> block_lo, std::array<int, 3> shape_xyz, std::vector<double> spacing,
+           std::vector<double> origin, FloatArray table, double lo, double hi, const CameraParams& camera,
+           const MarchParams& march, int brick_size, int leaf_size, std::array<int, 3> box_lo,
+           std::array<int, 3> box_hi) {
+            VolumeRef v = volume_from(block, spacing, origin);
+            LocalBlock b{{block_lo[0], block_lo[1], block_lo[2]}, {v.grid.nx, v.grid.ny, v.grid.nz}};
+            v.grid = grid_from(shape_xyz[0], shape_xyz[1], shape_xyz[2], spacing, origin);
+            RenderInputs in{v, tf_from(table, lo, hi), march, camera};
+            in.block = &b;
+            const CameraParams& c = in.camera;
+            const int views = c.nu * c.nv;
+            BigBuffer<float> image((size_t)views * c.height * c.width * 4);
+            RenderStats st;
+            std::vector<PixelRect> bounds;
+            {
+                nb::gil_scoped_release release;
+                PreparedBricks p =
+                    prepare_rank(v, b, in.tf, camera, brick_size, leaf_size, box_lo.data(), box_hi.data());
+                st = p.stats;
+                execute_rank(in, p, image.get(), st);
+                bounds = view_bounds(p.plan, views);
+            }
+            auto rects = std::make_unique<int32_t[]>((size_t)views * 4);
+            for (int k = 0; k < views; ++k) {
+                const PixelRect& r = bounds[k];
+                int32_t row[4] = {r.x0, r.y0, r.x1, r.y1};
+                std::copy(row, row + 4, &rects[(size_t)k * 4]);
+            }
+            auto arr =
+                owned_array(std::move(image), {(size_t)c.nv, (size_t)c.nu, (size_t)c.height, (size_t)c.width, 4});
+            return nb::make_tuple(arr, stats_dict(st), owned_array(std::move(rects), {(size_t)views, 4}));
+        },
+        nb::arg("block"), nb::arg("block_lo"), nb::arg("shape_xyz"), nb::arg("spacing"), nb::arg("origin"),
+        nb::arg("table"), nb::arg("lo"), nb::arg("hi"), nb::arg("camera"), nb::arg("march"), nb::arg("brick_size"),
+        nb::arg("leaf_size"), nb::arg("box_lo"), nb::arg("box_hi"),
+        "One rank's bricks (box [box_lo, box_hi) of the global brick grid, x first) rendered from its block of "
+        "voxels (at voxel block_lo of a volume of shape_xyz): per view the composite of its sub-buffers, the "
+        "stats, and per view the pixel bounds (x0, y0, x1, y1) of its sub-buffers.");
 
-    m.def("view_eyes",
-          [](std::vector<int> shape_xyz, std::vector<double> spacing, std::vector<double> origin,
-             const CameraParams& camera) {
-              GridParams g = grid_from(shape_xyz[0], shape_xyz[1], shape_xyz[2], spacing, origin);
-              std::vector<float> e = view_eyes(g, camera);
-              auto a = std::make_unique<float[]>(std::max<size_t>(e.size(), 1));
-              std::copy(e.begin(), e.end(), a.get());
-              return owned_array(std::move(a), {e.size() / 3, 3});
-          },
-          nb::arg("shape_xyz"), nb::arg("spacing"), nb::arg("origin"), nb::arg("camera"),
-          "Every view's camera position in index space (views x 3, float32, as the kernels compute it).");
+    m.def(
+        "view_eyes",
+        [](std::vector<int> shape_xyz, std::vector<double> spacing, std::vector<double> origin,
+           const CameraParams& camera) {
+            GridParams g = grid_from(shape_xyz[0], shape_xyz[1], shape_xyz[2], spacing, origin);
+            std::vector<float> e = view_eyes(g, camera);
+            auto a = std::make_unique<float[]>(std::max<size_t>(e.size(), 1));
+            std::copy(e.begin(), e.end(), a.get());
+            return owned_array(std::move(a), {e.size() / 3, 3});
+        },
+        nb::arg("shape_xyz"), nb::arg("spacing"), nb::arg("origin"), nb::arg("camera"),
+        "Every view's camera position in index space (views x 3, float32, as the kernels compute it).");
 
-    m.def("rank_brick_empty",
-          [](AnyArray block, std::array<int, 3> block_lo, std::array<int, 3> shape_xyz, std::vector<double> spacing,
-             std::vector<double> origin, FloatArray table, double lo, double hi, int brick_size,
-             std::array<int, 3> box_lo, std::array<int, 3> box_hi) {
-              VolumeRef v = volume_from(block, spacing, origin);
-              LocalBlock b{{block_lo[0], block_lo[1], block_lo[2]}, {v.grid.nx, v.grid.ny, v.grid.nz}};
-              v.grid = grid_from(shape_xyz[0], shape_xyz[1], shape_xyz[2], spacing, origin);
-              TFParams tf = tf_from(table, lo, hi);
-              std::vector<u8> e;
-              {
-                  nb::gil_scoped_release release;
-                  e = rank_brick_empty(v, b, tf, brick_size, box_lo.data(), box_hi.data());
-              }
-              return copy_array(e);
-          },
-          nb::arg("block"), nb::arg("block_lo"), nb::arg("shape_xyz"), nb::arg("spacing"), nb::arg("origin"),
-          nb::arg("table"), nb::arg("lo"), nb::arg("hi"), nb::arg("brick_size"), nb::arg("box_lo"),
-          nb::arg("box_hi"),
-          "The empty flag of every brick of the global grid (brick id order), those of box [box_lo, box_hi) "
-          "classified from the block, every other one 1.");
+    m.def(
+        "rank_brick_empty",
+        [](AnyArray block, std::array<int, 3> block_lo, std::array<int, 3> shape_xyz, std::vector<double> spacing,
+           std::vector<double> origin, FloatArray table, double lo, double hi, int brick_size,
+           std::array<int, 3> box_lo, std::array<int, 3> box_hi) {
+            VolumeRef v = volume_from(block, spacing, origin);
+            LocalBlock b{{block_lo[0], block_lo[1], block_lo[2]}, {v.grid.nx, v.grid.ny, v.grid.nz}};
+            v.grid = grid_from(shape_xyz[0], shape_xyz[1], shape_xyz[2], spacing, origin);
+            TFParams tf = tf_from(table, lo, hi);
+            std::vector<u8> e;
+            {
+                nb::gil_scoped_release release;
+                e = rank_brick_empty(v, b, tf, brick_size, box_lo.data(), box_hi.data());
+            }
+            return copy_array(e);
+        },
+        nb::arg("block"), nb::arg("block_lo"), nb::arg("shape_xyz"), nb::arg("spacing"), nb::arg("origin"),
+        nb::arg("table"), nb::arg("lo"), nb::arg("hi"), nb::arg("brick_size"), nb::arg("box_lo"), nb::arg("box_hi"),
+        "The empty flag of every brick of the global grid (brick id order), those of box [box_lo, box_hi) "
+        "classified from the block, every other one 1.");
 }

@@ -57,7 +57,8 @@ BrickPool<T> make_pool(const T* data, const GridParams& g, const Plan& plan, int
     pool.layout = pool_layout(g, plan, apron);
     pool.voxels = BufferCache<T>::shared(BufferUse::pool).take(pool.layout.size(), false);  // every voxel is copied in
     fill_pool(data, g, pool.layout, pool.voxels.get());
-    for (size_t k = 0; k < pool.layout.ranges.size(); ++k) pool.blocks.push_back(pool_block(pool.layout, k, pool.voxels.get()));
+    for (size_t k = 0; k < pool.layout.ranges.size(); ++k)
+        pool.blocks.push_back(pool_block(pool.layout, k, pool.voxels.get()));
     return pool;
 }
 
@@ -77,7 +78,8 @@ BrickPool<T> make_pool(const T* block, const LocalBlock& b, const GridParams& g,
         T* out = dst + pool.layout.offset[k];
         for (int z = r.lo[2]; z <= r.hi[2]; ++z)
             for (int y = r.lo[1]; y <= r.hi[1]; ++y) {
-                const T* src = block + ((i64)(z - b.lo[2]) * b.dims[1] + (y - b.lo[1])) * b.dims[0] + (r.lo[0] - b.lo[0]);
+                const T* src =
+                    block + ((i64)(z - b.lo[2]) * b.dims[1] + (y - b.lo[1])) * b.dims[0] + (r.lo[0] - b.lo[0]);
                 std::memcpy(out + ((i64)(z - r.lo[2]) * sy + (y - r.lo[1])) * sx, src, sizeof(T) * sx);
             }
     }

@@ -101,8 +101,7 @@ struct Plan {
 
 // Steps 3-5: render order by distance from the rig centre, per-view
 // front-to-back lists, sub-buffer minimisation.
-Plan make_plan(const GridParams& g, const BrickGrid& bg, const std::vector<u8>& brick_empty,
-               const CameraParams& cam);
+Plan make_plan(const GridParams& g, const BrickGrid& bg, const std::vector<u8>& brick_empty, const CameraParams& cam);
 // Fills buffer offsets and pool size from the buffer rectangles.
 void assign_buffer_offsets(Plan& p);
 // The entries of each brick of the render order (by render position), in
@@ -119,8 +118,7 @@ i64 check_plan(const GridParams& g, const MarchParams& m, const CameraParams& ca
                const std::vector<u8>& brick_empty, int max_report, std::vector<std::string>& report);
 
 struct RenderStats {
-    double t_ess = 0, t_order = 0, t_lists = 0, t_minimise = 0, t_transfer = 0, t_render = 0,
-           t_composite = 0;
+    double t_ess = 0, t_order = 0, t_lists = 0, t_minimise = 0, t_transfer = 0, t_render = 0, t_composite = 0;
     i64 samples = 0;
     i64 bricks = 0, nonempty_bricks = 0;
     i64 sub_buffers = 0, sub_buffer_bytes = 0, pool_bytes = 0;

@@ -156,8 +156,8 @@ BrickEntries entries_for_bricks(const Plan& p) {
             const PlanEntry& pe = p.entries[e];
             const SubBuffer& sb = p.buffers[pe.buffer];
             const i64 row = 4 * (i64)(sb.rect.x1 - sb.rect.x0);
-            out.work[cursor[p.render_index[pe.brick]]++] =
-                EntryWork{pe.rect, pe.view, (unsigned)pe.buffer, sb.offset - row * sb.rect.y0 - 4 * (i64)sb.rect.x0, row};
+            out.work[cursor[p.render_index[pe.brick]]++] = EntryWork{
+                pe.rect, pe.view, (unsigned)pe.buffer, sb.offset - row * sb.rect.y0 - 4 * (i64)sb.rect.x0, row};
         }
     }
     return out;
@@ -173,8 +173,8 @@ class BrickPass {
 public:
     BrickPass(const BrickPool<T>& pool, const RenderInputs& in, const Plan& plan, const LeafMask& mask,
               float* subbuffers, unsigned* ended)
-        : pool_(pool), in_(in), g_(in.volume.grid), c_(in.camera), plan_(plan), mask_(mask),
-          subbuffers_(subbuffers), ended_(ended), ert_(in.march.ert) {
+        : pool_(pool), in_(in), g_(in.volume.grid), c_(in.camera), plan_(plan), mask_(mask), subbuffers_(subbuffers),
+          ended_(ended), ert_(in.march.ert) {
         simd_ = simd_params(simd_storage_, g_, in.tf, in.march, std::is_same_v<T, float>, largest_block(pool.layout));
     }
 
@@ -232,13 +232,14 @@ private:
         Brick b;
         b.bounds = brick_bounds(g_, bg.size, bg.nb[0], bg.nb[1], bg.nb[2], bc[0], bc[1], bc[2]);
         b.block = &pool_.blocks[k];
-        b.tight = simd_ && mask_.empty ? nonempty_box(g_, mask_, b.bounds)
-                                       : Box{b.bounds.lo, b.bounds.hi, false};
+        b.tight = simd_ && mask_.empty ? nonempty_box(g_, mask_, b.bounds) : Box{b.bounds.lo, b.bounds.hi, false};
         b.has_bits = simd_ && brick_leaf_bits(g_, mask_, b.bounds.owner, b.leaves);
         return b;
     }
 
-    float* pixel(const EntryWork& pe, int x, int y) const { return subbuffers_ + (pe.origin + y * pe.row + 4 * (i64)x); }
+    float* pixel(const EntryWork& pe, int x, int y) const {
+        return subbuffers_ + (pe.origin + y * pe.row + 4 * (i64)x);
+    }
     unsigned* ended_at(const EntryWork& pe, int x, int y) const {
         return ended_ ? ended_ + ((i64)pe.view * c_.height + y) * c_.width + x : nullptr;
     }
@@ -301,8 +302,8 @@ private:
             }
             for (int l = n; l < lanes; ++l) xs[l] = xs[n - 1], ys[l] = ys[n - 1];  // idle lanes repeat the last pixel
             float kmin[16], kmax[16], dq[3][16], inv_dq[3][16], dir[3][16];
-            int hits = pixel_rays_simd(*simd_, c_, g_, in_.march, pe.view, xs, ys, n, q0, b.tight.lo, b.tight.hi,
-                                       kmin, kmax, dq, inv_dq, dir);
+            int hits = pixel_rays_simd(*simd_, c_, g_, in_.march, pe.view, xs, ys, n, q0, b.tight.lo, b.tight.hi, kmin,
+                                       kmax, dq, inv_dq, dir);
             for (; hits; hits &= hits - 1) {
                 const int l = __builtin_ctz((unsigned)hits), x = xs[l], y = ys[l];
                 float* px = pixel(pe, x, y);
@@ -418,7 +419,8 @@ void composite(const Plan& plan, const CameraParams& c, const float* subbuffers,
                     composite_row(acc + 4 * ((i64)(y - y0) * c.width + sb.rect.x0),
                                   subbuffers + sb.offset + 4 * (i64)(y - sb.rect.y0) * bw, bw);
             }
-            std::memcpy(image + 4 * ((i64)view * c.height + y0) * c.width, acc, sizeof(float) * 4 * c.width * (y1 - y0));
+            std::memcpy(image + 4 * ((i64)view * c.height + y0) * c.width, acc,
+                        sizeof(float) * 4 * c.width * (y1 - y0));
         }
     }
 }
@@ -427,7 +429,8 @@ void composite(const Plan& plan, const CameraParams& c, const float* subbuffers,
 
 void render_naive(const RenderInputs& in, float* image, RenderStats& st) {
     double t0 = now_seconds();
-    st.samples = with_voxels(in.volume, [&](auto data) { return cast_all(data, in, NaiveMarch{&in.volume.grid}, image); });
+    st.samples =
+        with_voxels(in.volume, [&](auto data) { return cast_all(data, in, NaiveMarch{&in.volume.grid}, image); });
     st.t_render = now_seconds() - t0;
 }
 
@@ -461,16 +464,17 @@ void execute_bricked(const RenderInputs& in, const PreparedBricks& prepared, flo
         st.pool_bytes = pool.bytes();
         double t2 = now_seconds();
         st.t_transfer = t2 - t1;
-        BigBuffer<float> subbuffers = BufferCache<float>::shared(BufferUse::subbuffers).take(plan.pool_floats, true);  // zero: transparent
+        BigBuffer<float> subbuffers =
+            BufferCache<float>::shared(BufferUse::subbuffers).take(plan.pool_floats, true);  // zero: transparent
         LeafMask mask{nullptr, 0, 0, 0, 0, nullptr, 0, 0};
         // The flags with 3 bytes of padding, for the packets' 32-bit gathers.
         std::vector<u8> leaf_flags(prepared.leaf_empty);
         leaf_flags.resize(leaf_flags.size() + 3, 0);
         if (!prepared.leaf_empty.empty())
-            mask = LeafMask{leaf_flags.data(), prepared.leaves.size, prepared.leaves.nb[0],
-                            prepared.leaves.nb[1], prepared.leaves.nb[2],
-                            prepared.group_empty.empty() ? nullptr : prepared.group_empty.data(),
-                            prepared.groups[0], prepared.groups[1]};
+            mask = LeafMask{leaf_flags.data(),     prepared.leaves.size,
+                            prepared.leaves.nb[0], prepared.leaves.nb[1],
+                            prepared.leaves.nb[2], prepared.group_empty.empty() ? nullptr : prepared.group_empty.data(),
+                            prepared.groups[0],    prepared.groups[1]};
         // Early ray termination across sub-buffers: per view pixel, the first
         // (frontmost) sub-buffer whose piece of the ray saturated; the pieces
         // behind it are skipped. Each pixel of a view is written by one brick

@@ -112,8 +112,8 @@ std::vector<MinMax> brick_minmax(const VolumeRef& v, const BrickGrid& bg) {
             std::vector<float> lo, hi;  // per thread: one value per voxel column
 #pragma omp for schedule(dynamic, 1)
             for (int row = 0; row < rows; ++row)
-                row_minmax(data, v.grid, bg, row % bg.nb[1], row / bg.nb[1], &out[bg.id(0, row % bg.nb[1], row / bg.nb[1])],
-                           lo, hi);
+                row_minmax(data, v.grid, bg, row % bg.nb[1], row / bg.nb[1],
+                           &out[bg.id(0, row % bg.nb[1], row / bg.nb[1])], lo, hi);
         }
         return 0;
     });
@@ -123,8 +123,8 @@ std::vector<MinMax> brick_minmax(const VolumeRef& v, const BrickGrid& bg) {
 std::vector<MinMax> merge_minmax(const BrickGrid& leaves, const std::vector<MinMax>& leaf_mm, const BrickGrid& bg) {
     // A brick's voxel range [i B, (i + 1) B] is the union of its leaves' [j L, (j + 1) L].
     const int per = bg.size / leaves.size;
-    std::vector<MinMax> out(bg.count(), MinMax{std::numeric_limits<float>::infinity(),
-                                              -std::numeric_limits<float>::infinity()});
+    std::vector<MinMax> out(bg.count(),
+                            MinMax{std::numeric_limits<float>::infinity(), -std::numeric_limits<float>::infinity()});
     for (int z = 0; z < leaves.nb[2]; ++z)
         for (int y = 0; y < leaves.nb[1]; ++y)
             for (int x = 0; x < leaves.nb[0]; ++x) {

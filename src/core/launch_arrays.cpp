@@ -79,8 +79,11 @@ template <typename T>
 void add_field(RecordLayout& r, const char* name, const std::string& member, long offset) {
     if constexpr (std::is_same_v<T, V3>) {
         for (int a = 0; a < 3; ++a)
-            r.fields.push_back({std::string(name) + "_" + "xyz"[a], "<f4", member + "." + "xyz"[a],
-                                offset + (long)(a * sizeof(float)), {}});
+            r.fields.push_back({std::string(name) + "_" + "xyz"[a],
+                                "<f4",
+                                member + "." + "xyz"[a],
+                                offset + (long)(a * sizeof(float)),
+                                {}});
     } else if constexpr (std::is_array_v<T>) {
         using E = std::remove_all_extents_t<T>;
         std::vector<long> shape{(long)std::extent_v<T, 0>};
@@ -97,9 +100,9 @@ void add_field(RecordLayout& r, const char* name, const std::string& member, lon
 // check) is built from: the host compiler's sizeof and offsetof.
 #define LFDVR_FIELD(S, name, member) \
     add_field<std::remove_cv_t<decltype(S::member)>>(r, name, #member, (long)offsetof(S, member))
-#define LFDVR_NESTED(S, T, name, member) \
+#define LFDVR_NESTED(S, T, name, member)                                        \
     add_field<std::remove_cv_t<decltype(T::name)>>(r, #name, #member "." #name, \
-                                                    (long)(offsetof(S, member) + offsetof(T, name)))
+                                                   (long)(offsetof(S, member) + offsetof(T, name)))
 
 std::vector<RecordLayout> record_layouts() {
     std::vector<RecordLayout> out;

@@ -98,8 +98,8 @@ void eye_brick(const GridParams& g, const BrickGrid& bg, const CameraParams& cam
 // relation of the brick grid (flood fill from the eye's brick: a brick is
 // ready once its neighbours towards the eye are done), taking among the
 // ready bricks the one earliest in the global render order.
-void view_list(const GridParams& g, const BrickGrid& bg, const std::vector<int>& render_index,
-               const CameraParams& cam, int view, std::vector<PlanEntry>& out) {
+void view_list(const GridParams& g, const BrickGrid& bg, const std::vector<int>& render_index, const CameraParams& cam,
+               int view, std::vector<PlanEntry>& out) {
     const int i = view % cam.nu, j = view / cam.nu;
     ViewGeometry vg(cam, i, j);
     const int n[3] = {g.nx, g.ny, g.nz};
@@ -193,8 +193,7 @@ void assign_buffer_offsets(Plan& p) {
     p.pool_floats = off;
 }
 
-Plan make_plan(const GridParams& g, const BrickGrid& bg, const std::vector<u8>& brick_empty,
-               const CameraParams& cam) {
+Plan make_plan(const GridParams& g, const BrickGrid& bg, const std::vector<u8>& brick_empty, const CameraParams& cam) {
     Plan p;
     p.bricks = bg;
     const int views = cam.nu * cam.nv;
@@ -275,8 +274,8 @@ struct BrickTrace {
     std::vector<int>* visited;
     bool operator()(int, V3 q) {
         const float s = (float)bg->size;
-        int id = bg->id(region_index(q.x, s, bg->nb[0]), region_index(q.y, s, bg->nb[1]),
-                        region_index(q.z, s, bg->nb[2]));
+        int id =
+            bg->id(region_index(q.x, s, bg->nb[0]), region_index(q.y, s, bg->nb[1]), region_index(q.z, s, bg->nb[2]));
         if (id != last) visited->push_back(id);
         last = id;
         return true;
@@ -338,14 +337,18 @@ i64 check_plan(const GridParams& g, const MarchParams& m, const CameraParams& ca
                         break;
                     }
                     if (pe.buffer < prev_buf) {
-                        snprintf(msg, sizeof msg, "brick %d (sub-buffer %d) lies behind brick %d (sub-buffer %d) "
-                                 "but its sub-buffer is composited first", id, pe.buffer, prev_brick, prev_buf);
+                        snprintf(msg, sizeof msg,
+                                 "brick %d (sub-buffer %d) lies behind brick %d (sub-buffer %d) "
+                                 "but its sub-buffer is composited first",
+                                 id, pe.buffer, prev_brick, prev_buf);
                         why = msg;
                         break;
                     }
                     if (pe.buffer == prev_buf && p.render_index[id] < p.render_index[prev_brick]) {
-                        snprintf(msg, sizeof msg, "bricks %d then %d share sub-buffer %d but render in the "
-                                 "opposite order", prev_brick, id, pe.buffer);
+                        snprintf(msg, sizeof msg,
+                                 "bricks %d then %d share sub-buffer %d but render in the "
+                                 "opposite order",
+                                 prev_brick, id, pe.buffer);
                         why = msg;
                         break;
                     }

@@ -161,9 +161,9 @@ std::vector<PixelRect> view_bounds(const Plan& p, int views) {
         const PixelRect& r = p.buffers[k].rect;
         if (r.x0 >= r.x1 || r.y0 >= r.y1) continue;
         PixelRect& o = out[p.buffer_view[k]];
-        o = o.x0 >= o.x1 ? r
-                         : PixelRect{std::min(o.x0, r.x0), std::min(o.y0, r.y0), std::max(o.x1, r.x1),
-                                     std::max(o.y1, r.y1)};
+        o = o.x0 >= o.x1
+                ? r
+                : PixelRect{std::min(o.x0, r.x0), std::min(o.y0, r.y0), std::max(o.x1, r.x1), std::max(o.y1, r.y1)};
     }
     return out;
 }

@@ -101,9 +101,9 @@ struct Sampler {
         const I j = V::min(V::max(V::floor_i(qy), zero), hiy);
         const I l = V::min(V::max(V::floor_i(qz), zero), hiz);
         const F fx = V::sub(qx, V::to_f(i)), fy = V::sub(qy, V::to_f(j)), fz = V::sub(qz, V::to_f(l));
-        const I cell = packed
-                           ? V::add(V::madd16(V::bit_or(V::sub(j, by0), V::shl16(V::sub(l, bz0))), strides16), V::sub(i, bx0))
-                           : V::add(V::add(V::mul(V::sub(l, bz0), vsz), V::mul(V::sub(j, by0), vsy)), V::sub(i, bx0));
+        const I cell =
+            packed ? V::add(V::madd16(V::bit_or(V::sub(j, by0), V::shl16(V::sub(l, bz0))), strides16), V::sub(i, bx0))
+                   : V::add(V::add(V::mul(V::sub(l, bz0), vsz), V::mul(V::sub(j, by0), vsy)), V::sub(i, bx0));
         F c[8];  // c000, c100, c010, c110, c001, c101, c011, c111: x-neighbours in pairs
         V::corners(m, p, cell, sy, sz, c);
         const F c00 = lerp(c[0], c[1], fx), c10 = lerp(c[2], c[3], fx);
@@ -187,12 +187,14 @@ struct Sampler {
     __attribute__((always_inline)) void shade(F qx, F qy, F qz, F dx, F dy, F dz, M m, const Cell& c, F& r, F& g,
                                               F& b) const {
         const F one = V::f(1.0f), zero = V::f(0.0f);
-        const F gx = V::div(V::sub(value(clamp(V::add(qx, one), hx), qy, qz, m),
-                                   value(clamp(V::sub(qx, one), hx), qy, qz, m)), two_sx);
+        const F gx = V::div(
+            V::sub(value(clamp(V::add(qx, one), hx), qy, qz, m), value(clamp(V::sub(qx, one), hx), qy, qz, m)), two_sx);
         const F gy = V::div(V::sub(value_shifted<false>(qx, qy, qz, clamp(V::add(qy, one), hy), m, c, 1),
-                                   value_shifted<false>(qx, qy, qz, clamp(V::sub(qy, one), hy), m, c, -1)), two_sy);
+                                   value_shifted<false>(qx, qy, qz, clamp(V::sub(qy, one), hy), m, c, -1)),
+                            two_sy);
         const F gz = V::div(V::sub(value_shifted<true>(qx, qy, qz, clamp(V::add(qz, one), hz), m, c, 1),
-                                   value_shifted<true>(qx, qy, qz, clamp(V::sub(qz, one), hz), m, c, -1)), two_sz);
+                                   value_shifted<true>(qx, qy, qz, clamp(V::sub(qz, one), hz), m, c, -1)),
+                            two_sz);
         const F len = V::sqrt(V::add(V::add(V::mul(gx, gx), V::mul(gy, gy)), V::mul(gz, gz)));
         const F gd = V::add(V::add(V::mul(gx, dx), V::mul(gy, dy)), V::mul(gz, dz));
         const M lit = V::both(V::gt(len, zero), finite(len));
@@ -264,9 +266,9 @@ bool integrate_run(const SimdRun& s, const VoxelBlock<float>& b, const IndexRay&
 // rather than stored, a brick pass touches no per-pixel memory but its
 // sub-buffers. The lanes take pixels of several rows where an entry's rows
 // are short (a brick's rectangle is a few pixels wide).
-int pixel_rays(const CameraParams& c, const GridParams& g, const MarchParams& m, int view, const int* xs,
-               const int* ys, int lanes, V3 q0, V3 lo, V3 hi, float* kmin_out, float* kmax_out, float* dq_out,
-               float* idq_out, float* dir_out) {
+int pixel_rays(const CameraParams& c, const GridParams& g, const MarchParams& m, int view, const int* xs, const int* ys,
+               int lanes, V3 q0, V3 lo, V3 hi, float* kmin_out, float* kmax_out, float* dq_out, float* idq_out,
+               float* dir_out) {
     // view_ray(): the scalar parts, then the pixel's window point (a, b).
     const float ox = ((float)(view % c.nu) - 0.5f * (float)(c.nu - 1)) * c.bx;
     const float oy = -((float)(view / c.nu) - 0.5f * (float)(c.nv - 1)) * c.by;

@@ -183,7 +183,9 @@ struct Avx512Ops {
     LFDVR_OPS F sqrt(F a) { return _mm512_sqrt_ps(a); }
     LFDVR_OPS F min(F a, F b) { return _mm512_min_ps(a, b); }  // a < b ? a : b
     LFDVR_OPS F max(F a, F b) { return _mm512_max_ps(a, b); }  // a > b ? a : b
-    LFDVR_OPS F abs(F a) { return _mm512_castsi512_ps(_mm512_and_epi32(_mm512_castps_si512(a), _mm512_set1_epi32(0x7fffffff))); }
+    LFDVR_OPS F abs(F a) {
+        return _mm512_castsi512_ps(_mm512_and_epi32(_mm512_castps_si512(a), _mm512_set1_epi32(0x7fffffff)));
+    }
     LFDVR_OPS F to_f(I a) { return _mm512_cvtepi32_ps(a); }
     // One conversion rounding down: floorf then the truncation, the same
     // integers (and the same 0x80000000 for NaN and out of range).
@@ -224,10 +226,10 @@ struct Avx512Ops {
     // base[idx] and base[idx + 1] in the lanes of m: one 64-bit load per
     // lane (two gathers of eight), split into the two values.
     LFDVR_OPS void gather_pair(M m, const float* base, I idx, F& lo, F& hi) {
-        const __m512 a = _mm512_castsi512_ps(_mm512_mask_i32gather_epi64(
-            _mm512_setzero_si512(), (__mmask8)(m & 0xff), _mm512_castsi512_si256(idx), base, 4));
-        const __m512 b = _mm512_castsi512_ps(_mm512_mask_i32gather_epi64(
-            _mm512_setzero_si512(), (__mmask8)(m >> 8), _mm512_extracti64x4_epi64(idx, 1), base, 4));
+        const __m512 a = _mm512_castsi512_ps(_mm512_mask_i32gather_epi64(_mm512_setzero_si512(), (__mmask8)(m & 0xff),
+                                                                         _mm512_castsi512_si256(idx), base, 4));
+        const __m512 b = _mm512_castsi512_ps(_mm512_mask_i32gather_epi64(_mm512_setzero_si512(), (__mmask8)(m >> 8),
+                                                                         _mm512_extracti64x4_epi64(idx, 1), base, 4));
         const __m512i even = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
         lo = _mm512_permutex2var_ps(a, even, b);
         hi = _mm512_permutex2var_ps(a, _mm512_add_epi32(even, _mm512_set1_epi32(1)), b);
@@ -273,8 +275,10 @@ struct Avx512Ops {
         for (int j = 0; j < 8; ++j)
             r[j] = _mm512_insertf64x4(_mm512_castpd256_pd512(_mm256_loadu_pd((const double*)(t + e[2 * j]))),
                                       _mm256_loadu_pd((const double*)(t + e[2 * j + 1])), 1);
-        const __m512i c01 = _mm512_setr_epi64(0, 1, 4, 5, 8, 9, 12, 13), c23 = _mm512_setr_epi64(2, 3, 6, 7, 10, 11, 14, 15);
-        const __m512i even = _mm512_setr_epi64(0, 2, 4, 6, 8, 10, 12, 14), odd = _mm512_setr_epi64(1, 3, 5, 7, 9, 11, 13, 15);
+        const __m512i c01 = _mm512_setr_epi64(0, 1, 4, 5, 8, 9, 12, 13),
+                      c23 = _mm512_setr_epi64(2, 3, 6, 7, 10, 11, 14, 15);
+        const __m512i even = _mm512_setr_epi64(0, 2, 4, 6, 8, 10, 12, 14),
+                      odd = _mm512_setr_epi64(1, 3, 5, 7, 9, 11, 13, 15);
         __m512d q[2][4];  // q[h][c]: channel c's pair of lanes 8h .. 8h + 7
         for (int h = 0; h < 2; ++h) {
             const __m512d* g = r + 4 * h;

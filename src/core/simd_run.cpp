@@ -23,8 +23,8 @@ enum class Isa { none, avx2, avx512 };
 Isa detected_isa() {
 #ifdef LFDVR_X86
     static const Isa isa = __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") ? Isa::avx512
-                           : __builtin_cpu_supports("avx2")  ? Isa::avx2
-                                                             : Isa::none;
+                           : __builtin_cpu_supports("avx2")                                        ? Isa::avx2
+                                                                                                   : Isa::none;
     return isa;
 #else
     return Isa::none;
@@ -68,14 +68,25 @@ void set_simd(const std::string& isa) {
     throw std::invalid_argument("SIMD instruction set '" + isa + "' is not available here; choose from " + names);
 }
 
-const SimdRun* simd_params(SimdRun& s, const GridParams& g, const TFParams& tf, const MarchParams& m,
-                           bool float_voxels, i64 block_voxels) {
+const SimdRun* simd_params(SimdRun& s, const GridParams& g, const TFParams& tf, const MarchParams& m, bool float_voxels,
+                           i64 block_voxels) {
     if (cpu_isa() == Isa::none || !float_voxels || block_voxels >= (i64)1 << 31 || tf.n < 2) return nullptr;
     // The instruction set is read once per render: a change (set_simd) from
     // another thread takes effect from the next render, never inside one.
     const bool wide = cpu_isa() == Isa::avx512;
-    s = SimdRun{g.nx,   g.ny, g.nz, tf, m.opacity_exponent, m.ert, m.shading, 2.0f * g.spacing.x, 2.0f * g.spacing.y,
-                2.0f * g.spacing.z, wide, wide ? 16 : 8, {}};
+    s = SimdRun{g.nx,
+                g.ny,
+                g.nz,
+                tf,
+                m.opacity_exponent,
+                m.ert,
+                m.shading,
+                2.0f * g.spacing.x,
+                2.0f * g.spacing.y,
+                2.0f * g.spacing.z,
+                wide,
+                wide ? 16 : 8,
+                {}};
     s.tf_pairs.resize((size_t)8 * (tf.n - 1));
     for (int e = 0; e + 1 < tf.n; ++e)
         for (int c = 0; c < 4; ++c) {
@@ -97,7 +108,8 @@ void owned_leaves(const GridParams& g, const LeafMask& m, const BrickOwner& o, i
         // sample the brick owns lies in a leaf from lo to hi.
         const float face = (float)b[a] * o.size;
         const float first = b[a] == 0 ? 0.0f : o.inv != 0.0f ? face : std::nextafter(face, 0.0f);
-        const float last = b[a] == nb[a] - 1 ? dh[a] : std::min(std::nextafter((float)(b[a] + 1) * o.size, 0.0f), dh[a]);
+        const float last =
+            b[a] == nb[a] - 1 ? dh[a] : std::min(std::nextafter((float)(b[a] + 1) * o.size, 0.0f), dh[a]);
         lo[a] = region_index(first, leaf, inv, nl[a]);
         hi[a] = region_index(last, leaf, inv, nl[a]);
     }
@@ -150,8 +162,8 @@ using V = Avx512Ops;
 
 // Runs take AVX2 even where AVX-512 is there: a run is a leaf's ~10
 // samples, and 16 lanes leave most of them idle (measured slower).
-bool integrate_run_simd(const SimdRun& s, const VoxelBlock<float>& block, const IndexRay& r, int k0, int k1,
-                        Rgba& acc, int& taken) {
+bool integrate_run_simd(const SimdRun& s, const VoxelBlock<float>& block, const IndexRay& r, int k0, int k1, Rgba& acc,
+                        int& taken) {
 #ifdef LFDVR_X86
     return avx2::integrate_run(s, block, r, k0, k1, acc, taken);
 #else
@@ -159,8 +171,7 @@ bool integrate_run_simd(const SimdRun& s, const VoxelBlock<float>& block, const 
 #endif
 }
 
-int list_samples_simd(const SimdRun& s, const ListParams& p, const IndexRay& r, int k0, int k1, int* runs,
-                      int& nruns) {
+int list_samples_simd(const SimdRun& s, const ListParams& p, const IndexRay& r, int k0, int k1, int* runs, int& nruns) {
     return LFDVR_ISA_CALL(s, list_samples(p, r, k0, k1, runs, nruns));
 }
 
@@ -170,8 +181,7 @@ int pixel_rays_simd(const SimdRun& s, const CameraParams& c, const GridParams& g
     return LFDVR_ISA_CALL(s, pixel_rays(c, g, m, view, x, y, lanes, q0, lo, hi, kmin, kmax, dq[0], inv_dq[0], dir[0]));
 }
 
-i64 sample_packet_simd(const SimdRun& s, const VoxelBlock<float>& block, RayBatch& batch, const int* rays,
-                       int lanes) {
+i64 sample_packet_simd(const SimdRun& s, const VoxelBlock<float>& block, RayBatch& batch, const int* rays, int lanes) {
     return LFDVR_ISA_CALL(s, sample_packet(s, block, batch, rays, lanes));
 }
 

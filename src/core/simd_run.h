@@ -52,8 +52,8 @@ const SimdRun* simd_params(SimdRun& storage, const GridParams& g, const TFParams
 
 // Samples k0 .. k1 - 1 of r from block into acc, as run_each with
 // IntegrateBody; false once the ray is terminated.
-bool integrate_run_simd(const SimdRun& s, const VoxelBlock<float>& block, const IndexRay& r, int k0, int k1,
-                        Rgba& acc, int& taken);
+bool integrate_run_simd(const SimdRun& s, const VoxelBlock<float>& block, const IndexRay& r, int k0, int k1, Rgba& acc,
+                        int& taken);
 
 // Rays through one brick, marched W at a time, one per lane: the brick
 // renderer's packets. First each ray lists its samples: those of its run in
@@ -127,8 +127,7 @@ struct ListParams {
 // runs in `nruns`; runs has room for k1 - k0 + 2 ints. Every sample is
 // tested, so any range holding the brick's non-empty samples lists exactly
 // march_leaves' samples.
-int list_samples_simd(const SimdRun& s, const ListParams& p, const IndexRay& r, int k0, int k1, int* runs,
-                      int& nruns);
+int list_samples_simd(const SimdRun& s, const ListParams& p, const IndexRay& r, int k0, int k1, int* runs, int& nruns);
 
 // The index-space rays (index_ray of view_ray) of the pixels (x[l], y[l])
 // of `view`, l < W, whose origin is q0, into dq[axis][lane],
@@ -143,8 +142,7 @@ int pixel_rays_simd(const SimdRun& s, const CameraParams& c, const GridParams& g
 // (lanes <= W) into their accumulators, front to back, as IntegrateBody
 // would one ray after another, bitwise the same. Returns the samples taken
 // (fewer than listed where early ray termination stopped a ray).
-i64 sample_packet_simd(const SimdRun& s, const VoxelBlock<float>& block, RayBatch& batch, const int* rays,
-                       int lanes);
+i64 sample_packet_simd(const SimdRun& s, const VoxelBlock<float>& block, RayBatch& batch, const int* rays, int lanes);
 
 // IntegrateBody whose runs go through the SIMD kernel where `simd` is set.
 template <typename T>
@@ -160,8 +158,8 @@ struct CpuIntegrateBody : IntegrateBody<T> {
 };
 
 template <typename T>
-CpuIntegrateBody<T> cpu_body(const VoxelBlock<T>* block, const GridParams* g, const TFParams* tf,
-                             const MarchParams* m, V3 dir, Rgba acc, const SimdRun* simd) {
+CpuIntegrateBody<T> cpu_body(const VoxelBlock<T>* block, const GridParams* g, const TFParams* tf, const MarchParams* m,
+                             V3 dir, Rgba acc, const SimdRun* simd) {
     CpuIntegrateBody<T> b;
     b.block = block, b.grid = g, b.tf = tf, b.march = m, b.dir = dir, b.acc = acc;
     b.simd = simd;

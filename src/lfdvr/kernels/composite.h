@@ -27,8 +27,8 @@ struct SubBuffer {
 
 // Composite the ordered sub-buffers of one view over the tile `tile`, writing
 // the view image (row-major RGBA float, `width` pixels per row).
-LFDVR_HD void composite_tile(const SubBuffer* buffers, int count, const float* pool, PixelRect tile,
-                             int width, float* image) {
+LFDVR_HD void composite_tile(const SubBuffer* buffers, int count, const float* pool, PixelRect tile, int width,
+                             float* image) {
     for (int y = tile.y0; y < tile.y1; ++y) {
         for (int x = tile.x0; x < tile.x1; ++x) {
             Rgba acc = {0.0f, 0.0f, 0.0f, 0.0f};
@@ -39,7 +39,10 @@ LFDVR_HD void composite_tile(const SubBuffer* buffers, int count, const float* p
                 composite_under(acc, p);
             }
             float* o = image + 4 * ((i64)y * width + x);
-            o[0] = acc.r; o[1] = acc.g; o[2] = acc.b; o[3] = acc.a;
+            o[0] = acc.r;
+            o[1] = acc.g;
+            o[2] = acc.b;
+            o[3] = acc.a;
         }
     }
 }

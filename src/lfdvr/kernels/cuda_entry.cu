@@ -29,7 +29,9 @@
 #error "LFDVR_TEXTURE needs a CUDA compiler"
 #endif
 // Serial emulation: the launcher sets these before each thread.
-struct EmuDim { unsigned x, y, z; };
+struct EmuDim {
+    unsigned x, y, z;
+};
 static EmuDim blockIdx, threadIdx, blockDim, gridDim;
 #define __global__
 #define LFDVR_DEV inline
@@ -51,9 +53,18 @@ typedef LFDVR_SAMPLE_T Voxel;
 // volumes are uploaded as float32 (exact); float32 is read as is.
 struct TexSample {};
 
-template <typename T> struct TexScale { static constexpr float value = 1.0f; };
-template <> struct TexScale<u8> { static constexpr float value = 255.0f; };
-template <> struct TexScale<u16> { static constexpr float value = 65535.0f; };
+template <typename T>
+struct TexScale {
+    static constexpr float value = 1.0f;
+};
+template <>
+struct TexScale<u8> {
+    static constexpr float value = 255.0f;
+};
+template <>
+struct TexScale<u16> {
+    static constexpr float value = 65535.0f;
+};
 
 template <>
 struct VoxelBlock<TexSample> {
@@ -95,8 +106,8 @@ LFDVR_DEV Context context(const LaunchParams* P, const float* table) {
 }
 
 // The voxels of a block: whole volume (x0 = 0, atlas origin 0) or a pooled brick.
-LFDVR_DEV VoxelBlock<Sampler> block_of(const Voxel* voxels, unsigned long long tex, i64 offset, int x0,
-                                       int y0, int z0, int sx, int sy, int ax, int ay, int az) {
+LFDVR_DEV VoxelBlock<Sampler> block_of(const Voxel* voxels, unsigned long long tex, i64 offset, int x0, int y0, int z0,
+                                       int sx, int sy, int ax, int ay, int az) {
     VoxelBlock<Sampler> b;
 #if LFDVR_TEXTURE
     (void)voxels, (void)offset, (void)sx, (void)sy;
@@ -221,11 +232,10 @@ extern "C" __global__ void lfdvr_octree(const LaunchParams* __restrict__ P, cons
 extern "C" __global__ void lfdvr_bricked(const LaunchParams* __restrict__ P, const float* __restrict__ table,
                                          const Voxel* __restrict__ pool, unsigned long long tex,
                                          const BrickLaunch* __restrict__ bricks,
-                                         const EntryLaunch* __restrict__ entries,
-                                         const i64* __restrict__ pixel_start, i64 e0, i64 e1,
-                                         const SubBuffer* __restrict__ buffers, float* subbuffers,
-                                         unsigned* ended, const u8* __restrict__ leaf_empty, int leaf, int lnx,
-                                         int lny, int lnz, unsigned long long* samples) {
+                                         const EntryLaunch* __restrict__ entries, const i64* __restrict__ pixel_start,
+                                         i64 e0, i64 e1, const SubBuffer* __restrict__ buffers, float* subbuffers,
+                                         unsigned* ended, const u8* __restrict__ leaf_empty, int leaf, int lnx, int lny,
+                                         int lnz, unsigned long long* samples) {
     Context c = context(P, table);
     i64 p = pixel_start[e0] + (i64)blockIdx.x * blockDim.x + threadIdx.x;
     int taken = 0;
@@ -241,8 +251,7 @@ extern "C" __global__ void lfdvr_bricked(const LaunchParams* __restrict__ P, con
         const i64 local = p - pixel_start[lo];
         const int x = e.x0 + (int)(local % w), y = e.y0 + (int)(local / w);
         const LeafMask leaves = {leaf > 0 ? leaf_empty : nullptr, leaf, lnx, lny, lnz};
-        taken = brick_pixel(c, bricks[e.render_pos], e, buffers[e.buffer], pool, tex, leaves, subbuffers, ended,
-                            x, y);
+        taken = brick_pixel(c, bricks[e.render_pos], e, buffers[e.buffer], pool, tex, leaves, subbuffers, ended, x, y);
     }
     add_samples(samples, taken);
 }
@@ -251,8 +260,7 @@ extern "C" __global__ void lfdvr_bricked(const LaunchParams* __restrict__ P, con
 // thread per pixel, walking the view's sub-buffers front to back.
 extern "C" __global__ void lfdvr_composite(const SubBuffer* __restrict__ buffers,
                                            const i64* __restrict__ view_buffer_offset,
-                                           const float* __restrict__ subbuffers, int width, int height,
-                                           float* image) {
+                                           const float* __restrict__ subbuffers, int width, int height, float* image) {
     int x = blockIdx.x * blockDim.x + threadIdx.x, y = blockIdx.y * blockDim.y + threadIdx.y;
     int view = (int)blockIdx.z;
     if (x >= width || y >= height) return;

@@ -41,7 +41,10 @@ LFDVR_HD float half_to_float(u16 h) {
             bits = sign;
         } else {  // subnormal: normalise
             int e = -1;
-            do { ++e; mant <<= 1; } while ((mant & 0x400u) == 0);
+            do {
+                ++e;
+                mant <<= 1;
+            } while ((mant & 0x400u) == 0);
             bits = sign | ((unsigned)(112 - e) << 23) | ((mant & 0x3ffu) << 13);
         }
     } else if (exp == 31) {
@@ -49,7 +52,10 @@ LFDVR_HD float half_to_float(u16 h) {
     } else {
         bits = sign | ((exp + 112) << 23) | (mant << 13);
     }
-    union { unsigned u; float f; } cvt;
+    union {
+        unsigned u;
+        float f;
+    } cvt;
     cvt.u = bits;
     return cvt.f;
 }
@@ -77,7 +83,13 @@ struct V3 {
     float x, y, z;
 };
 
-LFDVR_HD V3 v3(float x, float y, float z) { V3 r; r.x = x; r.y = y; r.z = z; return r; }
+LFDVR_HD V3 v3(float x, float y, float z) {
+    V3 r;
+    r.x = x;
+    r.y = y;
+    r.z = z;
+    return r;
+}
 LFDVR_HD V3 operator+(V3 a, V3 b) { return v3(a.x + b.x, a.y + b.y, a.z + b.z); }
 LFDVR_HD V3 operator-(V3 a, V3 b) { return v3(a.x - b.x, a.y - b.y, a.z - b.z); }
 LFDVR_HD V3 operator*(float s, V3 a) { return v3(s * a.x, s * a.y, s * a.z); }

@@ -61,8 +61,8 @@ LFDVR_HD float ray_jitter(int view, int x, int y) {
 LFDVR_HD void jitter_ray(IndexRay& r, float j) { r.q0 = r.q0 + j * r.dq; }
 
 LFDVR_HD bool in_domain(const GridParams& g, V3 q) {
-    return q.x >= 0.0f && q.y >= 0.0f && q.z >= 0.0f && q.x <= (float)(g.nx - 1) &&
-           q.y <= (float)(g.ny - 1) && q.z <= (float)(g.nz - 1);
+    return q.x >= 0.0f && q.y >= 0.0f && q.z >= 0.0f && q.x <= (float)(g.nx - 1) && q.y <= (float)(g.ny - 1) &&
+           q.z <= (float)(g.nz - 1);
 }
 
 // Index of the region of size `size` that owns coordinate c >= 0 along an
@@ -92,8 +92,8 @@ struct BrickOwner {
     float size, inv;  // inv: exact_inverse(size)
     int nbx, nby, nbz, bx, by, bz;
     LFDVR_HD bool operator()(V3 q) const {
-        return in_domain(g, q) && region_index(q.x, size, inv, nbx) == bx &&
-               region_index(q.y, size, inv, nby) == by && region_index(q.z, size, inv, nbz) == bz;
+        return in_domain(g, q) && region_index(q.x, size, inv, nbx) == bx && region_index(q.y, size, inv, nby) == by &&
+               region_index(q.z, size, inv, nbz) == bz;
     }
 };
 

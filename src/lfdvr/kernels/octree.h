@@ -29,8 +29,7 @@ struct NodeOwner {
     int nlx, nly, nlz, shift, x, y, z;
     LFDVR_HD bool operator()(V3 q) const {
         return in_domain(g, q) && (region_index(q.x, leaf, inv, nlx) >> shift) == x &&
-               (region_index(q.y, leaf, inv, nly) >> shift) == y &&
-               (region_index(q.z, leaf, inv, nlz) >> shift) == z;
+               (region_index(q.y, leaf, inv, nly) >> shift) == y && (region_index(q.z, leaf, inv, nlz) >> shift) == z;
     }
 };
 
@@ -81,7 +80,10 @@ LFDVR_HD int march_octree(const IndexRay& r, const GridParams& g, const OctreePa
             lz = region_index(q.z, leaf, inv, nlz);
         int level = -1;
         for (int l = o.levels - 1; l >= 0; --l) {
-            if (node_empty(o, l, lx >> l, ly >> l, lz >> l)) { level = l; break; }
+            if (node_empty(o, l, lx >> l, ly >> l, lz >> l)) {
+                level = l;
+                break;
+            }
         }
         if (level >= 0) {
             // Skip the empty node: jump near its exit, then settle on the

@@ -18,8 +18,7 @@ LFDVR_HD void store(float* image, const CameraParams& c, int view, int x, int y,
 
 // The index-space ray of pixel (x, y) of `view` (view = row * nu + column),
 // its first sample jittered where the march asks for it.
-LFDVR_HD IndexRay pixel_ray(const CameraParams& c, const GridParams& g, const MarchParams& m, int view, int x,
-                            int y) {
+LFDVR_HD IndexRay pixel_ray(const CameraParams& c, const GridParams& g, const MarchParams& m, int view, int x, int y) {
     V3 o, d;
     view_ray(c, view % c.nu, view / c.nu, x, y, o, d);
     IndexRay r = index_ray(g, m, o, d);
@@ -69,8 +68,7 @@ struct BrickBounds {
     BrickOwner owner;
 };
 
-LFDVR_HD BrickBounds brick_bounds(const GridParams& g, int size, int nbx, int nby, int nbz, int bx, int by,
-                                  int bz) {
+LFDVR_HD BrickBounds brick_bounds(const GridParams& g, int size, int nbx, int nby, int nbz, int bx, int by, int bz) {
     BrickBounds b;
     b.lo = v3((float)(bx * size), (float)(by * size), (float)(bz * size));
     b.hi = v3(fminf((float)((bx + 1) * size), (float)(g.nx - 1)), fminf((float)((by + 1) * size), (float)(g.ny - 1)),

@@ -60,12 +60,18 @@ LFDVR_HD V3 gradient(const VoxelBlock<T>& b, const GridParams& g, V3 q) {
 }
 
 LFDVR_HD unsigned float_bits(float f) {
-    union { float f; unsigned u; } c;
+    union {
+        float f;
+        unsigned u;
+    } c;
     c.f = f;
     return c.u;
 }
 LFDVR_HD float bits_float(unsigned u) {
-    union { unsigned u; float f; } c;
+    union {
+        unsigned u;
+        float f;
+    } c;
     c.u = u;
     return c.f;
 }
@@ -90,13 +96,18 @@ LFDVR_HD float unit_pow(float x, float s) {
     }
     // log2 m = (2 / ln 2) atanh(t), t = (m - 1) / (m + 1), |t| < 0.172.
     const float t = (m - 1.0f) / (m + 1.0f), t2 = t * t;
-    const float l = t * (2.88539008f + t2 * (0.961796694f + t2 * (0.577078009f + t2 * (0.412198573f + t2 * 0.320598877f))));
+    // clang-format off: the series' coefficients read in order.
+    const float l = t * (2.88539008f + t2 * (0.961796694f + t2 * (0.577078009f +
+                    t2 * (0.412198573f + t2 * 0.320598877f))));
+    // clang-format on
     const float y = s * (e + l);
     if (!(y >= -126.0f)) return 0.0f;  // below the smallest normal float
     // 2^y = 2^n 2^f, n the nearest integer, |f| <= 1/2.
     const float n = floorf(y + 0.5f), f = y - n;
+    // clang-format off
     const float p = 1.0f + f * (0.693147182f + f * (0.240226507f + f * (0.0555041087f + f * (0.00961812911f +
                     f * (0.00133335581f + f * (0.000154035304f + f * 1.52527336e-05f))))));
+    // clang-format on
     return p * bits_float((unsigned)((int)n + 127) << 23);
 }
 
@@ -127,8 +138,8 @@ LFDVR_HD float opacity_correct(float a, float e) {
 // One sample at q into acc; returns false once the ray is terminated.
 // Non-finite values (NaN/Inf voxels in the stencil) are transparent.
 template <typename T>
-LFDVR_HD bool integrate_sample(const VoxelBlock<T>& b, const GridParams& g, const TFParams& tf,
-                               const MarchParams& m, V3 q, V3 dir, Rgba& acc) {
+LFDVR_HD bool integrate_sample(const VoxelBlock<T>& b, const GridParams& g, const TFParams& tf, const MarchParams& m,
+                               V3 q, V3 dir, Rgba& acc) {
     float v = trilinear(b, g, q);
     if (not_finite(v)) return true;
     Rgba c = tf_lookup(tf, v);
