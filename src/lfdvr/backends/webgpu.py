@@ -422,6 +422,8 @@ class WebGpuBackend(Backend):
             raise ValueError(f"the WebGPU backend renders at most {MAX_VIEWS} views, got {views}")
         g = gpu()
         work = cuda.host_work(job, prepared)
+        for part, nbytes in work.needs.items():  # before any device work of this render
+            g.check_size(nbytes, part)
         stats = work.stats
         stats.update(device=g.name, sampling="software")
         stats.pop("defines", None)
