@@ -12,7 +12,7 @@ from . import __version__, _core
 from . import cli_args as A
 from ._params import cache_bytes, default_brick_size
 from ._simd import simd_isa
-from .backends import cuda
+from .backends import cuda, webgpu
 from .bench import run_bench
 from .demo import run_demo
 
@@ -51,6 +51,8 @@ def cmd_info(args) -> int:
         print(f"cuda backend: {cuda.describe()}")
     else:
         print(f"cuda backend: unavailable ({cuda.unavailable_reason()})")
+    for line in webgpu.report():
+        print(line)
     return 0
 
 

@@ -120,6 +120,32 @@ def _choose(spec, hardware_only):
     return None, f"no adapter matches {ADAPTER_ENV}={spec!r} (found: {names})"
 
 
+def report() -> list[str]:
+    """Lines for `lfdvr info`: every adapter with its limits, and which one each choice takes."""
+    adapter, why = _choose(None, False)
+    if adapter is None:
+        return [f"webgpu backend: unavailable ({why})"]
+    lines = ["webgpu backend: adapters (best first)"]
+    for a in adapters():
+        lim = a.limits
+        lines.append(
+            f"  {describe_adapter(a)}: storage binding "
+            f"{lim['max-storage-buffer-binding-size'] / 2**20:.0f} MiB, buffer "
+            f"{lim['max-buffer-size'] / 2**20:.0f} MiB, {lim['max-storage-buffers-per-shader-stage']}"
+            f" storage buffers per stage, {lim['max-compute-workgroups-per-dimension']} workgroups "
+            f"per dimension"
+        )
+    lines.append(f"  backend='webgpu' takes {describe_adapter(adapter)}")
+    hw, hw_why = _choose(None, True)
+    lines.append(
+        f"  backend='auto' takes {'it' if hw is adapter else describe_adapter(hw)} where no CUDA "
+        "device works"
+        if hw is not None
+        else f"  backend='auto' takes none of them ({hw_why}: a software adapter only when asked)"
+    )
+    return lines
+
+
 def unavailable_reason(hardware_only: bool = False) -> str:
     """Why the backend cannot run here ('' when it can)."""
     return _choose(None, hardware_only)[1]
