@@ -38,6 +38,20 @@ class LightFieldCamera:
     its pixels are below float32 resolution) are refused.
     """
 
+    # Set once by __init__ (the camera is frozen after it).
+    center: np.ndarray
+    look_at: np.ndarray
+    up: np.ndarray
+    views: tuple[int, int]
+    view_size: tuple[int, int]
+    fov_y: float
+    baseline: np.ndarray
+    focus: float
+    forward: np.ndarray
+    right: np.ndarray
+    true_up: np.ndarray
+    _focus_arg: float | None
+
     def __init__(
         self,
         center,
@@ -158,10 +172,11 @@ class LightFieldCamera:
         """(horizontal, vertical) angle in degrees between the outermost cameras, seen from the
         centre of the focal plane."""
         nu, nv = self.views
-        return tuple(
+        h, v = (
             math.degrees(2.0 * math.atan(0.5 * (n - 1) * float(b) / self.focus))
             for n, b in zip((nu, nv), self.baseline)
         )
+        return h, v
 
     @classmethod
     def from_total_resolution(cls, center, look_at, total=(1024, 1024), views=(32, 32), **kw):

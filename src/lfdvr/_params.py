@@ -130,7 +130,7 @@ def brick_grid(dims, brick_size: int) -> tuple[int, int, int]:
     return tuple(max(1, -(-(n - 1) // brick_size)) for n in dims)
 
 
-def volume_args(volume: Volume) -> tuple:
+def volume_args(volume: Volume) -> tuple[np.ndarray, list[float], list[float]]:
     """(data, spacing, origin) as the core's functions take a volume."""
     return volume.data, [float(v) for v in volume.spacing], [float(v) for v in volume.origin]
 

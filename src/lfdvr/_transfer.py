@@ -83,6 +83,10 @@ class TransferFunction:
     value_range=...)` returns a changed, re-validated copy.
     """
 
+    # Set once by __init__ (the transfer function is frozen after it).
+    table: np.ndarray
+    value_range: tuple[float, float]
+
     def __init__(self, table, value_range=(0.0, 1.0)):
         try:
             arr = np.asarray(table, dtype=np.float64)

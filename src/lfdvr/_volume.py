@@ -80,6 +80,11 @@ class Volume:
     """
 
     __slots__ = ("_data", "_spacing", "_origin", "_direction", "_oriented")
+    _data: np.ndarray
+    _spacing: np.ndarray
+    _origin: np.ndarray
+    _direction: np.ndarray
+    _oriented: bool
 
     def __init__(
         self,

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 import numbers
+from collections.abc import Callable
 
 import numpy as np
 
@@ -45,6 +46,7 @@ __all__ = [
 
 def _dims(size) -> tuple[int, int, int]:
     """(nx, ny, nz) from an int or a 3-sequence; every axis needs at least 2 voxels."""
+    dims: tuple[int, ...]
     if isinstance(size, numbers.Integral) and not isinstance(size, bool):
         dims = (int(size),) * 3
     else:
@@ -65,7 +67,7 @@ def _dims(size) -> tuple[int, int, int]:
         f"a {dims[0]}x{dims[1]}x{dims[2]} scene",
         "use a smaller size",
     )
-    return dims
+    return dims[0], dims[1], dims[2]
 
 
 def _centred_grid(size):
@@ -132,7 +134,8 @@ def value_noise(x, y, z, *, seed: int = 0) -> np.ndarray:
     iz = np.arange(z0, z0 + Wz.shape[1])[:, None, None]
     iy = np.arange(y0, y0 + Wy.shape[1])[None, :, None]
     ix = np.arange(x0, x0 + Wx.shape[1])[None, None, :]
-    lattice = _hash01(*np.broadcast_arrays(ix, iy, iz), seed=seed)  # (Lz, Ly, Lx)
+    bx, by, bz = np.broadcast_arrays(ix, iy, iz)
+    lattice = _hash01(bx, by, bz, seed=seed)  # (Lz, Ly, Lx)
     a = lattice @ Wx.T  # (Lz, Ly, nx)
     a = np.einsum("yj,zjx->zyx", Wy, a, optimize=True)  # (Lz, ny, nx)
     a = (Wz @ a.reshape(a.shape[0], -1)).reshape(Wz.shape[0], a.shape[1], a.shape[2])
@@ -345,7 +348,7 @@ def _to_dtype(v: np.ndarray, dtype) -> np.ndarray:
     raise TypeError(f"dtype must be float32, float16, uint8 or uint16, got {dt}")
 
 
-SCENES = {
+SCENES: dict[str, Callable[..., Volume]] = {
     "supernova": supernova,
     "heart": heart,
     "vortex": vortex,
