@@ -1,5 +1,8 @@
 """lfdvr: light-field direct volume rendering of streaming, time-varying volumes."""
 
+from importlib.metadata import PackageNotFoundError as _PackageNotFoundError
+from importlib.metadata import version as _version
+
 from . import io
 from ._camera import LightFieldCamera
 from ._params import Shading
@@ -30,7 +33,11 @@ __all__ = [
     "simd_isa",
     "view",
 ]
-__version__ = "0.1.0"
+# The version is written once, in pyproject.toml; an installed package's metadata carries it.
+try:
+    __version__ = _version("lfdvr")
+except _PackageNotFoundError:  # the sources on sys.path without an install
+    __version__ = "0+unknown"
 
 
 def __getattr__(name):
