@@ -131,7 +131,8 @@ def report() -> list[str]:
         lines.append(
             f"  {describe_adapter(a)}: storage binding "
             f"{lim['max-storage-buffer-binding-size'] / 2**20:.0f} MiB, buffer "
-            f"{lim['max-buffer-size'] / 2**20:.0f} MiB, {lim['max-storage-buffers-per-shader-stage']}"
+            f"{lim['max-buffer-size'] / 2**20:.0f} MiB, "
+            f"{lim['max-storage-buffers-per-shader-stage']}"
             f" storage buffers per stage, {lim['max-compute-workgroups-per-dimension']} workgroups "
             f"per dimension"
         )
