@@ -138,6 +138,17 @@ def _calibration(path):
     path.write_text(json.dumps({k: {"value": v} for k, v in values.items()}))
 
 
+def _quilt_png(path, cols=8, rows=6, tile=(42, 56)):
+    # A small quilt whose tiles are flat greys, tile 0 (bottom left) the darkest.
+    from PIL import Image
+
+    q = np.zeros((rows * tile[1], cols * tile[0], 3), np.uint8)
+    for k in range(cols * rows):
+        top = (rows - 1 - k // cols) * tile[1]
+        q[top : top + tile[1], (k % cols) * tile[0] : (k % cols + 1) * tile[0]] = 5 * k
+    Image.fromarray(q).save(path)
+
+
 def _tf_json(path):
     path.write_text(json.dumps({"table": [[0, 0, 0, 0], [1, 0.8, 0.6, 0.4]], "range": [0, 1000]}))
 
@@ -149,6 +160,7 @@ FIXTURES = {
     "step_%03d.nrrd": lambda d: _nrrd_frames(d, "step_%03d.nrrd"),
     "tf.json": lambda d: _tf_json(d / "tf.json"),
     "visual.json": lambda d: _calibration(d / "visual.json"),
+    "scan_qs8x6a0.75.png": lambda d: _quilt_png(d / "scan_qs8x6a0.75.png"),
 }
 FILE_LIKE = re.compile(
     r"\.(nii|nii\.gz|nrrd|nhdr|mha|mhd|h5|hdf5|zarr|tiff?|vti|npy|npz|dcm|json|csv)$"

@@ -534,3 +534,15 @@ def test_the_command_refuses_a_bad_calibration_in_one_line(tmp_path, capsys):
     assert len(err.splitlines()) == 1 and "'pitch' must be a finite number" in err
     assert "visual.json" in err
     assert not (tmp_path / "s.png").exists()
+
+
+def test_the_docs_list_the_display_table():
+    import pathlib
+    import re
+
+    text = (pathlib.Path(__file__).resolve().parents[1] / "docs" / "cli.md").read_text()
+    rows = re.findall(r"^\| `([^`]+)`[^|]*\| [^|]+ \| (LKG-\w+) \| (\d+)×(\d+) at", text, re.M)
+    assert len(rows) == len(NAMES)
+    for name, prefix, cols, rows_ in rows:
+        d = display(name)
+        assert (d.serial_prefix, d.columns, d.rows) == (prefix, int(cols), int(rows_))

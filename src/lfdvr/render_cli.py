@@ -21,7 +21,7 @@ from . import Frame, LightFieldCamera, Renderer, _memory, io, scenes
 from . import cli_args as A
 from ._transfer import TransferSpec, percentile_range
 from .distributed import render as render_distributed
-from .io.devices import display
+from .io.devices import NAMES, display
 from .io.readers import detect_format, expand_pattern
 from .io.writers import QuiltVideoWriter, quilt_filename, quilt_layout
 from .progress import Progress, log
@@ -74,7 +74,7 @@ def add_parser(subparsers):
         type=str.lower,
         metavar="NAME",
         help="Looking Glass display: its quilt layout, tile size and view cone "
-        "(portrait, go, 16, 32, 16-spatial, 16-gen1, 32-gen1, 65)",
+        f"({', '.join(NAMES)})",
     )
     size = rig.add_mutually_exclusive_group()
     size.add_argument(
