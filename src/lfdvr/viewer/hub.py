@@ -6,6 +6,13 @@ sent but not yet acknowledged. A client that stops reading stops acknowledging,
 so nothing more is sent to it and nothing queues for it; it is dropped when a
 send or an acknowledgement takes longer than its timeout. Each client has its
 own sender task: no lock is shared between clients.
+
+Inbound, each client has an Inbox: its camera, transfer-function and playback
+messages wait there merged into one per kind (the latest value of each field
+wins), so a burst of them costs one application, not one per message. Its
+messages are read at most `MESSAGES_PER_SECOND` (after a burst of
+`MESSAGE_BURST`); beyond that its socket is not read, aiohttp's bounded queue
+fills and the client's own sends wait (TCP back-pressure), costing nobody else.
 """
 
 from __future__ import annotations
@@ -20,6 +27,82 @@ log = logging.getLogger("lfdvr.viewer")
 
 MAX_IN_FLIGHT = 2
 MAX_TEXTS = 32  # queued text messages per client; the oldest go first when it lags
+MESSAGES_PER_SECOND = 1000  # a client's messages read per second, sustained
+MESSAGE_BURST = 1000  # ... and at once after a quiet spell
+READ_BATCH = 50  # a client over its rate waits until this many messages may be read
+READ_SLICE = 0.002  # s: the longest one client's messages are read without yielding
+
+
+class Inbox:
+    """A client's steering messages not yet applied, and the rate its messages are read at.
+
+    `merge` folds a validated message into the pending change of its kind:
+    "camera" and "tf" keep the latest value of each field; "playback" keeps the
+    latest play/pause and fps, and a seek plus the steps after it. `take`
+    returns the pending changes (in the order their kinds first arrived) and
+    empties the inbox.
+    """
+
+    KINDS = {"camera": "camera", "tf": "tf"} | dict.fromkeys(
+        ("play", "pause", "seek", "step", "fps"), "playback"
+    )
+
+    def __init__(self, rate: float = MESSAGES_PER_SECOND, burst: int = MESSAGE_BURST):
+        self.rate, self.burst = float(rate), float(burst)
+        self.tokens, self._stamp = self.burst, time.monotonic()
+        self._slice = self._stamp
+        self.pending: dict[str, dict] = {}
+        self.received = self.merged = 0
+
+    async def admit(self):
+        """Returns once this client may have one more message read. Between messages
+        it yields to the other clients at least every READ_SLICE seconds (not after
+        each one: while other threads hold the GIL, every yield can cost milliseconds)."""
+        now = time.monotonic()
+        self.tokens = min(self.burst, self.tokens + (now - self._stamp) * self.rate)
+        self._stamp = now
+        if self.tokens < 1:
+            await asyncio.sleep((min(READ_BATCH, self.burst) - self.tokens) / self.rate)
+            now = time.monotonic()
+            self.tokens = min(self.burst, self.tokens + (now - self._stamp) * self.rate)
+            self._stamp = self._slice = now
+        elif now - self._slice >= READ_SLICE:
+            await asyncio.sleep(0)
+            self._slice = time.monotonic()
+        self.tokens -= 1
+
+    def merge(self, msg: dict, current_preset: str | None = None) -> bool:
+        """Folds `msg` in; True when it joined a change already pending (coalesced)."""
+        kind = msg["type"]
+        group = self.KINDS[kind]
+        coalesced = group in self.pending
+        self.received += 1
+        self.merged += coalesced
+        change = self.pending.setdefault(group, {})
+        fields = {k: v for k, v in msg.items() if k != "type"}
+        if group == "playback":
+            if kind in ("play", "pause"):
+                change["playing"] = kind == "play"
+            elif kind == "seek":
+                change.update(base=msg["step"], delta=0, request="seek")
+            elif kind == "step":
+                change["delta"] = change.get("delta", 0) + msg["delta"]
+                change.setdefault("request", "step")
+            else:
+                change["fps"] = msg["fps"]
+        elif group == "tf":
+            # A preset named without points brings its own curve when it changes the preset.
+            if "preset" in fields and "points" not in fields:
+                if change.get("preset", current_preset) != fields["preset"]:
+                    change.pop("points", None)
+            change.update(fields)
+        else:
+            change.update(fields)
+        return coalesced
+
+    def take(self) -> dict[str, dict]:
+        pending, self.pending = self.pending, {}
+        return pending
 
 
 class Client:
@@ -34,6 +117,7 @@ class Client:
         self.latency = self.send_time = None  # seconds, smoothed
         self.closed = False
         self.task: asyncio.Task | None = None
+        self.inbox = Inbox()
 
     def offer(self, frame_id: int, data: bytes, done: float):
         if self.mailbox is not None:
@@ -42,7 +126,10 @@ class Client:
         self.wake.set()
 
     def say(self, message: dict):
-        self.texts.append(json.dumps(message, separators=(",", ":")))
+        self.say_text(json.dumps(message, separators=(",", ":")))
+
+    def say_text(self, text: str):
+        self.texts.append(text)
         self.wake.set()
 
     def ack(self, frame_id: int) -> bool:
@@ -145,8 +232,9 @@ class Hub:
                 client.offer(frame_id, data, done)
 
     def say_all(self, message: dict):
+        text = json.dumps(message, separators=(",", ":"))
         for client in list(self.clients):
-            client.say(message)
+            client.say_text(text)
 
 
 def _smooth(old, new, k=0.2):

@@ -12,9 +12,12 @@ import json
 import math
 import struct
 
+import numpy as np
+
 MAGIC = b"LFV1"
 MAX_MESSAGE_BYTES = 16 * 1024  # a client message above this is answered with an error
 MAX_TF_POINTS = 64
+MAX_INT_DIGITS = 40  # a JSON integer longer than this is refused before it is converted
 
 
 class MessageError(ValueError):
@@ -76,6 +79,10 @@ def _range(name, v):
     lo, hi = (_number(-1e30, 1e30)(f"{name}[{k}]", x) for k, x in enumerate(v))
     if not lo < hi:
         raise MessageError(f"{name} must have lo < hi, got {v!r}")
+    # The renderer divides by hi - lo in float32: the pair must stay an interval there.
+    lo32, hi32 = np.float32(lo), np.float32(hi)
+    if not hi32 > lo32:
+        raise MessageError(f"{name} {[lo, hi]} is too narrow: lo and hi are equal in float32")
     return (lo, hi)
 
 
@@ -103,16 +110,41 @@ SCHEMA = {
 }
 
 
+def _bounded_int(text: str) -> int:
+    digits = len(text) - text.startswith("-")
+    if digits > MAX_INT_DIGITS:
+        raise MessageError(f"an integer of {digits} digits is out of range")
+    return int(text)
+
+
+def _no_constant(text: str):
+    raise MessageError(f"{text} is not a finite number")
+
+
+def load_json(text: str):
+    """JSON as a client may send it: integers bounded before conversion, no NaN or
+    Infinity; raises MessageError (never another exception) for anything else."""
+    try:
+        return json.loads(text, parse_int=_bounded_int, parse_constant=_no_constant)
+    except (ValueError, RecursionError) as exc:  # JSONDecodeError is a ValueError
+        if isinstance(exc, MessageError):
+            raise
+        raise MessageError(f"not valid JSON: {exc}") from None
+
+
 def parse_message(text) -> dict:
     """A validated client message as a dict with "type"; raises MessageError."""
     if isinstance(text, (bytes, bytearray)):
         raise MessageError("binary messages are not accepted; send JSON text")
-    if len(text.encode("utf-8", "surrogatepass")) > MAX_MESSAGE_BYTES:
+    if not isinstance(text, str):
+        raise MessageError("a message must be JSON text")
+    # A character is at least one byte: a long text is refused before it is encoded.
+    size = len(text)
+    if size <= MAX_MESSAGE_BYTES:
+        size = len(text.encode("utf-8", "surrogatepass"))
+    if size > MAX_MESSAGE_BYTES:
         raise MessageError(f"message larger than {MAX_MESSAGE_BYTES} bytes")
-    try:
-        msg = json.loads(text)
-    except (json.JSONDecodeError, RecursionError) as exc:
-        raise MessageError(f"not valid JSON: {exc}") from None
+    msg = load_json(text)
     if not isinstance(msg, dict):
         raise MessageError("a message must be a JSON object")
     kind = msg.get("type")

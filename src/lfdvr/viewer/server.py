@@ -7,9 +7,10 @@ that consumes its frames also encodes them, so the event loop only moves bytes.
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import ipaddress
-import json
 import logging
+import re
 import secrets
 import threading
 import time
@@ -17,10 +18,11 @@ from importlib import resources
 
 from aiohttp import WSMsgType, web
 
+from .._render import make_job
 from .._stream import Renderer, StepError
 from . import encode
 from .hub import Hub
-from .protocol import MessageError, pack_frame, parse_message
+from .protocol import MessageError, load_json, pack_frame, parse_message
 from .rig import Orbit, TFEdit
 from .timeline import Player, Steps
 
@@ -29,6 +31,10 @@ log = logging.getLogger("lfdvr.viewer")
 REDUCED_SCALE = 0.5  # view size while the user drags
 REFINE_AFTER = 0.3  # seconds without input before the full-size render
 MAX_WS_BYTES = 1 << 20  # aiohttp closes above this; parse_message answers above 16 KiB
+APPLY_INTERVAL = 0.02  # s: steering changes are applied at most 50 times a second
+ASSET_NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9_.-]{0,63}")
+ORBIT_FIELDS = ("azimuth", "elevation", "zoom", "cone")
+SETTING_ERRORS = (ValueError, TypeError, MemoryError, RuntimeError, OverflowError)
 
 
 def is_loopback(host: str) -> bool:
@@ -38,6 +44,14 @@ def is_loopback(host: str) -> bool:
         return ipaddress.ip_address(host).is_loopback
     except ValueError:
         return False
+
+
+def host_name(header: str) -> str:
+    """The host of a Host header without its port: "127.0.0.2:8080" -> "127.0.0.2",
+    "[::1]:8080" -> "::1"."""
+    if header.startswith("["):
+        return header[1:].split("]", 1)[0]
+    return header.rsplit(":", 1)[0] if header.count(":") == 1 else header
 
 
 class ViewerServer:
@@ -78,6 +92,11 @@ class ViewerServer:
         self.hub = Hub(send_timeout=send_timeout, ack_timeout=ack_timeout)
         self.frame_id = 0
         self.pipeline_dropped = 0
+        self._dirty: dict = {}  # clients with pending changes, in order of arrival
+        self.received = self.coalesced = self.applied = self.refused = 0  # steering messages
+        self._apply_wake: asyncio.Event | None = None
+        self._applier: asyncio.Task | None = None
+        self._refine_timer: asyncio.TimerHandle | None = None
         self._hist_cache: dict[int, dict] = {}
         self._loop: asyncio.AbstractEventLoop | None = None
         self._runner: web.AppRunner | None = None
@@ -158,19 +177,42 @@ class ViewerServer:
                 pass
 
     # -- steering (the event loop) ----------------------------------------------
-    def _apply_settings(self, interacting: bool):
+    def _commit(self, orbit: Orbit, edit: TFEdit, interacting: bool):
+        """Makes `orbit` and `edit` current once the rig and TF they produce are valid
+        for the reference volume and the render options; raises MessageError and
+        changes nothing otherwise."""
+        scale = REDUCED_SCALE if interacting else 1.0
+        try:
+            camera = orbit.camera(self.reference, scale)
+            full = camera if scale == 1.0 else orbit.camera(self.reference)
+            tf = edit.transfer_function()
+            edit.state()  # what every state and info message will carry
+            options = self.renderer.options
+            for cam in {id(camera): camera, id(full): full}.values():
+                make_job(self.reference, cam, tf, **options)
+            self.renderer._update(camera=camera, tf=tf)
+        except SETTING_ERRORS as exc:
+            raise MessageError(f"refused, the view would be invalid: {exc}") from None
+        self.orbit, self.tf_edit, self.scale = orbit, edit, scale
         if interacting:
             self._last_input = time.monotonic()
-            self._loop.call_later(REFINE_AFTER + 0.02, self._refine)
-        self.scale = REDUCED_SCALE if interacting else 1.0
-        self.renderer.camera = self.orbit.camera(self.reference, self.scale)
-        self.renderer.tf = self.tf_edit.transfer_function()
+            if self._refine_timer is not None:
+                self._refine_timer.cancel()
+            self._refine_timer = self._loop.call_later(REFINE_AFTER + 0.02, self._refine)
         self.player.rerender()
 
     def _refine(self):
         """Progressive refinement: the current step again at full size once input stops."""
-        if self.scale < 1.0 and time.monotonic() - self._last_input >= REFINE_AFTER:
-            self._apply_settings(False)
+        self._refine_timer = None
+        if self.scale < 1.0:
+            wait = REFINE_AFTER - (time.monotonic() - self._last_input)
+            if wait > 0:
+                self._refine_timer = self._loop.call_later(wait + 0.02, self._refine)
+                return
+            try:
+                self._commit(self.orbit, self.tf_edit, False)
+            except MessageError as exc:  # the same settings were valid a moment ago
+                log.warning("viewer refine: %s", exc)
 
     def state(self) -> dict:
         p = self.player
@@ -198,64 +240,119 @@ class ViewerServer:
             "calibration": self.calibration,
         }
 
-    def handle(self, client, msg: dict):
-        """Apply one validated client message; raises MessageError for a bad value."""
-        kind = msg["type"]
-        if kind == "ack":
-            if not client.ack(msg["frame"]):
-                raise MessageError(f"frame {msg['frame']} is not awaiting acknowledgement")
-            return
-        if kind == "play":
-            self.player.play()
-        elif kind == "pause":
-            self.player.pause()
-        elif kind in ("seek", "step"):
-            target = msg["step"] if kind == "seek" else self.player.current + msg["delta"]
-            if kind == "step":
-                first, count = self.steps.first(), max(self.steps.count(), 1)
-                target = first + (target - first) % (count - first)
-            try:
-                self.player.seek(target)
-            except ValueError as exc:
-                raise MessageError(str(exc)) from None
-        elif kind == "fps":
-            self.player.set_fps(msg["fps"])
-        elif kind == "camera":
-            for key in ("azimuth", "elevation", "zoom", "cone"):
-                if key in msg:
-                    setattr(self.orbit, key, msg[key])
-            self.orbit.azimuth %= 360.0
-            self._apply_settings(msg.get("interacting", False))
+    def receive(self, client, data):
+        """One message from `client`: an ack is applied at once, a steering message
+        waits in the client's inbox for the applier; a bad one is an error reply."""
+        request_type = None
+        try:
+            msg = parse_message(data)
+            request_type = msg["type"]
+            if request_type == "ack":
+                if not client.ack(msg["frame"]):
+                    raise MessageError(f"frame {msg['frame']} is not awaiting acknowledgement")
+                return
+            self.received += 1
+            self.coalesced += client.inbox.merge(msg, self.tf_edit.preset)
+            self._dirty[client] = None
+            if self._apply_wake is not None:
+                self._apply_wake.set()
+        except MessageError as exc:
+            if request_type is None and isinstance(data, str):
+                request_type = _type_of(data)
+            client.say({"type": "error", "message": str(exc), "request": request_type})
+
+    def apply(self, kind: str, change: dict) -> bool:
+        """Apply one client's pending change of `kind` ("camera", "tf", "playback");
+        raises MessageError, leaving the state as it was, for a change that is refused."""
+        if kind == "camera":
+            orbit = dataclasses.replace(
+                self.orbit, **{k: change[k] for k in ORBIT_FIELDS if k in change}
+            )
+            orbit.azimuth %= 360.0
+            self._commit(orbit, self.tf_edit, change.get("interacting", False))
         elif kind == "tf":
-            edit = self.tf_edit
-            if "preset" in msg:
-                if msg["preset"] not in edit.presets:
+            edit = dataclasses.replace(self.tf_edit)
+            if "preset" in change:
+                if change["preset"] not in edit.presets:
                     raise MessageError(
-                        f"unknown preset {msg['preset']!r}; known: {', '.join(edit.presets)}"
+                        f"unknown preset {change['preset']!r}; known: {', '.join(edit.presets)}"
                     )
-                if msg["preset"] != edit.preset and "points" not in msg:
+                if change["preset"] != edit.preset and "points" not in change:
                     edit.points = []  # a new preset brings its own opacity curve
-                edit.preset = msg["preset"]
-            if "points" in msg:
-                edit.points = msg["points"]
-            if "range" in msg:
-                edit.value_range = msg["range"]
-            self._apply_settings(msg.get("interacting", False))
-        self.hub.say_all(self.state())
+                edit.preset = change["preset"]
+            if "points" in change:
+                edit.points = list(change["points"])
+            if "range" in change:
+                edit.value_range = tuple(change["range"])
+            self._commit(self.orbit, edit, change.get("interacting", False))
+        elif kind == "playback":
+            player = self.player
+            if "playing" in change:
+                player.play() if change["playing"] else player.pause()
+            if "base" in change or change.get("delta"):
+                target = change.get("base", player.current)
+                if change.get("delta"):
+                    first, count = self.steps.first(), max(self.steps.count(), 1)
+                    if count <= first:
+                        raise MessageError("no steps are held to step through")
+                    target = first + (target + change["delta"] - first) % (count - first)
+                try:
+                    player.seek(target)
+                except ValueError as exc:
+                    raise MessageError(str(exc)) from None
+            if "fps" in change:
+                player.set_fps(change["fps"])
+        return True
+
+    async def _apply_loop(self):
+        """Applies the clients' pending changes, one client at a time with the event loop
+        free in between, at most every APPLY_INTERVAL; then one state to everyone."""
+        while not self._closing.is_set():
+            await self._apply_wake.wait()
+            self._apply_wake.clear()
+            changed = False
+            while self._dirty:
+                client = next(iter(self._dirty))
+                del self._dirty[client]
+                for kind, change in client.inbox.take().items():
+                    request = change.pop("request", None) or kind
+                    try:
+                        changed |= self.apply(kind, change)
+                        self.applied += 1
+                    except MessageError as exc:
+                        self.refused += 1
+                        client.say({"type": "error", "message": str(exc), "request": request})
+                    except Exception as exc:  # noqa: BLE001 - one change, not the viewer
+                        self.refused += 1
+                        log.warning("viewer: %s change failed: %r", kind, exc)
+                        client.say(
+                            {
+                                "type": "error",
+                                "message": f"{type(exc).__name__}: {exc}",
+                                "request": request,
+                            }
+                        )
+                await asyncio.sleep(0)
+            if changed:
+                try:
+                    self.hub.say_all(self.state())
+                except Exception as exc:  # noqa: BLE001 - the next change says it again
+                    log.warning("viewer state: %r", exc)
+            await asyncio.sleep(APPLY_INTERVAL)
 
     # -- HTTP -----------------------------------------------------------------------
     def _check_access(self, request: web.Request):
-        if self.token is not None and not secrets.compare_digest(
-            request.query.get("token", ""), self.token
-        ):
-            raise web.HTTPForbidden(text="missing or wrong token: use the URL the server printed")
+        if self.token is not None:
+            given = request.query.get("token", "").encode("utf-8", "surrogateescape")
+            if not secrets.compare_digest(given, self.token.encode()):
+                raise web.HTTPForbidden(
+                    text="missing or wrong token: use the URL the server printed"
+                )
         host = request.host
-        if self.token is None and host.rsplit(":", 1)[0].strip("[]") not in (
-            "127.0.0.1",
-            "localhost",
-            "::1",
-        ):
-            raise web.HTTPForbidden(text="unexpected Host header")  # DNS rebinding
+        # Without a token only a loopback name or address may be asked for: a page of a
+        # name that resolves to loopback (DNS rebinding) sends its own name.
+        if self.token is None and not is_loopback(host_name(host)):
+            raise web.HTTPForbidden(text="unexpected Host header")
         origin = request.headers.get("Origin")
         if origin is not None and origin not in (f"http://{host}", f"https://{host}"):
             raise web.HTTPForbidden(text=f"cross-origin request from {origin} refused")
@@ -269,11 +366,11 @@ class ViewerServer:
         name = request.match_info["name"]
         types = {"js": "text/javascript", "css": "text/css"}
         ext = name.rsplit(".", 1)[-1]
-        if ext not in types or "/" in name:
+        if ext not in types or not ASSET_NAME.fullmatch(name):
             raise web.HTTPNotFound()
         try:
             return web.Response(text=_asset(name), content_type=types[ext])
-        except FileNotFoundError:
+        except (OSError, ValueError):
             raise web.HTTPNotFound() from None
 
     async def _ws(self, request):
@@ -285,23 +382,16 @@ class ViewerServer:
         try:
             async for msg in ws:
                 if msg.type in (WSMsgType.TEXT, WSMsgType.BINARY):
-                    request_type = None
-                    try:
-                        parsed = parse_message(msg.data)
-                        request_type = parsed["type"]
-                        self.handle(client, parsed)
-                    except MessageError as exc:
-                        if request_type is None and isinstance(msg.data, str):
-                            request_type = _type_of(msg.data)
-                        client.say({"type": "error", "message": str(exc), "request": request_type})
+                    await client.inbox.admit()  # the rate limit; yields to the others
+                    self.receive(client, msg.data)
                 elif msg.type == WSMsgType.ERROR:
                     break
         finally:
-            self.hub.remove(client)
+            self.hub.remove(client)  # what it sent before it left is still applied
         return ws
 
     def app(self) -> web.Application:
-        app = web.Application()
+        app = web.Application(middlewares=[_bad_requests])
         app.router.add_get("/", self._page)
         app.router.add_get("/ws", self._ws)
         app.router.add_get("/static/{name}", self._static)
@@ -310,6 +400,8 @@ class ViewerServer:
 
     async def start_async(self):
         self._loop = asyncio.get_running_loop()
+        self._apply_wake = asyncio.Event()
+        self._applier = self._loop.create_task(self._apply_loop())
         self._runner = web.AppRunner(self.app(), access_log=None)
         await self._runner.setup()
         site = web.TCPSite(self._runner, self.host, self.port)
@@ -320,6 +412,10 @@ class ViewerServer:
     async def close_async(self):
         self._closing.set()
         self.player.close()
+        if self._applier is not None:
+            self._applier.cancel()
+        if self._refine_timer is not None:
+            self._refine_timer.cancel()
         for client in list(self.hub.clients):
             self.hub.remove(client)
             if not client.ws.closed:
@@ -340,10 +436,21 @@ async def _no_content(request):
     return web.Response(status=204)
 
 
+@web.middleware
+async def _bad_requests(request, handler):
+    """A request the handlers cannot decode (a path or query that is not valid text) is
+    a 400, not a server error."""
+    try:
+        return await handler(request)
+    except (UnicodeError, ValueError) as exc:
+        log.info("viewer: bad request %r: %s", request.raw_path[:200], exc)
+        raise web.HTTPBadRequest(text="bad request") from None
+
+
 def _type_of(text: str):
     try:
-        value = json.loads(text)
-    except (ValueError, RecursionError):
+        value = load_json(text)
+    except MessageError:
         return None
     kind = value.get("type") if isinstance(value, dict) else None
     return kind if isinstance(kind, str) and len(kind) <= 64 else None
