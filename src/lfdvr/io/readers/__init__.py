@@ -192,7 +192,7 @@ def open_source(path, *, dataset=None, format=None, **options) -> Source:
     mod = importlib.import_module(f".{module}", __name__)
     if not os.path.isdir(p):  # a FIFO would block the first open, a device never end
         what = getattr(mod, "WHAT", {"npy": "NumPy .npy", "npz": "NumPy .npz"}.get(fmt, fmt))
-        check_regular_file(p, what, p, role="file")
+        check_regular_file(p, what, p)
     return getattr(mod, fn)(p, dataset=dataset, **options)
 
 

@@ -105,29 +105,28 @@ _KINDS = (
 )
 
 
-def check_regular_file(path, what, target, role="data file"):
+def check_regular_file(path, what, target, role="its data file"):
     """`target`'s stat when it is a regular file; else a ReadError, before it is opened.
 
     Opening a FIFO for reading blocks until a writer comes, and a device has no end:
-    neither is ever opened. ``role`` names what the file is to `path` ("data file",
-    "external link"...).
+    neither is ever opened. ``role`` names what the file is to `path` ("its data file",
+    "the external link '/v' target"...).
     """
     t = os.fspath(target)
+    name = "it" if os.path.abspath(t) == os.path.abspath(os.fspath(path)) else f"{role} {t!r}"
     try:
         st = os.stat(t)
     except FileNotFoundError:
-        raise ReadError(path, what, f"its {role} {t!r} is missing") from None
+        raise ReadError(path, what, f"{name} is missing") from None
     except OSError as e:
-        raise ReadError(path, what, f"its {role} {t!r} cannot be read: {e}") from None
+        raise ReadError(path, what, f"{name} cannot be read: {e}") from None
     if not stat.S_ISREG(st.st_mode):
         kind = next((k for test, k in _KINDS if test(st.st_mode)), "not a plain file")
-        own = os.path.abspath(t) == os.path.abspath(os.fspath(path))
-        name = "it" if own else f"its {role} {t!r}"
         raise ReadError(path, what, f"{name} is {kind}, not a regular file")
     return st
 
 
-def check_not_itself(path, what, target, role="data file"):
+def check_not_itself(path, what, target):
     """A detached data file that is the header itself would read its text as voxels."""
     try:
         same = os.path.samefile(path, target)
@@ -135,7 +134,7 @@ def check_not_itself(path, what, target, role="data file"):
         same = False
     if same:
         raise ReadError(
-            path, what, f"its {role} {os.fspath(target)!r} is the header itself (text, not data)"
+            path, what, f"its data file {os.fspath(target)!r} is the header itself (text, not data)"
         )
 
 

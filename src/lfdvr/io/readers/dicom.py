@@ -14,8 +14,10 @@ integer data with an integer rescale stay integers.
 Refused, with one error that says why: slices of different orientations, irregular slice
 gaps (the gaps are listed; lfdvr does not resample), several images at one position (a
 time series in one series), a tilted (sheared) stack, colour pixel data (RGB, YBR,
-palette), unreadable slices (the file is named), non-finite rescale values, and pixel
-data whose codec is not installed (the package to install is named).
+palette), unreadable slices (the file is named), non-finite rescale values, pixel data
+shorter than Rows x Columns x NumberOfFrames declare (checked before anything is
+allocated; what decoding costs is asked of the memory guard first), and pixel data whose
+codec is not installed (the package to install is named).
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ import os
 
 import numpy as np
 
-from ._common import LPS_TO_RAS, ReadError, array_source, require, wrap_errors
+from ._common import LPS_TO_RAS, ReadError, array_source, require, reserve, wrap_errors
 
 WHAT = "DICOM"
 _SKIP_EXT = (
@@ -123,8 +125,64 @@ def _rescale(where, arr, slope, inter):
     return arr.astype(np.float32) * np.float32(slope) + np.float32(inter)
 
 
+_PIXEL_ELEMENTS = ("PixelData", "FloatPixelData", "DoubleFloatPixelData")
+_ITEM, _END = b"\xfe\xff\x00\xe0", b"\xfe\xff\xdd\xe0"
+
+
+def _fragments(buf: bytes) -> int:
+    """Fragments of encapsulated pixel data (the items after the offset table): one pass
+    over the item headers, as many steps as there are items in the file."""
+    pos, items = 0, 0
+    while pos + 8 <= len(buf) and buf[pos : pos + 4] == _ITEM:
+        pos += 8 + int.from_bytes(buf[pos + 4 : pos + 8], "little")
+        items += 1
+    return max(items - 1, 0)
+
+
+def _check_pixel_bytes(where, ds, nframes):
+    """The pixel data the header declares against what the file holds, before anything
+    is allocated for them, and what decoding them costs against the memory guard.
+
+    Uncompressed data must hold every byte (a ~400-byte file declaring 10^9 frames is
+    refused here); compressed data need at least one fragment per frame.
+    """
+    try:
+        rows, cols = int(ds.Rows), int(ds.Columns)
+        spp = int(getattr(ds, "SamplesPerPixel", 1) or 1)
+        bits = int(getattr(ds, "BitsAllocated", 8) or 8)
+    except (TypeError, ValueError, AttributeError) as e:
+        _fail(where, f"Rows/Columns/BitsAllocated are not numbers: {e}")
+    if min(rows, cols, nframes, spp, bits) < 1:
+        _fail(where, f"declares {nframes} frames of {rows} x {cols} pixels, {bits} bits")
+    elem = next((k for k in _PIXEL_ELEMENTS if k in ds), None)
+    if elem is None:
+        _fail(where, "no pixel data")
+    value = ds[elem].value or b""
+    voxels = rows * cols * nframes * spp
+    need = (voxels * bits + 7) // 8
+    what = f"NumberOfFrames = {nframes} of {rows} x {cols} pixels, {bits} bits"
+    if ds[elem].is_undefined_length:  # encapsulated (compressed) frames
+        nfrag = _fragments(value)
+        if nframes > nfrag:
+            _fail(where, f"{what} in {nfrag} compressed fragments: at least one per frame")
+    elif len(value) < need:
+        _fail(
+            where,
+            f"{what} needs {need} bytes of pixel data; the file holds {len(value)} bytes "
+            "(truncated, or NumberOfFrames / Rows / Columns lie)",
+        )
+    size = max(bits // 8, 1)
+    reserve(
+        where,
+        WHAT,
+        {"pixels": voxels * size, "sorted copy": voxels * size, "rescaled": voxels * 4},
+        f"the file declares {what}",
+    )
+
+
 def _pixels(where, ds):
     """ds.pixel_array, with a missing codec named as such."""
+    _check_pixel_bytes(where, ds, int(getattr(ds, "NumberOfFrames", 1) or 1))
     tsyntax = str(getattr(getattr(ds, "file_meta", None), "TransferSyntaxUID", ""))
     try:
         with wrap_errors(where, WHAT):
@@ -252,6 +310,7 @@ def _open_multiframe(path, ds):
     """One file with NumberOfFrames > 1: Enhanced functional groups, RT dose or plain."""
     _check_grayscale(path, ds)
     nframes = int(ds.NumberOfFrames)
+    _check_pixel_bytes(path, ds, nframes)  # before any per-frame work
     shared = _item(ds, "SharedFunctionalGroupsSequence")
     per = getattr(ds, "PerFrameFunctionalGroupsSequence", None) or []
     if per and len(per) != nframes:
@@ -465,6 +524,13 @@ def _open_series(pydicom, folder, slices):
     else:
         order, sz, origin, direction = _stack(folder, iop, positions, names, _z_fallback(first))
     sx, sy = _pixel_spacing(first_file, getattr(first, "PixelSpacing", None))
+    voxels = rows * cols * len(slices)
+    reserve(
+        folder,
+        WHAT,
+        {"slices": voxels * 4, "volume": voxels * 4},
+        f"the series holds {len(slices)} slices of {rows} x {cols}",
+    )
     planes = []
     for i in order:
         f = slices[i][0]

@@ -126,7 +126,7 @@ def _resolve(h5py, p, f, dataset, allow_external):
             target = fname if os.path.isabs(fname) else os.path.join(holder, fname)
             if not inside_any(target, folders):
                 _outside(p, folders, "external link", here, fname)
-            check_regular_file(p, WHAT, target, role=f"external link {here!r}'s file")
+            check_regular_file(p, WHAT, target, role=f"the external link {here!r} target")
         elif not isinstance(link, h5py.HardLink):
             raise ReadError(p, WHAT, f"{here!r} is a {type(link).__name__}, not followed")
         last = i == len(parts) - 1
@@ -197,7 +197,7 @@ def _check_external_storage(p, ds, dataset, allow_external):
         target = name if os.path.isabs(name) else os.path.join(holder, name)
         if not inside_any(target, folders):
             _outside(p, folders, "the external storage of dataset", dataset, name)
-        have = check_regular_file(p, WHAT, target, role="external raw file").st_size
+        have = check_regular_file(p, WHAT, target, role="its external raw file").st_size
         take = need if size in (None, UNLIMITED) else min(int(size), need)
         if have < int(offset) + take:
             raise ReadError(
@@ -236,7 +236,7 @@ def _check_virtual(h5py, p, ds, dataset, allow_external):
             target = fname if os.path.isabs(fname) else os.path.join(holder, fname)
             if not inside_any(target, folders):
                 _outside(p, folders, "virtual dataset", dataset, fname)
-            check_regular_file(p, WHAT, target, role=f"virtual dataset {dataset!r}'s source")
+            check_regular_file(p, WHAT, target, role=f"the virtual dataset {dataset!r} source")
         role = f"virtual dataset {dataset!r}: source {v.dset_name!r} in {fname!r}"
         with h5py.File(target, "r") as sf:
             link = sf.get(v.dset_name, getlink=True)

@@ -20,6 +20,7 @@ from ._common import (
     check_dims,
     geometry_vector,
     nbytes_of,
+    reserve,
     wrap_errors,
 )
 
@@ -79,6 +80,7 @@ def open_npz(path, dataset=None, **_):
                     check_compressed_size(p, what, info.file_size, info.compress_size)
                 with zf.open(info) as fp:
                     _check_npy(f"{p}[{k}]", what, fp, info.file_size)
+        reserve(p, what, {"array": infos[dataset].file_size}, "the archive's array")
         z = np.load(p, allow_pickle=False)
         arr = z[dataset]
         spacing = z["spacing"] if "spacing" in keys else (1.0, 1.0, 1.0)

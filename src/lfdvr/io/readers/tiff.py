@@ -14,7 +14,7 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 
-from ._common import ReadError, array_source, geometry_vector, require, wrap_errors
+from ._common import ReadError, array_source, geometry_vector, require, reserve, wrap_errors
 
 WHAT = "TIFF"
 
@@ -125,6 +125,8 @@ def open_tiff(path, dataset=None, **_):
         axes = series.axes.upper()
         _check_pages(p, tif)
         _check_declared_size(p, series)
+        need = int(np.prod(series.shape, dtype=object)) * np.dtype(series.dtype).itemsize
+        reserve(p, WHAT, {"pixels": need}, f"the pages declare {tuple(series.shape)} pixels")
         data = series.asarray()
         page = tif.pages[0]
         sx, sy = _res(p, page, "XResolution"), _res(p, page, "YResolution")

@@ -22,7 +22,16 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 
-from ._common import ReadError, array_source, check_dims, inflate, split_axes, wrap_errors
+from ._common import (
+    ReadError,
+    array_source,
+    check_dims,
+    inflate,
+    nbytes_of,
+    reserve,
+    split_axes,
+    wrap_errors,
+)
 
 WHAT = "VTI"
 
@@ -137,6 +146,7 @@ class _Ctx:
         dt = np.dtype(self.order + VTK_TYPES[tname])
         fmt = el.get("format", "ascii")
         if fmt == "ascii":
+            reserve(self.path, WHAT, {"words": len(el.text or "") * 8 + count * 80})
             words = (el.text or "").split()
             if len(words) != count:
                 self.fail(f"DataArray {name!r} holds {len(words)} values, the extent needs {count}")
@@ -293,6 +303,7 @@ def _open_vti(path, dataset):
             out = vals
             break
         if out is None:
+            reserve(path, WHAT, {"volume": nbytes_of(dims, vals.dtype)}, f"WholeExtent {we}")
             out = np.zeros(dims[::-1], dtype=vals.dtype)
         i0, j0, k0 = ext[0] - we[0], ext[2] - we[2], ext[4] - we[4]
         out[k0 : k0 + pd[2], j0 : j0 + pd[1], i0 : i0 + pd[0]] = vals

@@ -7,13 +7,15 @@ multiscale) on the axes named by ``axes``; otherwise attributes as for HDF5:
 ``spacing``/``origin`` (x, y, z) or ``element_size_um`` (z, y, x).
 
 Every chunk must be present: a store with missing chunks (a partial copy) is refused,
-because zarr would silently fill them with the fill value. zarr 3 leaves out chunks
+because zarr would silently fill them with the fill value. The check lists the files on
+disk first, so a tiny header declaring 10^18 chunks is refused at once. zarr 3 leaves out chunks
 that equal the fill value by default (``write_empty_chunks=False``); read such a store
 with ``allow_missing_chunks=True``.
 """
 
 from __future__ import annotations
 
+import itertools
 import os
 
 import numpy as np
@@ -99,6 +101,55 @@ class _Axes:
         return out
 
 
+def _stored_keys(folder):
+    """The keys of the objects stored under an array's folder (chunks or shards), metadata
+    left out: as many as the files on disk, whatever the header declares."""
+    keys = set()
+    for root, dirs, files in os.walk(folder):
+        dirs[:] = [d for d in dirs if not d.startswith(".")]
+        rel = os.path.relpath(root, folder)
+        for name in files:
+            if name.startswith(".") or name == "zarr.json":
+                continue
+            keys.add(name if rel == "." else f"{rel.replace(os.sep, '/')}/{name}")
+    return keys
+
+
+def _check_chunks(p, arr):
+    """Every chunk (or shard) present, checked in time proportional to what is on disk.
+
+    zarr's own count walks every key the header declares (10^18 for a 369-byte header
+    declaring one-voxel chunks of a 10^6-cube). Here the stored files are listed first:
+    fewer than the declared objects means some are missing, without walking the
+    declaration; only when there are as many files as objects are the keys compared.
+    """
+    shape = [int(n) for n in arr.shape]
+    outer = [int(c) for c in (arr.shards or arr.chunks)]
+    grid = [-(-n // c) for n, c in zip(shape, outer)]
+    nobjects = int(np.prod(grid, dtype=object))
+    per = int(arr.nchunks) // max(nobjects, 1)  # chunks per shard (1 without sharding)
+    total = nobjects * per
+    folder = os.path.join(p, *arr.path.split("/")) if arr.path else p
+    keys = _stored_keys(folder) if os.path.isdir(folder) else set()
+    if len(keys) < nobjects:
+        missing = (nobjects - len(keys)) * per
+        lead = f"{missing}" if not keys else f"at least {missing}"
+    else:  # as many keys as objects: compare them (len(keys) of them at most)
+        absent = sum(
+            arr.metadata.encode_chunk_key(c) not in keys
+            for c in itertools.product(*(range(g) for g in grid))
+        )
+        missing, lead = absent * per, f"{absent * per}"
+    if missing:
+        raise ReadError(
+            p,
+            WHAT,
+            f"{lead} of {total} chunks are missing (a partial copy?); zarr would fill them "
+            "with the fill value. If they were left out on purpose (zarr 3's "
+            "write_empty_chunks=False), pass allow_missing_chunks=True",
+        )
+
+
 def open_zarr(path, dataset=None, allow_missing_chunks=False, **_):
     zarr = require("zarr", "Zarr")
     p = os.fspath(path)
@@ -132,15 +183,7 @@ def open_zarr(path, dataset=None, allow_missing_chunks=False, **_):
         if arr.dtype.kind not in "uifb":
             raise ReadError(p, WHAT, f"the array has type {arr.dtype}, not numbers")
         if not allow_missing_chunks:
-            have, total = int(arr.nchunks_initialized), int(arr.nchunks)
-            if have < total:
-                raise ReadError(
-                    p,
-                    WHAT,
-                    f"{total - have} of {total} chunks are missing (a partial copy?); zarr "
-                    "would fill them with the fill value. If they were left out on purpose "
-                    "(zarr 3's write_empty_chunks=False), pass allow_missing_chunks=True",
-                )
+            _check_chunks(p, arr)
         if level is not None:
             spatial, tax, spacing, origin = _ome_geometry(p, ms, level, arr.ndim)
             view = _Axes(p, arr, spatial, tax)
