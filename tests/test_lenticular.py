@@ -9,6 +9,7 @@ from __future__ import annotations
 import functools
 import json
 import math
+import os
 
 import numpy as np
 import pytest
@@ -493,6 +494,9 @@ def test_the_interleave_command(tmp_path, capsys):
     assert img.shape == (H, W, 3)
     np.testing.assert_array_equal(img, L.interleave(q, GO, 11, 6, "gaussian", focus=0.1))
     assert sorted(p.name for p in out.parent.iterdir()) == ["screen.png"]  # no temporary left
+    umask = os.umask(0)
+    os.umask(umask)
+    assert out.stat().st_mode & 0o777 == 0o666 & ~umask
     # it does not overwrite without --overwrite
     assert main(argv + ["-o", str(out)]) == 2
     assert "exists" in capsys.readouterr().err
@@ -546,3 +550,17 @@ def test_the_docs_list_the_display_table():
     for name, prefix, cols, rows_ in rows:
         d = display(name)
         assert (d.serial_prefix, d.columns, d.rows) == (prefix, int(cols), int(rows_))
+
+
+def test_an_interrupted_write_leaves_nothing(tmp_path, monkeypatch):
+    from PIL import Image
+
+    from lfdvr.interleave_cli import write_png
+
+    def interrupted(self, *a, **kw):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(Image.Image, "save", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        write_png(np.zeros((4, 4, 3), np.uint8), str(tmp_path / "screen.png"))
+    assert list(tmp_path.iterdir()) == []
