@@ -150,11 +150,6 @@ class Calibration:
                 if default is None:
                     raise ValueError(f"calibration lacks {label!r}")
                 return default
-            if isinstance(v, str):
-                try:
-                    v = float(v)
-                except ValueError:
-                    pass
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ValueError(f"calibration {label!r} must be a finite number, got {v!r}")
             return float(v)
