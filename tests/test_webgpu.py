@@ -174,3 +174,17 @@ def test_cli_quilt_equals_the_cpus(tmp_path):
     assert quilts["cpu"].shape == quilts["webgpu"].shape
     assert np.abs(quilts["cpu"] - quilts["webgpu"]).max() <= 1  # 8-bit rounding of equal floats
     assert quilts["cpu"].max() > 0
+
+
+@needs_adapter
+def test_a_stream_on_webgpu_equals_its_steps_rendered_one_by_one():
+    steps = list(scenes.supernova_sequence(24, steps=3))
+    tf = lfdvr.TransferFunction.preset("fire")
+    cam = lfdvr.LightFieldCamera.orbit(steps[0], step=3, views=(3, 2), view_size=(16, 12))
+    r = lfdvr.Renderer(cam, tf, backend="webgpu", shading=True)
+    frames = list(r.stream(iter(steps)))
+    assert [f.index for f in frames] == [0, 1, 2]
+    for vol, frame in zip(steps, frames):
+        ref = lfdvr.render(vol, cam, tf, backend="cpu", shading=True)
+        assert frame.light_field.stats["backend"] == "webgpu"
+        np.testing.assert_allclose(frame.images, ref.images, atol=PARITY, rtol=0)
