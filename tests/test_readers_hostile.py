@@ -225,7 +225,11 @@ _NHDR = "NRRD0004\ntype: float\ndimension: 3\nsizes: 2 2 2\nencoding: raw\nendia
 _MHD = "NDims = 3\nDimSize = 4 4 4\nElementType = MET_FLOAT\n"
 
 
-def test_nrrd_and_metaimage_data_files(tmp_path):
+def test_data_files_that_are_the_header_or_not_files(tmp_path):
+    nib = pytest.importorskip("nibabel")
+    nib.save(nib.Nifti1Pair(np.zeros((2, 2, 2), np.float32), np.eye(4)), tmp_path / "pair.hdr")
+    os.remove(tmp_path / "pair.img")
+    fifo(tmp_path / "pair.img")  # the NIfTI pair's data
     fifo(tmp_path / "pipe.raw")
     (tmp_path / "self.nhdr").write_text(_NHDR + "data file: self.nhdr\n")
     (tmp_path / "pipe.nhdr").write_text(_NHDR + "data file: pipe.raw\n")
@@ -241,6 +245,7 @@ def test_nrrd_and_metaimage_data_files(tmp_path):
         r.refused(tmp_path / "self.mhd", "header itself")
         r.refused(tmp_path / "pipe.mhd", "fifo", "pipe.raw")
         r.refused(fifo(tmp_path / "a.mha"), "fifo")
+        r.refused(tmp_path / "pair.hdr", "fifo", "pair.img", format="nifti")
 
 
 def test_nrrd_and_metaimage_skips_bounded_by_the_file(tmp_path):

@@ -277,13 +277,6 @@ def split_axes(path, what, axes) -> tuple[tuple, np.ndarray]:
     return tuple(float(s) for s in spacing), d
 
 
-def inside_folder(path, target) -> bool:
-    """Whether `target` (resolved) lies inside the folder of `path`."""
-    base = os.path.dirname(os.path.realpath(path))
-    t = os.path.realpath(target)
-    return os.path.commonpath([base, t]) == base
-
-
 @dataclass
 class Source:
     """An opened volume file: 3D (``nframes is None``) or a 4D series of frames.

@@ -19,6 +19,7 @@ from ._common import (
     array_source,
     check_compressed_size,
     check_dims,
+    check_regular_file,
     nbytes_of,
     split_axes,
     wrap_errors,
@@ -31,6 +32,11 @@ _TIME_UNITS = {8: 1.0, 16: 1e-3, 24: 1e-6}  # NIfTI xyzt_units: sec, msec, usec
 def open_nifti(path, dataset=None, **_):
     nib = require_nibabel()
     p = os.fspath(path)
+    for hdr_ext in (".hdr", ".hdr.gz"):  # a NIfTI pair: the .img is opened too
+        if p.lower().endswith(hdr_ext):
+            img_path = p[: -len(hdr_ext)] + hdr_ext.replace("hdr", "img")
+            if os.path.exists(img_path):
+                check_regular_file(p, WHAT, img_path)
     with wrap_errors(p, WHAT):
         img = nib.load(p)
         hdr = img.header
