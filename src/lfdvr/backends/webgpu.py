@@ -172,7 +172,11 @@ class Gpu:
                 f"{describe_adapter(adapter)} binds {have} storage buffers per shader stage; "
                 f"the brick kernel needs {STORAGE_BINDINGS_NEEDED}"
             )
-        self.device = adapter.request_device_sync(required_limits={k: lim[k] for k in want})
+        self.timestamps = "timestamp-query" in adapter.features
+        features = ["timestamp-query"] if self.timestamps else []
+        self.device = adapter.request_device_sync(
+            required_limits={k: lim[k] for k in want}, required_features=features
+        )
         self.limits = {k: int(self.device.limits[k]) for k in want}
         self.name = describe_adapter(adapter)
         self.pipelines: dict = {}
@@ -227,6 +231,42 @@ class Gpu:
             for b, r in buffers.items()
         ]
         return self.device.create_bind_group(layout=layout, entries=entries)
+
+    def run_pass(self, pipeline, groups: dict, dispatches) -> tuple[float, float | None]:
+        """One compute pass: `groups` (index -> bind group) set, then each dispatch as
+        (workgroups, {index: bind group} set before it). Returns (host seconds, device
+        seconds from timestamp queries or None where the adapter has none)."""
+        wgpu = self.wgpu
+        encoder = self.device.create_command_encoder()
+        kw, qs = {}, None
+        if self.timestamps:
+            qs = self.device.create_query_set(type="timestamp", count=2)
+            kw["timestamp_writes"] = {
+                "query_set": qs,
+                "beginning_of_pass_write_index": 0,
+                "end_of_pass_write_index": 1,
+            }
+        p = encoder.begin_compute_pass(**kw)
+        p.set_pipeline(pipeline)
+        for index, group in groups.items():
+            p.set_bind_group(index, group)
+        for grid, extra in dispatches:
+            for index, group in extra.items():
+                p.set_bind_group(index, group)
+            p.dispatch_workgroups(*grid)
+        p.end()
+        if qs is not None:
+            u = wgpu.BufferUsage
+            stamps = self.device.create_buffer(size=16, usage=u.QUERY_RESOLVE | u.COPY_SRC)
+            encoder.resolve_query_set(qs, 0, 2, stamps, 0)
+        t0 = time.perf_counter()
+        self.device.queue.submit([encoder.finish()])
+        self.wait()
+        host = time.perf_counter() - t0
+        if qs is None:
+            return host, None
+        a, b = (int(v) for v in self.read(stamps, np.uint64))
+        return host, (b - a) / 1e9 if b >= a else None
 
     def wait(self):
         self.device.queue.on_submitted_work_done_sync()
@@ -295,7 +335,7 @@ def execute(g: Gpu, work, job) -> tuple[np.ndarray, dict]:
     counters = g.zeros(4 * 256, "sample counters")
     image = g.zeros(views * H * W * 16, "light field")
     common = {0: P, 1: table, 2: voxels, 4: counters}
-    encoder = g.device.create_command_encoder()
+    timed: dict = {}
     if method in ("naive", "octree"):
         entry = f"lfdvr_{method}"
         binds = {**common, 3: image}
@@ -311,15 +351,8 @@ def execute(g: Gpu, work, job) -> tuple[np.ndarray, dict]:
         pipe = g.pipeline(dtype_name, shading, entry)
         g.wait()
         out["t_upload"] = time.perf_counter() - t0
-        t1 = time.perf_counter()
-        p = encoder.begin_compute_pass()
-        p.set_pipeline(pipe)
-        p.set_bind_group(0, g.bind_group(pipe, 0, binds))
-        p.dispatch_workgroups(_ceil(W, 8), _ceil(H, 8), views)
-        p.end()
-        g.device.queue.submit([encoder.finish()])
-        g.wait()
-        out["t_render"] = time.perf_counter() - t1
+        grid = (_ceil(W, 8), _ceil(H, 8), views)
+        timed["t_render"] = g.run_pass(pipe, {0: g.bind_group(pipe, 0, binds)}, [(grid, {})])
     else:
         L = work.launch
         bricks = g.buffer(_low_words(L.bricks, "pool_offset").tobytes(), "brick records")
@@ -350,18 +383,8 @@ def execute(g: Gpu, work, job) -> tuple[np.ndarray, dict]:
                 raise MemoryError(
                     f"WebGPU render: a wave of {npix} pixels exceeds the dispatch grid"
                 )
-            waves[i, :10] = (
-                e0,
-                e1,
-                int(ps[e0]),
-                npix,
-                gx * 64,
-                work.leaf,
-                lnx,
-                lny,
-                lnz,
-                has_ended,
-            )
+            record = (e0, e1, int(ps[e0]), npix, gx * 64, work.leaf, lnx, lny, lnz, has_ended)
+            waves[i, : len(record)] = record
             grids.append((gx, gy))
         wave_buf = g.buffer(waves, "wave records", uniform=True)
         pipe = g.pipeline(dtype_name, shading, "lfdvr_bricked")
@@ -387,34 +410,23 @@ def execute(g: Gpu, work, job) -> tuple[np.ndarray, dict]:
         comp_group = g.bind_group(comp, 0, {0: P, 3: image, 10: buffers, 11: sub, 14: vbo})
         g.wait()
         out["t_upload"] = time.perf_counter() - t0
-        t1 = time.perf_counter()
-        p = encoder.begin_compute_pass()
-        p.set_pipeline(pipe)
-        p.set_bind_group(0, group0)
-        for wg, (gx, gy) in zip(wave_groups, grids):
-            p.set_bind_group(1, wg)
-            p.dispatch_workgroups(gx, gy, 1)
-        p.end()
-        g.device.queue.submit([encoder.finish()])
-        g.wait()
-        out["t_render"] = time.perf_counter() - t1
-        t2 = time.perf_counter()
-        encoder = g.device.create_command_encoder()
-        p = encoder.begin_compute_pass()
-        p.set_pipeline(comp)
-        p.set_bind_group(0, comp_group)
-        p.dispatch_workgroups(_ceil(W, 8), _ceil(H, 8), views)
-        p.end()
-        g.device.queue.submit([encoder.finish()])
-        g.wait()
-        out["t_composite"] = time.perf_counter() - t2
+        dispatches = [((gx, gy, 1), {1: wg}) for wg, (gx, gy) in zip(wave_groups, grids)]
+        timed["t_render"] = g.run_pass(pipe, {0: group0}, dispatches)
+        grid = (_ceil(W, 8), _ceil(H, 8), views)
+        timed["t_composite"] = g.run_pass(comp, {0: comp_group}, [(grid, {})])
     t3 = time.perf_counter()
     host = g.read(image, np.float32)[: views * H * W * 4].reshape(nv, nu, H, W, 4)
     n_samples = int(g.read(counters, np.uint32).astype(np.uint64).sum())
     out["t_download"] = time.perf_counter() - t3
     out["t_transfer"] = out["t_pack"] + out["t_upload"]
     out["samples"] = n_samples
-    out["timing"] = "host clocks around each stage's submission"
+    # Device times where the adapter has timestamp queries (as CUDA's events), else host
+    # clocks around each stage's submission and completion.
+    device_timed = all(dev is not None for _, dev in timed.values())
+    for key, (host_s, dev_s) in timed.items():
+        out[key] = dev_s if device_timed else host_s
+        out[key + "_host"] = host_s
+    out["timing"] = "timestamp queries" if device_timed else "host clocks"
     return host, out
 
 
@@ -455,7 +467,13 @@ class WebGpuBackend(Backend):
         stats.update(device=g.name, sampling="software")
         stats.pop("defines", None)
         t0 = time.perf_counter()
-        g.module(job.volume.data.dtype.name, bool(job.march.shading))
+        entries = (
+            ("lfdvr_bricked", "lfdvr_composite")
+            if job.method == "bricked"
+            else (f"lfdvr_{job.method}",)
+        )
+        for entry in entries:  # compiled once per process and variant
+            g.pipeline(job.volume.data.dtype.name, bool(job.march.shading), entry)
         stats["t_compile"] = time.perf_counter() - t0
         images, extra = execute(g, work, job)
         stats.update(extra)
