@@ -171,6 +171,16 @@ def test_hdf5_external_raw_storage(tmp_path, h5py):
     np.testing.assert_array_equal(v.data.ravel(), np.arange(64))
 
 
+def test_hdf5_prefix_variables_are_refused_when_following(tmp_path, h5py, monkeypatch):
+    """HDF5 searches these folders first: the files it would open are not the ones checked."""
+    np.arange(64, dtype="<f4").tofile(tmp_path / "full.bin")
+    with h5py.File(tmp_path / "full.h5", "w") as f:
+        f.create_dataset("v", shape=(4, 4, 4), dtype="<f4", external=[("full.bin", 0, 256)])
+    monkeypatch.setenv("HDF5_EXTFILE_PREFIX", str(tmp_path / "elsewhere"))
+    with pytest.raises(ReadError, match="HDF5_EXTFILE_PREFIX is set"):
+        read_volume(tmp_path / "full.h5", allow_external=True)
+
+
 def test_hdf5_unwritten_chunks_are_refused_before_allocating(tmp_path, h5py):
     with h5py.File(tmp_path / "sparse.h5", "w") as f:  # 1024^3 float32 (4 GiB), 1 chunk
         d = f.create_dataset("v", shape=(1024,) * 3, dtype="f4", chunks=(64,) * 3)

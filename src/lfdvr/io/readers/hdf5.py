@@ -71,6 +71,18 @@ _HOW = (
 )
 
 
+def _no_env_prefix(p, var):
+    """HDF5 looks for other files in the folders of these variables first: the files it
+    would open are then not the ones checked here."""
+    if os.environ.get(var):
+        raise ReadError(
+            p,
+            WHAT,
+            f"{var} is set ({os.environ[var]!r}): HDF5 would look for the file's other files "
+            "there, not where lfdvr checks them; unset it to read this file",
+        )
+
+
 def _outside(p, folders, role, name, target):
     where = "the HDF5 file's folder" if folders else "the allowed folders"
     if folders and len(folders) == 1 and folders[0] != os.path.dirname(os.path.realpath(p)):
@@ -126,6 +138,7 @@ def _resolve(h5py, p, f, dataset, allow_external):
             target = fname if os.path.isabs(fname) else os.path.join(holder, fname)
             if not inside_any(target, folders):
                 _outside(p, folders, "external link", here, fname)
+            _no_env_prefix(p, "HDF5_EXT_PREFIX")
             check_regular_file(p, WHAT, target, role=f"the external link {here!r} target")
         elif not isinstance(link, h5py.HardLink):
             raise ReadError(p, WHAT, f"{here!r} is a {type(link).__name__}, not followed")
@@ -197,6 +210,7 @@ def _check_external_storage(p, ds, dataset, allow_external):
         target = name if os.path.isabs(name) else os.path.join(holder, name)
         if not inside_any(target, folders):
             _outside(p, folders, "the external storage of dataset", dataset, name)
+        _no_env_prefix(p, "HDF5_EXTFILE_PREFIX")
         have = check_regular_file(p, WHAT, target, role="its external raw file").st_size
         take = need if size in (None, UNLIMITED) else min(int(size), need)
         if have < int(offset) + take:
@@ -236,6 +250,7 @@ def _check_virtual(h5py, p, ds, dataset, allow_external):
             target = fname if os.path.isabs(fname) else os.path.join(holder, fname)
             if not inside_any(target, folders):
                 _outside(p, folders, "virtual dataset", dataset, fname)
+            _no_env_prefix(p, "HDF5_VDS_PREFIX")
             check_regular_file(p, WHAT, target, role=f"the virtual dataset {dataset!r} source")
         role = f"virtual dataset {dataset!r}: source {v.dset_name!r} in {fname!r}"
         with h5py.File(target, "r") as sf:
