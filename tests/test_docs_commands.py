@@ -1,4 +1,5 @@
-"""Every `lfdvr ...` command and every Python block shown in README.md and docs/*.md runs.
+"""Every `lfdvr ...` command and every Python block shown in README.md, CONTRIBUTING.md and
+docs/*.md runs.
 
 Commands run as written, in a fresh folder holding the files they name (FIXTURES), with
 documented small-size flags appended so that the suite stays quick: `--preview` for
@@ -23,7 +24,7 @@ import numpy as np
 import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+DOCS = [ROOT / "README.md", ROOT / "CONTRIBUTING.md", *sorted((ROOT / "docs").glob("*.md"))]
 FENCE = re.compile(r"^```(\w*)\n(.*?)^```", re.S | re.M)
 INLINE = re.compile(r"(?<!`)`(lfdvr [^`]+)`")
 SMALL = {
