@@ -12,9 +12,18 @@
 #   bench  lfdvr bench --preset gpu --backend cuda: naive, octree, bricked, bricked-paper,
 #          256^3 and 512^3 FP32 supernova, 1K^2 and 4K^2 total, 32^2 views, 64^3 bricks
 #   ncu    bench/gpu_ncu.py: L2/L1 hit rates and DRAM bytes per renderer, 2K^2, 32^2 views, 64^3 bricks
+#   webgpu the WebGPU backend on the GPU's Vulkan driver (LFDVR_WEBGPU_ADAPTER=hardware): its
+#          tests (parity, analytic, non-finite, its own), then bench/backend_ratios.py with CUDA
+#          and WebGPU side by side, naive/octree/bricked, 512^3, 32x32 views, 1K^2 and 4K^2
+#
+# A GPU machine without a package registry needs the wgpu wheels and the Vulkan loader
+# brought along: `scripts/gpu-carry.sh` puts them in .whl/ and .gl/ (both git-ignored
+# through .git/info/exclude); this script installs what it finds there and skips the
+# webgpu stage, saying why, where no hardware Vulkan adapter appears.
 # then prints a summary last. A failed stage does not stop the later ones
-# (except a failed build). Files in $OUT (eight): gpu-check.log, nvrtc.json,
-# tests.xml, bench/results.json, bench/runs.csv, bench/summary.csv, ncu.json, summary.txt.
+# (except a failed build). Files in $OUT: gpu-check.log, nvrtc.json, tests.xml,
+# bench/results.json, bench/runs.csv, bench/summary.csv, ncu.json, webgpu-tests.xml,
+# backends-1024.json, backends-4096.json, summary.txt.
 set -uo pipefail
 cd "$(dirname "$0")/.."
 ROOT=$PWD
@@ -83,6 +92,45 @@ print('cuda backend:', cuda.describe() if cuda.available() else 'UNAVAILABLE: ' 
 }
 export -f env_info build
 
+# The Vulkan loader and wgpu, where they were brought along (scripts/gpu-carry.sh).
+webgpu_setup() {
+  if compgen -G "$ROOT/.gl/*.deb" >/dev/null; then
+    for f in "$ROOT"/.gl/*.deb; do dpkg -x "$f" /; done
+    ldconfig
+  fi
+  if compgen -G "$ROOT/.whl/*.whl" >/dev/null; then
+    "$PY" -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade \
+      --target "$SITE" "$ROOT"/.whl/*.whl
+  fi
+  local icd=/usr/local/nvidia/share/vulkan/icd.d/nvidia_icd.json
+  [[ -f $icd && -z ${VK_DRIVER_FILES:-} ]] && export VK_DRIVER_FILES=$icd
+  "$PY" -c "
+import sys
+from lfdvr.backends import webgpu
+a = webgpu.choose_adapter('hardware')
+print('\n'.join(webgpu.report()))
+sys.exit(0 if a is not None else 1)"
+}
+
+webgpu_stage() {
+  if ! webgpu_setup >>"$LOG" 2>&1; then
+    tail -n 5 "$LOG"
+    log "webgpu: no hardware adapter (wgpu or the Vulkan loader missing?): skipped"
+    return
+  fi
+  export LFDVR_WEBGPU_ADAPTER=hardware
+  stage webgpu-tests 100 "$PY" -m pytest -q -p no:cacheprovider -rs --junitxml="$OUT/webgpu-tests.xml" \
+    -k webgpu tests/test_parity.py tests/test_analytic.py tests/test_nonfinite.py tests/test_webgpu.py
+  local backends=webgpu
+  "$PY" -c "import sys; from lfdvr.backends import cuda; sys.exit(0 if cuda.available() else 1)" \
+    && backends=cuda,webgpu
+  for total in 1024 4096; do
+    stage "webgpu-bench-$total" 90 "$PY" bench/backend_ratios.py --backends "$backends" --size 512 \
+      --views 32x32 --total "${total}x${total}" --repeats 3 --out "$OUT/backends-$total.json"
+  done
+  unset LFDVR_WEBGPU_ADAPTER
+}
+
 log "output in $OUT; budget ${BUDGET}s"
 stage env 30 bash -c env_info
 stage build 200 bash -c build
@@ -104,6 +152,7 @@ else
   else
     log "no working CUDA device: bench and ncu skipped"
   fi
+  webgpu_stage
 fi
 
 # ------------------------------------------------------------ summary, last
@@ -144,5 +193,16 @@ PYEOF
   # The bench's and ncu's own tables, from their files.
   [[ -f $OUT/bench/results.json ]] && "$PY" -m lfdvr.bench "$OUT/bench/results.json"
   [[ -f $OUT/ncu.json ]] && { echo; echo "ncu (hit rates only, never durations)"; "$PY" bench/gpu_ncu.py --show "$OUT/ncu.json"; }
+  for f in "$OUT"/backends-*.json; do
+    [[ -f $f ]] && "$PY" -c "
+import json, sys
+d = json.load(open(sys.argv[1]))
+a = d['args']
+print(f\"\nbackends side by side: {a['size']}^3, {a['views']} views, total {a.get('total')}\")
+for r in d['rows']:
+    dev = r['device_render_seconds']
+    print(f\"  {r['method']:8} {r['backend']:7} {r['seconds']:8.3f} s {r['ratio_to_first']:6.2f}x\"
+          + (f'  device {dev:.3f} s' if dev is not None else '') + f\"  {r['device']}\")" "$f"
+  done
 } 2>&1 | tee "$OUT/summary.txt"
 rm -f "$OUT/.stages"
