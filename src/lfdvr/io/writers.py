@@ -12,16 +12,33 @@ PNG requires. With ``background=(r, g, b)`` (0..1) the image is composited over 
 colour (``rgb + (1 - a) * bg``) and written opaque RGB. Video cannot carry alpha: it
 composites over black unless told otherwise. Values are clipped to [0, 1] and rounded.
 EXR and ``.npy`` keep the float premultiplied data unchanged (EXR's own convention).
+
+Every file is complete or absent. It is written under a hidden temporary name in
+its own folder (``.{stem}.{random}.tmp{ext}``), flushed to disk (``fsync``) and
+only then renamed to its name, so a reader never sees half a file and a failed
+write (a full disk, an encoder that fails) leaves whatever was at that name
+before untouched and removes the temporary file; so does Ctrl-C. A symlink at
+the final name is replaced by the new file: the file it pointed to is never
+written. A failure is a :class:`WriteError` (an ``OSError``) naming the file and
+the reason.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import re
+import secrets
+import subprocess
+import tempfile
+from fractions import Fraction
 
 import numpy as np
 
 __all__ = [
+    "WriteError",
+    "atomic_output",
     "grid",
     "quilt",
     "quilt_filename",
@@ -88,6 +105,98 @@ def grid(images) -> np.ndarray:
     return a.transpose(0, 2, 1, 3, 4).reshape(nv * H, nu * W, C)
 
 
+class WriteError(OSError):
+    """An output file that could not be written; the message names the file and why
+    (``errno`` and ``filename`` as the failure gave them). Whatever was at that name
+    before is left as it was."""
+
+    def __str__(self):
+        return str(self.args[0]) if self.args else "cannot write the file"
+
+
+def _write_error(path, exc: BaseException) -> WriteError:
+    if isinstance(exc, WriteError):
+        return exc
+    reason = (getattr(exc, "strerror", None) or str(exc) or type(exc).__name__).strip()
+    err = WriteError(f"cannot write {os.fspath(path)}: {reason}")
+    err.errno, err.filename = getattr(exc, "errno", None), os.fspath(path)
+    return err
+
+
+class _AtomicFile:
+    """A file being written under a temporary name beside `path` (see the module's
+    docstring): `file` (binary, open) and `tmp` (its name) to write through,
+    `commit()` to flush it and rename it to `path`, `abort()` to remove it."""
+
+    def __init__(self, path):
+        self.path = os.fspath(path)
+        self.folder, name = os.path.split(os.path.abspath(self.path))
+        try:
+            os.makedirs(self.folder, exist_ok=True)
+            if os.path.isdir(self.path) and not os.path.islink(self.path):
+                raise IsADirectoryError(0, "a folder of that name is in the way")
+        except OSError as exc:
+            raise _write_error(self.path, exc) from None
+        stem, ext = os.path.splitext(name)
+        flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0)
+        for _ in range(100):
+            tmp = os.path.join(self.folder, f".{stem}.{secrets.token_hex(4)}.tmp{ext}")
+            try:
+                fd = os.open(tmp, flags, 0o666)  # O_EXCL: never through an existing link
+                break
+            except FileExistsError:
+                continue
+            except OSError as exc:
+                raise _write_error(self.path, exc) from None
+        else:
+            raise WriteError(f"cannot write {self.path}: no free temporary name beside it")
+        self.tmp = tmp
+        self.file = os.fdopen(fd, "wb")
+
+    def commit(self):
+        """Flush the bytes to disk, then rename the file into place (replacing a link)."""
+        try:
+            self.file.flush()
+            os.fsync(self.file.fileno())
+            self.file.close()
+            os.replace(self.tmp, self.path)
+        except BaseException as exc:
+            self.abort()
+            if isinstance(exc, OSError):
+                raise _write_error(self.path, exc) from None
+            raise
+        with contextlib.suppress(OSError):  # the rename itself, where the folder allows
+            fd = os.open(self.folder, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+
+    def abort(self):
+        with contextlib.suppress(OSError):  # a full disk refuses the buffer's last bytes
+            self.file.close()
+        with contextlib.suppress(OSError):
+            os.unlink(self.tmp)
+
+
+@contextlib.contextmanager
+def atomic_output(path):
+    """``with atomic_output(path) as out:`` write through ``out.file`` (or the name
+    ``out.tmp``); on leaving the block the file takes its name, complete and flushed to
+    disk. An exception (Ctrl-C included) removes it instead; an ``OSError`` comes out
+    as a :class:`WriteError` naming ``path``."""
+    out = _AtomicFile(path)
+    try:
+        yield out
+    except OSError as exc:
+        out.abort()
+        raise _write_error(out.path, exc) from exc
+    except BaseException:
+        out.abort()
+        raise
+    out.commit()
+
+
 def _save_png(arr8, path, pnginfo=None, exif=None):
     from PIL import Image
 
@@ -97,13 +206,8 @@ def _save_png(arr8, path, pnginfo=None, exif=None):
         kw["pnginfo"] = pnginfo
     if exif is not None:
         kw["exif"] = exif
-    img.save(path, format="PNG", **kw)
-
-
-def _mkdir_for(path):
-    d = os.path.dirname(os.fspath(path))
-    if d:
-        os.makedirs(d, exist_ok=True)
+    with atomic_output(path) as out:
+        img.save(out.file, format="PNG", **kw)
 
 
 def write_views(images, folder, prefix="view", *, background=None) -> list[str]:
@@ -124,7 +228,6 @@ def write_views(images, folder, prefix="view", *, background=None) -> list[str]:
 
 def write_grid(images, path, *, background=None) -> str:
     """The light field as one PNG grid: rows are camera rows (j = 0 on top)."""
-    _mkdir_for(path)
     _save_png(to_uint8(grid(images), background), os.fspath(path))
     return os.fspath(path)
 
@@ -230,7 +333,6 @@ def write_quilt(images, path_stem, aspect=None, *, columns=None, rows=None, back
     exif.get_ifd(EXIF_IFD)[USER_COMMENT] = b"ASCII\x00\x00\x00" + meta.encode("ascii")
     info = PngImagePlugin.PngInfo()
     info.add_text("LKGMetadata", meta)
-    _mkdir_for(path)
     _save_png(to_uint8(q, background), path, pnginfo=info, exif=exif.tobytes())
     return path
 
@@ -289,6 +391,12 @@ class QuiltVideoWriter:
 
     With ``size`` (quilt width, height) the encoder starts at once, before any render
     thread runs; without it, at the first frame. ``fps`` is any positive number.
+
+    The video takes its name only when ffmpeg has finished it with exit status 0, the
+    container is complete (an MP4 has its index) and its bytes are on disk; otherwise
+    ``write`` or ``close`` raise :class:`WriteError` with ffmpeg's last message, and the
+    partial video is removed. Leaving the ``with`` block by an exception, or ``abort()``,
+    stops ffmpeg and removes it too.
     """
 
     def __init__(
@@ -317,13 +425,20 @@ class QuiltVideoWriter:
             or fps <= 0
         ):
             raise ValueError(f"fps must be a positive number, got {fps!r}")
+        if (
+            isinstance(quality, bool)
+            or not isinstance(quality, (int, float))
+            or not (1 <= quality <= 10)
+        ):
+            raise ValueError(f"quality must be a number from 1 to 10, got {quality!r}")
         self._ffmpeg = imageio_ffmpeg
         self.path, self.fps, self.quality = os.fspath(path), float(fps), quality
         self.columns, self.rows, self.background = columns, rows, background
         self.frames = 0
-        self._encoder = None
+        self._out: _AtomicFile | None = None
+        self._proc: subprocess.Popen | None = None
+        self._log = None
         self._expected = None
-        _mkdir_for(self.path)
         if size is not None:
             self._start(*size)
 
@@ -332,18 +447,70 @@ class QuiltVideoWriter:
         return w + w % 2, h + h % 2
 
     def _start(self, w, h):
-        enc = self._ffmpeg.write_frames(
-            self.path,
-            self._even(w, h),
-            fps=self.fps,
-            codec="libx264",
-            quality=self.quality,
-            macro_block_size=1,
-            pix_fmt_in="rgb24",
-            pix_fmt_out="yuv420p",
-        )
-        enc.send(None)  # runs ffmpeg now
-        self._encoder, self._expected = enc, self._even(w, h)
+        size = self._even(w, h)
+        crf = int((1 - self.quality / 10.0) * 51)  # imageio-ffmpeg's mapping of quality
+        self._out = _AtomicFile(self.path)
+        cmd = [
+            self._ffmpeg.get_ffmpeg_exe(),
+            "-y",
+            "-f",
+            "rawvideo",
+            "-vcodec",
+            "rawvideo",
+            "-s",
+            f"{size[0]}x{size[1]}",
+            "-pix_fmt",
+            "rgb24",
+            "-r",
+            str(Fraction(self.fps).limit_denominator()),
+            "-i",
+            "-",
+            "-an",
+            "-vcodec",
+            "libx264",
+            "-pix_fmt",
+            "yuv420p",
+            "-crf",
+            str(crf),
+            "-v",
+            "warning",
+            self._out.tmp,
+        ]
+        try:
+            self._log = tempfile.TemporaryFile()
+            # Its own session: Ctrl-C reaches Python, which then stops it (abort).
+            self._proc = subprocess.Popen(
+                cmd,
+                stdin=subprocess.PIPE,
+                stdout=subprocess.DEVNULL,
+                stderr=self._log,
+                start_new_session=True,
+            )
+        except BaseException as exc:
+            self.abort()
+            if isinstance(exc, OSError):
+                raise _write_error(self.path, exc) from exc
+            raise
+        self._expected = size
+
+    def _ffmpeg_says(self) -> str:
+        """ffmpeg's last words, for an error message: its last lines that speak of an
+        error (else its last lines), without their "[muxer @ 0x...]" prefixes."""
+        if self._log is None:
+            return ""
+        try:
+            self._log.seek(0, os.SEEK_END)
+            self._log.seek(max(0, self._log.tell() - 4096))
+            text = self._log.read().decode("utf-8", "replace")
+        except OSError:
+            return ""
+        lines = []
+        for line in text.splitlines():
+            line = re.sub(r"^(\[[^\]]*\]\s*)+", "", line.strip())
+            if line and line not in lines:
+                lines.append(line)
+        errors = [line for line in lines if "error" in line.lower()]
+        return " / ".join((errors or lines)[-2:])
 
     def write(self, frame):
         """Append one light field (horizontal-only rig) as a quilt frame."""
@@ -356,23 +523,68 @@ class QuiltVideoWriter:
             pad[...] = bg8
             pad[ph:, :w] = img
             img = pad
-        if self._encoder is None:
+        if self._proc is None:
+            if self.frames:
+                raise ValueError(f"{self.path}: the video is closed")
             self._start(w, h)
         if (img.shape[1], img.shape[0]) != self._expected:
             raise ValueError(
                 f"frame {self.frames} is a {w}x{h} quilt, the video is "
                 f"{self._expected[0]}x{self._expected[1]}"
             )
-        self._encoder.send(np.ascontiguousarray(img))
+        try:
+            self._proc.stdin.write(np.ascontiguousarray(img).data)
+        except OSError as exc:  # ffmpeg is gone (a full disk, a crash): say why
+            self._proc.wait()
+            said = self._ffmpeg_says() or getattr(exc, "strerror", None) or str(exc)
+            self.abort()
+            raise WriteError(f"cannot write {self.path}: ffmpeg stopped: {said}") from None
         self.frames += 1
 
     def close(self):
-        """Finish the file (waits for the encoder); a video without frames is an error."""
-        if self._encoder is not None:
-            enc, self._encoder = self._encoder, None
-            enc.close()
+        """Finish the file (waits for the encoder); a video without frames is an error
+        (and leaves no file)."""
         if self.frames == 0:
+            self.abort()
             raise ValueError("write_quilt_video: no frames")
+        if self._proc is None:
+            return  # closed already
+        try:
+            with contextlib.suppress(OSError):  # a gone ffmpeg: its status says why
+                self._proc.stdin.close()
+            rc = self._proc.wait()
+            if rc != 0:
+                raise WriteError(
+                    f"cannot write {self.path}: ffmpeg failed (exit status {rc}): "
+                    f"{self._ffmpeg_says() or 'no message'}"
+                )
+            problem = _container_problem(self._out.tmp)
+            if problem:
+                raise WriteError(f"cannot write {self.path}: {problem}")
+            self._out.commit()  # removes the file itself if it fails
+        except BaseException:
+            self.abort()
+            raise
+        self._proc = self._out = None
+        self._log.close()
+        self._log = None
+
+    def abort(self):
+        """Stop the encoder and remove the partial video (the previous file stays)."""
+        proc, self._proc = self._proc, None
+        if proc is not None:
+            with contextlib.suppress(OSError):
+                proc.kill()
+            with contextlib.suppress(OSError):
+                proc.stdin.close()
+            with contextlib.suppress(Exception):
+                proc.wait(timeout=10)
+        out, self._out = self._out, None
+        if out is not None:
+            out.abort()
+        log, self._log = self._log, None
+        if log is not None:
+            log.close()
 
     def __enter__(self):
         return self
@@ -380,13 +592,43 @@ class QuiltVideoWriter:
     def __exit__(self, exc_type, exc, tb):
         if exc_type is None:
             self.close()
-        elif self._encoder is not None:
-            enc, self._encoder = self._encoder, None
-            try:
-                enc.close()
-            except Exception:  # the original error matters more than the encoder's
-                pass
+        else:  # the original error matters; the partial video goes
+            self.abort()
         return False
+
+    def __del__(self):
+        with contextlib.suppress(Exception):
+            self.abort()
+
+
+def _container_problem(path) -> str | None:
+    """Why an MP4/MOV file is incomplete (its top-level boxes do not tile it, or it has
+    no index, the moov box, or no media data), or None. Other containers: None."""
+    if os.path.splitext(path)[1].lower() not in (".mp4", ".m4v", ".mov"):
+        return None
+    try:
+        with open(path, "rb") as f:
+            size = os.fstat(f.fileno()).st_size
+            pos, boxes = 0, set()
+            while pos + 8 <= size:
+                f.seek(pos)
+                head = f.read(16)
+                n, kind = int.from_bytes(head[:4], "big"), head[4:8]
+                if n == 1 and len(head) == 16:
+                    n = int.from_bytes(head[8:16], "big")
+                elif n == 0:
+                    n = size - pos
+                if n < 8 or pos + n > size:
+                    return f"the video is cut off at byte {size} (a box of {n} bytes at {pos})"
+                boxes.add(kind)
+                pos += n
+    except OSError as exc:
+        return f"the finished video cannot be read back: {exc.strerror or exc}"
+    if b"moov" not in boxes:
+        return "the video has no index (moov box): the encoder did not finish it"
+    if b"mdat" not in boxes:
+        return "the video has no media data (mdat box)"
+    return None
 
 
 def parse_color(text):
@@ -434,14 +676,17 @@ def write_exr(image, path, *, half=False) -> str:
     a = np.ascontiguousarray(a.astype(np.float16) if half else a)
     name = "RGBA" if a.shape[-1] == 4 else "RGB"
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
-    _mkdir_for(path)
-    with OpenEXR.File(header, {name: a}) as f:
-        f.write(os.fspath(path))
+    with atomic_output(path) as out, OpenEXR.File(header, {name: a}) as f:
+        try:
+            f.write(out.tmp)
+        except (RuntimeError, ValueError) as exc:  # OpenEXR's own errors
+            raise _write_error(path, exc) from exc
     return os.fspath(path)
 
 
 def write_npy(images, path) -> str:
     """The float32 premultiplied light field (nv, nu, H, W, 4) as ``.npy``."""
-    _mkdir_for(path)
-    np.save(os.fspath(path), np.asarray(getattr(images, "images", images), dtype=np.float32))
+    data = np.asarray(getattr(images, "images", images), dtype=np.float32)
+    with atomic_output(path) as out:
+        np.save(out.file, data)
     return os.fspath(path)
