@@ -3,7 +3,9 @@
 Readers need optional libraries per format (see :mod:`lfdvr.io.readers`); a missing one
 raises ImportError naming the extra to install (``pip install lfdvr[nifti]`` etc.).
 A file that cannot be read (truncated, corrupt, inconsistent) raises :class:`ReadError`,
-a ``ValueError`` whose message names the file, the format and the problem.
+a ``ValueError`` whose message names the file, the format and the problem. A file that
+cannot be written raises :class:`WriteError`, an ``OSError`` naming the file and why;
+every writer leaves either the complete file or what was there before.
 """
 
 from .readers import (
@@ -17,6 +19,7 @@ from .readers import (
     supported_formats,
 )
 from .writers import (
+    WriteError,
     grid,
     quilt,
     quilt_filename,
@@ -34,6 +37,7 @@ from .writers import (
 __all__ = [
     "SUPPORTED",
     "ReadError",
+    "WriteError",
     "detect_format",
     "grid",
     "open_source",
