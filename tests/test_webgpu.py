@@ -15,6 +15,7 @@ import lfdvr
 from lfdvr import _core, scenes
 from lfdvr.backends import select, webgpu
 from lfdvr.backends import webgpu_compile as wc
+from lfdvr.backends import webgpu_launch as wl
 
 needs_adapter = pytest.mark.skipif(bool(skip_reason("webgpu")), reason=skip_reason("webgpu"))
 
@@ -85,8 +86,8 @@ def saturating_scene():
         # The ERT map's pixel (views sharing one entry).
         (
             "webgpu_entry.wgsl",
-            "let pixel = (u32(e.view) * u32(P.height) + u32(y))",
-            "let pixel = (0u * u32(P.height) + u32(y))",
+            "let pixel = ((u32(e.view) - W.view0) * u32(P.height)",
+            "let pixel = ((0u) * u32(P.height)",
             "bricked",
             0.5,
         ),
@@ -127,8 +128,24 @@ def test_a_light_field_past_the_binding_limit_is_a_memory_error_before_work():
     vol = scenes.supernova(8, t=0.5)
     cam = lfdvr.LightFieldCamera.orbit(vol, step=0, views=(1, 1), view_size=(side, side))
     tf = lfdvr.TransferFunction.preset("fire")
-    with pytest.raises(MemoryError, match="the images need"):
+    with pytest.raises(MemoryError, match="light field's view need"):
         lfdvr.render(vol, cam, tf, method="naive", backend="webgpu")
+
+
+@needs_adapter
+@pytest.mark.parametrize("method", ["naive", "octree", "bricked"])
+def test_a_light_field_past_one_binding_renders_in_batches_of_views(monkeypatch, method):
+    vol, cam, tf = saturating_scene()
+    kw = dict(method=method, brick_size=8, ert=0.95, jitter=True, shading=True)
+    ref = lfdvr.render(vol, cam, tf, backend="cpu", **kw)
+    per_view = cam.view_size[0] * cam.view_size[1] * 16
+    # Bindings of two and a half views for the light field and the sub-buffers: batches.
+    batches = wl.view_batches
+    monkeypatch.setattr(wl, "view_batches", lambda w, c, cap: batches(w, c, int(per_view * 2.5)))
+    out = lfdvr.render(vol, cam, tf, backend="webgpu", **kw)
+    assert out.stats["view_batches"] >= 3
+    np.testing.assert_allclose(out.images, ref.images, atol=(1 - 0.95) + PARITY, rtol=0)
+    assert out.stats["samples"] <= ref.stats["samples"] * 1.5
 
 
 @needs_adapter

@@ -24,26 +24,26 @@ import time
 
 import numpy as np
 
-from .. import _core
-from .._params import volume_args
 from . import cpu as cpu_backend
 from . import cuda
 from . import webgpu_compile as wc
+from . import webgpu_launch as launch
 from ._base import Backend
 
 ADAPTER_ENV = "LFDVR_WEBGPU_ADAPTER"
 SOFTWARE_TYPES = ("CPU",)  # adapter_type of software devices (lavapipe, SwiftShader, WARP)
 MAX_VIEWS = 65535  # the ray casters' and the compositor's dispatch z
 MIN_BYTES = 512  # the smallest buffer: more than the largest record (OctreeParams)
-WAVE_STRIDE = 256  # bytes between the waves' uniform records (offset alignment)
 
-#: The bindings of group 0 each kernel reads (webgpu_entry.wgsl); group 1 is the wave.
+#: The bindings of group 0 each renderer's kernel reads besides the image (binding 3;
+#: webgpu_entry.wgsl); group 1 is the wave record.
 BINDINGS = {
-    "lfdvr_naive": (0, 1, 2, 3, 4),
-    "lfdvr_octree": (0, 1, 2, 3, 4, 5, 6),
-    "lfdvr_bricked": (0, 1, 2, 4, 7, 8, 9, 10, 11, 12, 13),
-    "lfdvr_composite": (0, 3, 10, 11, 14),
+    "naive": (0, 1, 2, 4),
+    "octree": (0, 1, 2, 4, 5, 6),
+    "bricked": (0, 1, 2, 4, 7, 8, 9, 10, 11, 12, 13),
 }
+#: Parts of a render that are split into batches of views rather than checked whole.
+BATCHED = ("images", "sub-buffers")
 STORAGE_BINDINGS_NEEDED = 10  # the bricked kernel's storage buffers
 
 _STATE: dict = {}
@@ -215,8 +215,15 @@ class Gpu:
         u = self.wgpu.BufferUsage
         return self.device.create_buffer(size=nbytes, usage=u.STORAGE | u.COPY_DST | u.COPY_SRC)
 
+    def binding_cap(self) -> int:
+        """The most bytes one buffer binding holds."""
+        return min(self.limits["max-storage-buffer-binding-size"], self.limits["max-buffer-size"])
+
+    def bindings(self, method: str) -> tuple[int, ...]:
+        return BINDINGS[method]
+
     def check_size(self, nbytes: int, name: str):
-        cap = min(self.limits["max-storage-buffer-binding-size"], self.limits["max-buffer-size"])
+        cap = self.binding_cap()
         if nbytes > cap:
             raise MemoryError(
                 f"WebGPU render: the {name} needs {nbytes / 2**20:.1f} MiB in one buffer, but "
@@ -287,149 +294,6 @@ def gpu(spec: str | None = None, hardware_only: bool = False) -> Gpu:
     return devices[key]
 
 
-# ------------------------------------------------------------------- execute
-def _ceil(a: int, b: int) -> int:
-    return -(-a // b)
-
-
-def _low_words(arr: np.ndarray, *names: str) -> np.ndarray:
-    """Checks that the 64-bit fields `names` of a record array fit 32 bits (the kernels
-    read their low word)."""
-    for n in names:
-        if arr.size and (int(arr[n].max()) >= 2**32 or int(arr[n].min()) < 0):
-            raise MemoryError(f"WebGPU render: {n} past 2^32 (the kernels index in 32 bits)")
-    return arr
-
-
-def _u32(values: np.ndarray, what: str) -> np.ndarray:
-    v = np.asarray(values, np.int64)
-    if v.size and int(v.max()) >= 2**32:
-        raise MemoryError(f"WebGPU render: {what} past 2^32 (the kernels index in 32 bits)")
-    return v.astype(np.uint32)
-
-
-def execute(g: Gpu, work, job) -> tuple[np.ndarray, dict]:
-    """The device half of one render (the plan in `work`, from cuda.host_work)."""
-    method, volume, tf = work.method, job.volume, job.tf
-    data = volume.data
-    c = job.camera
-    nu, nv, W, H = c.nu, c.nv, c.width, c.height
-    views = nu * nv
-    dtype_name, shading = data.dtype.name, bool(job.march.shading)
-    lo, hi = tf.value_range
-    out: dict = {}
-    th = time.perf_counter()
-    params = _core.launch_params(*volume_args(volume), tf.table, lo, hi, c, job.march)
-    if method == "bricked":
-        pool = _core.pack_pool(*volume_args(volume), work.prepared, work.apron).view(data.dtype)
-        host_voxels = wc.pack_voxels(pool)
-        out["pool_bytes"] = int(pool.nbytes)
-    else:
-        host_voxels = wc.pack_voxels(data)
-    out["t_pack"] = time.perf_counter() - th
-
-    t0 = time.perf_counter()
-    P = g.buffer(params, "launch parameters", uniform=True)
-    table = g.buffer(np.ascontiguousarray(tf.table, np.float32), "transfer function")
-    voxels = g.buffer(host_voxels, "brick pool" if method == "bricked" else "volume")
-    counters = g.zeros(4 * 256, "sample counters")
-    image = g.zeros(views * H * W * 16, "light field")
-    common = {0: P, 1: table, 2: voxels, 4: counters}
-    timed: dict = {}
-    if method in ("naive", "octree"):
-        entry = f"lfdvr_{method}"
-        binds = {**common, 3: image}
-        if method == "octree":
-            binds[5] = g.buffer(
-                wc.pack_voxels(np.asarray(work.octree["empty"], np.uint8)), "octree"
-            )
-            rec = cuda.cm.records(work.octree["record"], cuda.cm.OCTREE_PARAMS).copy()
-            levels = int(rec["levels"][0])
-            rec["offset"][0, levels:] = 0  # the levels past the octree's are not written
-            rec["dims"][0, levels:] = 0
-            binds[6] = g.buffer(_low_words(rec, "offset").tobytes(), "octree record")
-        pipe = g.pipeline(dtype_name, shading, entry)
-        g.wait()
-        out["t_upload"] = time.perf_counter() - t0
-        grid = (_ceil(W, 8), _ceil(H, 8), views)
-        timed["t_render"] = g.run_pass(pipe, {0: g.bind_group(pipe, 0, binds)}, [(grid, {})])
-    else:
-        L = work.launch
-        bricks = g.buffer(_low_words(L.bricks, "pool_offset").tobytes(), "brick records")
-        entries = g.buffer(L.entries.tobytes(), "entry records")
-        pixel_start = g.buffer(_u32(L.pixel_start, "pixels of a render"), "pixel prefix sums")
-        buffers = g.buffer(_low_words(L.buffers, "offset").tobytes(), "sub-buffer records")
-        vbo = g.buffer(_u32(L.view_buffer_offset, "sub-buffers"), "view offsets")
-        leaves = work.leaf_empty if work.leaf else np.zeros(4, np.uint8)
-        leaf_flags = g.buffer(wc.pack_voxels(np.asarray(leaves, np.uint8)), "leaf flags")
-        _u32(np.array([L.sub_buffer_floats]), "sub-buffer floats")
-        sub = g.zeros(4 * max(L.sub_buffer_floats, 4), "sub-buffers")
-        has_ended = float(job.march.ert) < 1.0
-        ended = (
-            g.buffer(np.full(views * H * W, 0xFFFFFFFF, np.uint32), "early-termination map")
-            if has_ended
-            else g.zeros(16, "early-termination map")
-        )
-        maxg = g.limits["max-compute-workgroups-per-dimension"]
-        waves = np.zeros((max(len(work.waves), 1), WAVE_STRIDE // 4), np.uint32)
-        grids = []
-        lnx, lny, lnz = work.leaf_dims
-        ps = L.pixel_start
-        for i, (e0, e1, npix) in enumerate(work.waves):
-            groups = _ceil(npix, 64)
-            gx = min(groups, maxg)
-            gy = _ceil(groups, gx)
-            if gy > maxg:
-                raise MemoryError(
-                    f"WebGPU render: a wave of {npix} pixels exceeds the dispatch grid"
-                )
-            record = (e0, e1, int(ps[e0]), npix, gx * 64, work.leaf, lnx, lny, lnz, has_ended)
-            waves[i, : len(record)] = record
-            grids.append((gx, gy))
-        wave_buf = g.buffer(waves, "wave records", uniform=True)
-        pipe = g.pipeline(dtype_name, shading, "lfdvr_bricked")
-        comp = g.pipeline(dtype_name, shading, "lfdvr_composite")
-        group0 = g.bind_group(
-            pipe,
-            0,
-            {
-                **common,
-                7: bricks,
-                8: entries,
-                9: pixel_start,
-                10: buffers,
-                11: sub,
-                12: ended,
-                13: leaf_flags,
-            },
-        )
-        wave_groups = [
-            g.bind_group(pipe, 1, {0: {"buffer": wave_buf, "offset": i * WAVE_STRIDE, "size": 48}})
-            for i in range(len(work.waves))
-        ]
-        comp_group = g.bind_group(comp, 0, {0: P, 3: image, 10: buffers, 11: sub, 14: vbo})
-        g.wait()
-        out["t_upload"] = time.perf_counter() - t0
-        dispatches = [((gx, gy, 1), {1: wg}) for wg, (gx, gy) in zip(wave_groups, grids)]
-        timed["t_render"] = g.run_pass(pipe, {0: group0}, dispatches)
-        grid = (_ceil(W, 8), _ceil(H, 8), views)
-        timed["t_composite"] = g.run_pass(comp, {0: comp_group}, [(grid, {})])
-    t3 = time.perf_counter()
-    host = g.read(image, np.float32)[: views * H * W * 4].reshape(nv, nu, H, W, 4)
-    n_samples = int(g.read(counters, np.uint32).astype(np.uint64).sum())
-    out["t_download"] = time.perf_counter() - t3
-    out["t_transfer"] = out["t_pack"] + out["t_upload"]
-    out["samples"] = n_samples
-    # Device times where the adapter has timestamp queries (as CUDA's events), else host
-    # clocks around each stage's submission and completion.
-    device_timed = all(dev is not None for _, dev in timed.values())
-    for key, (host_s, dev_s) in timed.items():
-        out[key] = dev_s if device_timed else host_s
-        out[key + "_host"] = host_s
-    out["timing"] = "timestamp queries" if device_timed else "host clocks"
-    return host, out
-
-
 class WebGpuBackend(Backend):
     name = "webgpu"
     sampling_modes = ("software",)
@@ -461,8 +325,12 @@ class WebGpuBackend(Backend):
             raise ValueError(f"the WebGPU backend renders at most {MAX_VIEWS} views, got {views}")
         g = gpu()
         work = cuda.host_work(job, prepared)
-        for part, nbytes in work.needs.items():  # before any device work of this render
-            g.check_size(nbytes, part)
+        # Before any device work of this render: what cannot be split must fit one binding;
+        # the light field and sub-buffers go in batches of views (one view must fit).
+        for part, nbytes in work.needs.items():
+            if part not in BATCHED:
+                g.check_size(nbytes, part)
+        launch.view_batches(work, job.camera, g.binding_cap())
         stats = work.stats
         stats.update(device=g.name, sampling="software")
         stats.pop("defines", None)
@@ -475,7 +343,7 @@ class WebGpuBackend(Backend):
         for entry in entries:  # compiled once per process and variant
             g.pipeline(job.volume.data.dtype.name, bool(job.march.shading), entry)
         stats["t_compile"] = time.perf_counter() - t0
-        images, extra = execute(g, work, job)
+        images, extra = launch.execute(g, work, job)
         stats.update(extra)
         return images, stats
 

@@ -21,13 +21,17 @@
 @group(0) @binding(13) var<storage, read> leaf_empty: array<u32>;
 @group(0) @binding(14) var<storage, read> view_buffer_offset: array<u32>;
 
-// One dispatch of the brick-major kernel: the entries [e0, e1) of a wave of
-// bricks, whose pixels start at pixel p0 of the prefix sums.
+// One dispatch. A light field too large for one binding renders in batches
+// of views [view0, view0 + views of the batch): the image, the sub-buffers
+// and the ERT map hold the batch's views only. For the brick-major kernel,
+// the entries [e0, e1) of a wave of bricks, whose pixels start at pixel p0
+// of the prefix sums.
 struct Wave {
     e0: u32, e1: u32, p0: u32, npix: u32,
     row: u32,        // invocations per row of the dispatch grid (x groups * 64)
     leaf: i32, lnx: i32, lny: i32, lnz: i32,
     has_ended: u32,  // 1: the ERT map is on
+    view0: u32,      // the batch's first view
 }
 @group(1) @binding(0) var<uniform> W: Wave;
 
@@ -69,13 +73,13 @@ fn begin_pixel(view: i32, x: i32, y: i32) -> Ray {
     return r;
 }
 
-// Naive ray caster: an invocation per pixel, the views along z.
+// Naive ray caster: an invocation per pixel, the batch's views along z.
 @compute @workgroup_size(8, 8, 1)
 fn lfdvr_naive(@builtin(global_invocation_id) id: vec3<u32>, @builtin(local_invocation_index) li: u32,
                @builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     begin_count(li);
     if (i32(id.x) < P.width && i32(id.y) < P.height) {
-        march_naive(begin_pixel(i32(id.z), i32(id.x), i32(id.y)));
+        march_naive(begin_pixel(i32(W.view0 + id.z), i32(id.x), i32(id.y)));
         store(i32(id.z), i32(id.x), i32(id.y));
     }
     count_samples(li, wg, nwg);
@@ -87,7 +91,7 @@ fn lfdvr_octree(@builtin(global_invocation_id) id: vec3<u32>, @builtin(local_inv
                 @builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     begin_count(li);
     if (i32(id.x) < P.width && i32(id.y) < P.height) {
-        march_octree(begin_pixel(i32(id.z), i32(id.x), i32(id.y)));
+        march_octree(begin_pixel(i32(W.view0 + id.z), i32(id.x), i32(id.y)));
         store(i32(id.z), i32(id.x), i32(id.y));
     }
     count_samples(li, wg, nwg);
@@ -98,7 +102,7 @@ fn lfdvr_octree(@builtin(global_invocation_id) id: vec3<u32>, @builtin(local_inv
 // where the ERT map is on (brick_pixel of cuda_entry.cu).
 fn brick_pixel(b: BrickLaunch, e: EntryLaunch, sb: SubBuffer, x: i32, y: i32) {
     let px = sb.offset + 4u * (u32(y - sb.y0) * u32(sb.x1 - sb.x0) + u32(x - sb.x0));
-    let pixel = (u32(e.view) * u32(P.height) + u32(y)) * u32(P.width) + u32(x);
+    let pixel = ((u32(e.view) - W.view0) * u32(P.height) + u32(y)) * u32(P.width) + u32(x);
     if (subbuf[px + 3u] >= P.ert) { return; }
     if (W.has_ended != 0u && atomicLoad(&ended[pixel]) < u32(e.buffer)) { return; }
     let bb = brick_bounds(b.size, vec3<i32>(b.nbx, b.nby, b.nbz), vec3<i32>(b.bx, b.by, b.bz));
@@ -137,7 +141,8 @@ fn lfdvr_bricked(@builtin(global_invocation_id) id: vec3<u32>, @builtin(local_in
     count_samples(li, wg, nwg);
 }
 
-// Tile compositing: an invocation per pixel, walking its view's sub-buffers front to back.
+// Tile compositing: an invocation per pixel, walking its view's sub-buffers
+// front to back (views, sub-buffers and image of the batch).
 @compute @workgroup_size(8, 8, 1)
 fn lfdvr_composite(@builtin(global_invocation_id) id: vec3<u32>) {
     let x = i32(id.x);
