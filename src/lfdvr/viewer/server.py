@@ -196,9 +196,8 @@ class ViewerServer:
         self.orbit, self.tf_edit, self.scale = orbit, edit, scale
         if interacting:
             self._last_input = time.monotonic()
-            if self._refine_timer is not None:
-                self._refine_timer.cancel()
-            self._refine_timer = self._loop.call_later(REFINE_AFTER + 0.02, self._refine)
+            if self._refine_timer is None and self._loop is not None:  # one timer at a time
+                self._refine_timer = self._loop.call_later(REFINE_AFTER + 0.02, self._refine)
         self.player.rerender()
 
     def _refine(self):
@@ -206,7 +205,7 @@ class ViewerServer:
         self._refine_timer = None
         if self.scale < 1.0:
             wait = REFINE_AFTER - (time.monotonic() - self._last_input)
-            if wait > 0:
+            if wait > 0 and self._loop is not None:
                 self._refine_timer = self._loop.call_later(wait + 0.02, self._refine)
                 return
             try:
