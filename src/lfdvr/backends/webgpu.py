@@ -19,7 +19,10 @@ voxels in storage buffers). See docs/webgpu.md.
 
 from __future__ import annotations
 
+import contextlib
 import os
+import sys
+import tempfile
 import time
 
 import numpy as np
@@ -53,14 +56,47 @@ _STATE: dict = {}
 def _wgpu():
     import wgpu
 
+    if "instance" not in _STATE:
+        _STATE["instance"] = True
+        try:  # Vulkan, Metal, D3D12 only: OpenGL's compute is partial, and probing it is slow
+            from wgpu.backends.wgpu_native.extras import set_instance_extras
+
+            set_instance_extras(backends=["Primary"])
+        except Exception:  # noqa: BLE001 - another wgpu build: its default instance then
+            pass
     return wgpu
+
+
+@contextlib.contextmanager
+def _driver_messages():
+    """Drivers print to the process's stderr (fd 2) while adapters are probed; Mesa's note
+    that XDG_RUNTIME_DIR is unset (it concerns windows, not compute) is dropped, anything
+    else is passed on."""
+    try:
+        saved = os.dup(2)
+    except OSError:
+        yield
+        return
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            for line in tmp.read().decode(errors="replace").splitlines():
+                if "XDG_RUNTIME_DIR" not in line:
+                    print(line, file=sys.stderr)
 
 
 def adapters() -> list:
     """Every compute-capable adapter wgpu finds (OpenGL ones left out), best first."""
     if "adapters" not in _STATE:
         try:
-            found = _wgpu().gpu.enumerate_adapters_sync()
+            wgpu = _wgpu()
+            with _driver_messages():
+                found = wgpu.gpu.enumerate_adapters_sync()
         except ImportError:
             found = []
         rank = {"DiscreteGPU": 0, "IntegratedGPU": 1, "VirtualGPU": 2, "Unknown": 3, "CPU": 4}
@@ -174,9 +210,10 @@ class Gpu:
             )
         self.timestamps = "timestamp-query" in adapter.features
         features = ["timestamp-query"] if self.timestamps else []
-        self.device = adapter.request_device_sync(
-            required_limits={k: lim[k] for k in want}, required_features=features
-        )
+        with _driver_messages():
+            self.device = adapter.request_device_sync(
+                required_limits={k: lim[k] for k in want}, required_features=features
+            )
         self.limits = {k: int(self.device.limits[k]) for k in want}
         self.name = describe_adapter(adapter)
         self.pipelines: dict = {}
