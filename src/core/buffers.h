@@ -1,11 +1,10 @@
 // The big buffers of a render (its brick pool, its sub-buffers, the light
 // field it returns, the brick pass's entries), each kept for the next
-// render in a slot of its own: a
-// stream renders the same rig every step, and reusing mapped pages costs a
-// memset (or nothing) where fresh ones cost page faults taken by the render
-// threads (measured at 512^3 / 32^2 views: 40-60 ms of a 1 s render for the
-// 16 MB light field alone). A render that needs much less memory, or runs
-// while another holds the slot, maps its own.
+// render in a slot of its own: a stream renders the same rig every step,
+// and reusing mapped pages costs a memset (or nothing) where fresh ones cost
+// page faults, taken by the render threads inside the render's own time. A
+// render that needs much less memory, or runs while another holds the slot,
+// maps its own.
 #pragma once
 #include <algorithm>
 #include <cstring>

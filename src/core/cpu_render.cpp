@@ -57,10 +57,9 @@ constexpr int kMaxListed = 1 << 14;
 // The index-space box of a brick's leaves that are not TF-empty (of the
 // leaves its samples can lie in: owned_leaves); a ray's samples outside it
 // are in empty leaves or another brick's. Empty where all its leaves are
-// empty. (Every leaf touching the brick's closed box, the next brick's
-// first layer too, once counted: at 512^3 a third of the samples listed lay
-// outside the brick and a fifth of the rays listed owned none; now 5 % and
-// under 1 %, and the render is 3-7 % faster.)
+// empty. (Not every leaf touching the brick's closed box: that takes in the
+// next brick's first layer of leaves, whose samples this brick does not own,
+// and lists rays and tests samples the brick never takes.)
 struct Box {
     V3 lo, hi;
     bool empty;
@@ -91,8 +90,8 @@ Box nonempty_box(const GridParams& g, const LeafMask& m, const BrickBounds& b) {
 // pixel (x, y) of the entry is subbuffers + origin + y * row + 4 x. The
 // entries of each brick lie together (entries_for_bricks), so that the pass
 // reads them in a row instead of looking each entry and its sub-buffer up
-// in the plan, where they lie apart and missed the caches (512^3 render:
-// -11 %, for about 4 ms more to lay them out).
+// in the plan, where they lie a view apart and miss the caches; laying them
+// out is one pass over the plan, far cheaper than the misses it saves.
 struct EntryWork {
     PixelRect rect;
     int view;
@@ -278,9 +277,8 @@ private:
     // reach it list their samples. A full batch is marched (flush). Their
     // pixels are read only then, and asked for as each ray is listed: an
     // entry reads pixels that earlier bricks left far out of the caches, and
-    // reading each as its ray was listed waited on memory (512^3 render:
-    // 12 % of it; the prefetch another 4-10 %, where asking for the entry's
-    // rows an entry ahead gained nothing more).
+    // reading each as its ray was listed would wait on memory (asking for the
+    // entry's rows an entry ahead instead does not hide that wait).
     i64 packet_entry(const Brick& b, const EntryWork& pe, Batch& batch) const {
         i64 samples = 0;
         const int lanes = simd_->lanes;
@@ -397,7 +395,7 @@ inline void composite_row(float* dst, const float* src, int n) {
 // written out once. Every pixel takes composite_tile's composite_under steps
 // in their order (the same bits), but the sub-buffers are read as rows, not
 // looked up pixel by pixel, and whole rows at a time (square 32 x 32 tiles
-// read 512-byte pieces of them: 2.5 GB/s on a Looking Glass quilt).
+// read them in 512-byte pieces, far below the memory's bandwidth).
 void composite(const Plan& plan, const CameraParams& c, const float* subbuffers, float* image) {
     const int rows = std::max(1, std::min(c.height, 8192 / std::max(c.width, 1)));  // a strip of at most 128 KB
     const int strips = (c.height + rows - 1) / rows;

@@ -73,9 +73,9 @@ struct Avx2Ops {
     // Gathers; a masked one reads nothing outside its mask and gives 0 there.
     LFDVR_OPS F gather(const float* base, I idx) { return _mm256_i32gather_ps(base, idx, 4); }
     // base[idx] and base[idx + 1] in the lanes of m (0 elsewhere), as one
-    // 64-bit load per lane rather than two gathers: on a Zen 3 the two
-    // gathers of 8 take twice as long as the 8 loads and 6 shuffles (18
-    // against 9 ns, from L2). Lanes outside m read base[0] and base[1].
+    // 64-bit load per lane rather than two gathers: AVX2 gathers cost by the
+    // element (on a Zen 3, for one), so the 8 loads and 6 shuffles beat two
+    // gathers of 8. Lanes outside m read base[0] and base[1].
     LFDVR_OPS void gather_pair(M m, const float* base, I idx, F& lo, F& hi) {
         alignas(32) int e[8];
         _mm256_store_si256((__m256i*)e, _mm256_and_si256(idx, m));

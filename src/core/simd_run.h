@@ -28,7 +28,7 @@ struct SimdRun {
     // The table as pairs of neighbouring entries per channel: entry e holds
     // r[e], r[e+1], g[e], g[e+1], b[e], b[e+1], a[e], a[e+1], so that a
     // lane's lookup of one channel is one 64-bit load (half the loads of
-    // two gathers of the n x 4 table; measured 5-10% of a render).
+    // two gathers of the n x 4 table).
     std::vector<float> tf_pairs;
 };
 

@@ -128,7 +128,7 @@ LFDVR_HD void shade(const ShadingParams& s, V3 grad, V3 dir, Rgba& c) {
 // default step (half the spacing) gives e = 1/2: sqrtf there, which is a few
 // cycles where a power costs tens. Other steps take unit_pow, not powf: the
 // same bits on every backend, so the CPU's SIMD kernels take any step (with
-// powf they had to leave other exponents to the scalar loops, 3-8x slower).
+// powf they had to leave other exponents to the much slower scalar loops).
 LFDVR_HD float opacity_correct(float a, float e) {
     if (e == 1.0f) return a;
     if (e == 0.5f) return 1.0f - sqrtf(1.0f - a);
