@@ -143,10 +143,10 @@ def default_brick_size(volume: Volume | None = None) -> int:
     samples it; the rays of a brick touch its non-empty part, a fraction of
     the whole, so a few times the L2 still holds what they read. The second
     bound keeps enough bricks for the front-to-back lists to bite (the empty
-    space inside a brick is skipped leaf by leaf). Measured
-    (docs/benchmarks.md): 64 is the fastest at 256^3 and 512^3 on a 2 MiB-L2
-    Xeon, a 1 MiB-L2 EPYC (where one L2 alone would give 32, 17 % slower at
-    512^3) and a 512 KiB-L2 EPYC (where twice the L2 gave 32, 22 % slower).
+    space inside a brick is skipped leaf by leaf). Four times the L2, not one
+    or two: 64 is the fastest brick at 256^3 and 512^3 on CPUs with 2 MiB,
+    1 MiB and 512 KiB of L2 alike (docs/benchmarks.md), and one or two L2s
+    would give the smaller caches 32.
     The L2 size is read from sysfs; 2 MiB is assumed where it is not available.
     """
     l2 = cache_bytes(level=2) or 2 * 1024 * 1024

@@ -129,7 +129,7 @@ PRESETS: dict[str, tuple[Study, ...]] = {
             renderers=("octree", "bricked"),
         ),
         # Shading off and on at the same configurations: the shaded sample's cost over the flat
-        # one's (3 repetitions: a single render's time swings by 10-30 % on a shared machine).
+        # one's (3 repetitions: a single render's time swings widely on a shared machine).
         Study(
             "shading",
             size=256,
