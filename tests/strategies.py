@@ -129,3 +129,12 @@ RENDERERS = {
     "bricked": dict(method="bricked"),
     "bricked-paper": dict(method="bricked", leaf_skip=False),
 }
+
+
+def smooth_volume(dtype, shape=(20, 18, 16)):
+    nz, ny, nx = shape
+    z, y, x = np.meshgrid(np.arange(nz), np.arange(ny), np.arange(nx), indexing="ij")
+    f = 0.5 + 0.4 * np.sin(0.2 * x + 0.4) * np.sin(0.17 * y + 0.2) * np.cos(0.14 * z + 0.3)
+    if np.dtype(dtype).kind == "u":
+        f = f * np.iinfo(dtype).max
+    return lfdvr.Volume(f.astype(dtype), spacing=(1.0, 0.9, 1.2), origin=(-3.0, 1.0, 0.5))

@@ -8,7 +8,8 @@ streaming."""
 import backends
 import numpy as np
 import pytest
-from tolerances import PARITY, ert_bound
+from strategies import smooth_volume
+from tolerances import PARITY, ert_bound, hardware_bound
 
 import lfdvr
 from lfdvr import scenes
@@ -122,40 +123,6 @@ def test_stats_time_every_device_stage(device):
 
 
 # ------------------------------------------------------- hardware sampling
-def hardware_bound(vol, tf, job) -> float:
-    """Largest |hardware - software| per channel a correct texture path can give (docs/cuda.md).
-
-    Weights: 8 fractional bits, so each axis' weight is off by at most 1/256
-    (plus the float32 rounding of the texel coordinate). The value is then off
-    by at most (Dx + Dy + Dz) / 256, D the largest difference of neighbouring
-    voxels along an axis; integer texels also get an allowance for the filter's
-    unspecified internal precision. The TF's slope turns that into a colour and
-    opacity error, the opacity correction scales the opacity error, and front-
-    to-back compositing adds at most one opacity error per sample on the ray.
-    """
-    d = vol.data.astype(np.float64)
-    D = sum(float(np.abs(np.diff(d, axis=a)).max()) for a in range(3))
-    eps_w = 1.0 / 256 + 2.0 * (max(vol.dims) + 2) * 2.0**-23
-    full = {np.dtype(np.uint8): 255.0, np.dtype(np.uint16): 65535.0}.get(vol.data.dtype, 0.0)
-    dv = 1.05 * eps_w * D + full * 2.0**-11
-    lo, hi = tf.value_range
-    t = tf.table.astype(np.float64)
-    slope = float(np.abs(np.diff(t, axis=0)).max()) * (len(t) - 1) / (hi - lo)
-    e, amax = job.march.opacity_exponent, float(t[:, 3].max())
-    k_alpha = e * (1.0 - amax) ** (e - 1.0) if e < 1.0 else e
-    n_max = int(np.ceil(float(np.linalg.norm(vol.extent)) / job.march.step)) + 2
-    return slope * dv * (1.0 + k_alpha * n_max)
-
-
-def smooth_volume(dtype, shape=(20, 18, 16)):
-    nz, ny, nx = shape
-    z, y, x = np.meshgrid(np.arange(nz), np.arange(ny), np.arange(nx), indexing="ij")
-    f = 0.5 + 0.4 * np.sin(0.2 * x + 0.4) * np.sin(0.17 * y + 0.2) * np.cos(0.14 * z + 0.3)
-    if np.dtype(dtype).kind == "u":
-        f = f * np.iinfo(dtype).max
-    return lfdvr.Volume(f.astype(dtype), spacing=(1.0, 0.9, 1.2), origin=(-3.0, 1.0, 0.5))
-
-
 @needs_gpu
 @pytest.mark.parametrize("dtype", [np.float32, np.uint8, np.uint16, np.float16])
 @pytest.mark.parametrize("method", METHODS)

@@ -9,10 +9,12 @@ import re
 import numpy as np
 import pytest
 from backends import skip_reason
-from tolerances import PARITY
+from strategies import smooth_volume
+from tolerances import PARITY, hardware_bound
 
 import lfdvr
 from lfdvr import _core, scenes
+from lfdvr._render import make_job
 from lfdvr.backends import select, webgpu
 from lfdvr.backends import webgpu_compile as wc
 from lfdvr.backends import webgpu_launch as wl
@@ -149,10 +151,30 @@ def test_a_light_field_past_one_binding_renders_in_batches_of_views(monkeypatch,
 
 
 @needs_adapter
-def test_hardware_sampling_is_refused_clearly():
-    vol, cam, tf = saturating_scene()
-    with pytest.raises(ValueError, match="sampling='hardware'"):
-        lfdvr.render(vol, cam, tf, backend="webgpu", sampling="hardware")
+@pytest.mark.parametrize("dtype", [np.float32, np.uint8, np.uint16, np.float16])
+@pytest.mark.parametrize("method", ["naive", "octree", "bricked"])
+def test_hardware_sampling_within_its_bound(dtype, method):
+    g = webgpu.gpu()
+    try:
+        g.texture_format(np.dtype(dtype).name)
+    except ValueError as exc:
+        pytest.skip(str(exc))
+    vol = smooth_volume(dtype)
+    scale = np.iinfo(dtype).max if np.dtype(dtype).kind == "u" else 1.0
+    table = np.array(
+        [[0.9, 0.2, 0.1, 0.0], [0.8, 0.6, 0.2, 0.15], [0.3, 0.7, 0.9, 0.3], [1.0, 1.0, 1.0, 0.45]]
+    )
+    tf = lfdvr.TransferFunction(table, (0.1 * scale, 0.9 * scale))
+    cam = lfdvr.LightFieldCamera.orbit(vol, step=13, views=(4, 3), view_size=(16, 12))
+    kw = dict(method=method, brick_size=5)
+    hw = lfdvr.render(vol, cam, tf, backend="webgpu", sampling="hardware", **kw)
+    sw = lfdvr.render(vol, cam, tf, backend="cpu", **kw)
+    assert hw.stats["sampling"] == "hardware"
+    bound = hardware_bound(vol, tf, make_job(vol, cam, tf, **kw))
+    err = float(np.abs(hw.images - sw.images).max())
+    assert bound < 0.2 and err <= bound
+    # The texture path really ran: a software render would be bitwise the CPU's here.
+    assert err > 0 or not webgpu.is_software(g.adapter)
 
 
 @needs_adapter

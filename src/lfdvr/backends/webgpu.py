@@ -20,6 +20,7 @@ voxels in storage buffers). See docs/webgpu.md.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import os
 import sys
 import tempfile
@@ -45,6 +46,7 @@ BINDINGS = {
     "octree": (0, 1, 2, 4, 5, 6),
     "bricked": (0, 1, 2, 4, 7, 8, 9, 10, 11, 12, 13),
 }
+TEXTURE_BINDINGS = (15, 16)  # hardware sampling: the texture and its sampler, for binding 2
 #: Parts of a render that are split into batches of views rather than checked whole.
 BATCHED = ("images", "sub-buffers")
 STORAGE_BINDINGS_NEEDED = 10  # the bricked kernel's storage buffers
@@ -201,6 +203,7 @@ class Gpu:
             "max-buffer-size",
             "max-storage-buffers-per-shader-stage",
             "max-compute-workgroups-per-dimension",
+            "max-texture-dimension-3d",
         )
         if lim["max-storage-buffers-per-shader-stage"] < STORAGE_BINDINGS_NEEDED:
             have = lim["max-storage-buffers-per-shader-stage"]
@@ -209,7 +212,11 @@ class Gpu:
                 f"the brick kernel needs {STORAGE_BINDINGS_NEEDED}"
             )
         self.timestamps = "timestamp-query" in adapter.features
-        features = ["timestamp-query"] if self.timestamps else []
+        # Hardware sampling of float volumes filters r32float textures; uint16 volumes use
+        # 16-bit normalised texels where the adapter has them.
+        optional = ("timestamp-query", "float32-filterable", "texture-format16bit-norm")
+        features = [f for f in optional if f in adapter.features]
+        self.features = set(features)
         with _driver_messages():
             self.device = adapter.request_device_sync(
                 required_limits={k: lim[k] for k in want}, required_features=features
@@ -218,21 +225,56 @@ class Gpu:
         self.name = describe_adapter(adapter)
         self.pipelines: dict = {}
 
-    def pipeline(self, dtype_name: str, shading: bool, entry: str):
-        key = (dtype_name, bool(shading), entry)
+    def pipeline(self, dtype_name: str, shading: bool, entry: str, hardware: bool = False):
+        key = (dtype_name, bool(shading), bool(hardware), entry)
         if key not in self.pipelines:
-            mod = self.module(dtype_name, shading)
+            mod = self.module(dtype_name, shading, hardware)
             self.pipelines[key] = self.device.create_compute_pipeline(
                 layout="auto", compute={"module": mod, "entry_point": entry}
             )
         return self.pipelines[key]
 
-    def module(self, dtype_name: str, shading: bool):
-        key = ("module", dtype_name, bool(shading))
+    def module(self, dtype_name: str, shading: bool, hardware: bool = False):
+        key = ("module", dtype_name, bool(shading), bool(hardware))
         if key not in self.pipelines:
-            src = wc.module_source(dtype_name, bool(shading))
+            scale = self.texture_format(dtype_name)[1] if hardware else 1.0
+            src = wc.module_source(dtype_name, bool(shading), bool(hardware), scale)
             self.pipelines[key] = self.device.create_shader_module(code=src)
         return self.pipelines[key]
+
+    def texture_format(self, dtype_name: str) -> tuple[str, float]:
+        """The 3D texture format of hardware sampling for a voxel type, and its scale; a
+        ValueError where this adapter cannot filter it."""
+        fmt = wc.texture_format(dtype_name, "texture-format16bit-norm" in self.features)
+        if fmt[0] == "r32float" and "float32-filterable" not in self.features:
+            raise ValueError(
+                f"sampling='hardware' of {dtype_name} volumes needs filterable float32 "
+                f"textures, which {self.name} does not have; use sampling='software'"
+            )
+        return fmt
+
+    def texture(self, array: np.ndarray, fmt: str):
+        """A 3D texture holding `array` (z, y, x) in format `fmt`, and its linear sampler."""
+        u = self.wgpu.TextureUsage
+        d, h, w = array.shape
+        tex = self.device.create_texture(
+            size=(w, h, d), dimension="3d", format=fmt, usage=u.TEXTURE_BINDING | u.COPY_DST
+        )
+        data = np.ascontiguousarray(array)
+        self.device.queue.write_texture(
+            {"texture": tex},
+            data,
+            {"offset": 0, "bytes_per_row": w * data.itemsize, "rows_per_image": h},
+            (w, h, d),
+        )
+        sampler = self.device.create_sampler(
+            mag_filter="linear",
+            min_filter="linear",
+            address_mode_u="clamp-to-edge",
+            address_mode_v="clamp-to-edge",
+            address_mode_w="clamp-to-edge",
+        )
+        return tex.create_view(), sampler
 
     def buffer(self, data: np.ndarray | bytes, name: str, writable: bool = False, uniform=False):
         """A device buffer holding `data`, checked against the limits; at least MIN_BYTES
@@ -256,8 +298,9 @@ class Gpu:
         """The most bytes one buffer binding holds."""
         return min(self.limits["max-storage-buffer-binding-size"], self.limits["max-buffer-size"])
 
-    def bindings(self, method: str) -> tuple[int, ...]:
-        return BINDINGS[method]
+    def bindings(self, method: str, hardware: bool = False) -> tuple[int, ...]:
+        b = BINDINGS[method]
+        return tuple(k for k in b if k != 2) + TEXTURE_BINDINGS if hardware else b
 
     def check_size(self, nbytes: int, name: str):
         cap = self.binding_cap()
@@ -270,8 +313,9 @@ class Gpu:
 
     def bind_group(self, pipeline, group: int, buffers: dict):
         layout = pipeline.get_bind_group_layout(group)
+        buffer_type = self.wgpu.GPUBuffer
         entries = [
-            {"binding": b, "resource": r if isinstance(r, dict) else {"buffer": r}}
+            {"binding": b, "resource": {"buffer": r} if isinstance(r, buffer_type) else r}
             for b, r in buffers.items()
         ]
         return self.device.create_bind_group(layout=layout, entries=entries)
@@ -333,7 +377,7 @@ def gpu(spec: str | None = None, hardware_only: bool = False) -> Gpu:
 
 class WebGpuBackend(Backend):
     name = "webgpu"
-    sampling_modes = ("software",)
+    sampling_modes = ("software", "hardware")
 
     def available(self) -> bool:
         return not unavailable_reason()
@@ -342,13 +386,11 @@ class WebGpuBackend(Backend):
         return unavailable_reason()
 
     def sampling_mode(self, value=None) -> str:
-        if value in (None, "software"):
+        """ "software" (default: the CPU's formula) or "hardware" (3D texture filtering)."""
+        if value is None:
             return "software"
-        if value == "hardware":
-            raise ValueError(
-                "sampling='hardware' (3D texture filtering) is not in the WebGPU backend yet; "
-                "use sampling='software' or backend='cuda'"
-            )
+        if value in self.sampling_modes:
+            return value
         raise ValueError(f"sampling must be None, 'software' or 'hardware', got {value!r}")
 
     def prepare(self, job):
@@ -356,20 +398,23 @@ class WebGpuBackend(Backend):
         return cpu_backend.CPU.prepare(job)
 
     def run(self, job, prepared=None, progress=None):
-        self.sampling_mode(job.sampling)
+        job = dataclasses.replace(job, sampling=self.sampling_mode(job.sampling))
+        hardware = job.sampling == "hardware"
         views = job.camera.nu * job.camera.nv
         if views > MAX_VIEWS:
             raise ValueError(f"the WebGPU backend renders at most {MAX_VIEWS} views, got {views}")
         g = gpu()
-        work = cuda.host_work(job, prepared)
+        if hardware:
+            g.texture_format(job.volume.data.dtype.name)  # one the adapter can filter
+        work = cuda.host_work(job, prepared, g.limits["max-texture-dimension-3d"])
         # Before any device work of this render: what cannot be split must fit one binding;
         # the light field and sub-buffers go in batches of views (one view must fit).
         for part, nbytes in work.needs.items():
-            if part not in BATCHED:
+            if part not in BATCHED and "texture" not in part:  # textures: their own limits
                 g.check_size(nbytes, part)
         launch.view_batches(work, job.camera, g.binding_cap())
         stats = work.stats
-        stats.update(device=g.name, sampling="software")
+        stats.update(device=g.name, sampling=job.sampling)
         stats.pop("defines", None)
         t0 = time.perf_counter()
         entries = (
@@ -378,7 +423,7 @@ class WebGpuBackend(Backend):
             else (f"lfdvr_{job.method}",)
         )
         for entry in entries:  # compiled once per process and variant
-            g.pipeline(job.volume.data.dtype.name, bool(job.march.shading), entry)
+            g.pipeline(job.volume.data.dtype.name, bool(job.march.shading), entry, hardware)
         stats["t_compile"] = time.perf_counter() - t0
         images, extra = launch.execute(g, work, job)
         stats.update(extra)

@@ -81,17 +81,55 @@ def kernel_sources() -> dict[str, str]:
     return {f: (KERNEL_DIR / f).read_text() for f in (*SOURCES, ENTRY)}
 
 
+#: Software sampling: the CPU's formula on the voxel words.
+SOFTWARE_TRILINEAR = """
+fn trilinear(q: vec3<f32>) -> f32 { return trilinear_software(q); }
+"""
+
+#: Hardware sampling: the texture unit's trilinear filter. Texel centres sit at integer + 0.5,
+#: so voxel q is texel coordinate q + blk.tex; normalised (unorm) texels are scaled back.
+HARDWARE_TRILINEAR = """
+@group(0) @binding(15) var volume_texture: texture_3d<f32>;
+@group(0) @binding(16) var volume_sampler: sampler;
+
+fn trilinear(q: vec3<f32>) -> f32 {
+    let size = vec3<f32>(textureDimensions(volume_texture));
+    let t = textureSampleLevel(volume_texture, volume_sampler, (q + blk.tex) / size, 0.0);
+    return TEXTURE_SCALE * t.r;
+}
+"""
+
+#: Texture formats of hardware sampling by voxel type (as the CUDA backend's texture_dtype:
+#: 8- and 16-bit unsigned voxels as normalised texels, the rest widened to float32), with
+#: the factor that undoes the normalisation.
+TEXTURE_FORMATS = {"uint8": ("r8unorm", 255.0), "uint16": ("r16unorm", 65535.0)}
+FLOAT_TEXTURE = ("r32float", 1.0)
+
+
+def texture_format(dtype_name: str, unorm16: bool = True) -> tuple[str, float]:
+    """The texture format of a voxel type and its scale; uint16 falls back to float32 (exact)
+    where the adapter has no 16-bit normalised formats."""
+    fmt = TEXTURE_FORMATS.get(dtype_name, FLOAT_TEXTURE)
+    if fmt[0] == "r16unorm" and not unorm16:
+        return FLOAT_TEXTURE
+    return fmt
+
+
 @functools.cache
-def module_source(dtype_name: str, shading: bool) -> str:
-    """The WGSL source of one variant."""
+def module_source(
+    dtype_name: str, shading: bool, hardware: bool = False, scale: float = 1.0
+) -> str:
+    """The WGSL source of one variant (`scale`: the hardware texels' normalisation)."""
     kind = voxel_kind(dtype_name)
     prelude = [f"const {k}: u32 = {i}u;" for i, k in enumerate(KIND_NAMES)]
     prelude += [
         f"const VOXEL_KIND: u32 = {kind}u;",
         f"const SHADING: bool = {'true' if shading else 'false'};",
+        f"const TEXTURE_SCALE: f32 = {float(scale)!r};",
     ]
     src = kernel_sources()
-    parts = ["\n".join(prelude), records_wgsl(), src[ENTRY]] + [src[f] for f in SOURCES]
+    sampler = HARDWARE_TRILINEAR if hardware else SOFTWARE_TRILINEAR
+    parts = ["\n".join(prelude), records_wgsl(), src[ENTRY], sampler] + [src[f] for f in SOURCES]
     return "\n\n".join(parts)
 
 

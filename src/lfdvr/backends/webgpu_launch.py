@@ -144,13 +144,24 @@ def execute(g, work, job) -> tuple[np.ndarray, dict]:
     W, H = c.width, c.height
     views = c.nu * c.nv
     dtype_name, shading = data.dtype.name, bool(job.march.shading)
+    hardware = work.sampling == "hardware"
     cap = g.binding_cap()
     batches = view_batches(work, c, cap)
     out: dict = {"view_batches": len(batches)}
     th = time.perf_counter()
     lo, hi = tf.value_range
     params = _core.launch_params(*volume_args(volume), tf.table, lo, hi, c, job.march)
-    if method == "bricked":
+    if hardware:
+        fmt = g.texture_format(dtype_name)[0]
+        tex_dtype = cm.texture_dtype(data.dtype)
+        if tex_dtype == np.uint16 and fmt == "r32float":
+            tex_dtype = np.dtype(np.float32)
+        if method == "bricked":
+            host_voxels = cm.pack_atlas(data, work.launch, work.atlas_shape, tex_dtype)
+            out["pool_bytes"] = int(host_voxels.nbytes)
+        else:
+            host_voxels = data.astype(tex_dtype, copy=False)
+    elif method == "bricked":
         pool = _core.pack_pool(*volume_args(volume), work.prepared, work.apron).view(data.dtype)
         host_voxels = wc.pack_voxels(pool)
         out["pool_bytes"] = int(pool.nbytes)
@@ -162,9 +173,12 @@ def execute(g, work, job) -> tuple[np.ndarray, dict]:
     common = {
         0: g.buffer(params, "launch parameters", uniform=True),
         1: g.buffer(np.ascontiguousarray(tf.table, np.float32), "transfer function"),
-        2: g.buffer(host_voxels, "brick pool" if method == "bricked" else "volume"),
         4: g.zeros(4 * 256, "sample counters"),
     }
+    if hardware:
+        common[15], common[16] = g.texture(host_voxels, fmt)
+    else:
+        common[2] = g.buffer(host_voxels, "brick pool" if method == "bricked" else "volume")
     if method == "octree":
         common[5] = g.buffer(wc.pack_voxels(np.asarray(work.octree["empty"], np.uint8)), "octree")
         rec = cm.records(work.octree["record"], cm.OCTREE_PARAMS).copy()
@@ -188,10 +202,11 @@ def execute(g, work, job) -> tuple[np.ndarray, dict]:
         if method == "bricked":
             _bricked_batch(g, work, job, common, image, v0, v1, timer, out, t1)
         else:
-            pipe = g.pipeline(dtype_name, shading, f"lfdvr_{method}")
+            pipe = g.pipeline(dtype_name, shading, f"lfdvr_{method}", hardware)
             wave = np.zeros(WAVE_BYTES // 4, np.uint32)
             wave[10] = v0
-            group0 = g.bind_group(pipe, 0, {k: common[k] for k in g.bindings(method)} | {3: image})
+            binds = {k: common[k] for k in g.bindings(method, hardware)} | {3: image}
+            group0 = g.bind_group(pipe, 0, binds)
             group1 = g.bind_group(pipe, 1, {0: g.buffer(wave, "wave record", uniform=True)})
             out["t_upload"] += time.perf_counter() - t1
             grid = (_ceil(W, 8), _ceil(H, 8), v1 - v0)
@@ -211,6 +226,7 @@ def _bricked_batch(g, work, job, common, image, v0, v1, timer, out, t1):
     """One batch of the brick-major render: its waves, then its compositing."""
     c = job.camera
     dtype_name, shading = job.volume.data.dtype.name, bool(job.march.shading)
+    hardware = work.sampling == "hardware"
     L = batch_launch(work.launch, v0, v1)
     waves = work.waves if L is work.launch else cm.make_waves(L, cuda.wave_mode())
     has_ended = float(job.march.ert) < 1.0
@@ -254,9 +270,9 @@ def _bricked_batch(g, work, job, common, image, v0, v1, timer, out, t1):
         records[i, : len(record)] = record
         grids.append((gx, gy))
     wave_buf = g.buffer(records, "wave records", uniform=True)
-    pipe = g.pipeline(dtype_name, shading, "lfdvr_bricked")
-    comp = g.pipeline(dtype_name, shading, "lfdvr_composite")
-    group0 = g.bind_group(pipe, 0, {k: binds[k] for k in g.bindings("bricked")})
+    pipe = g.pipeline(dtype_name, shading, "lfdvr_bricked", hardware)
+    comp = g.pipeline(dtype_name, shading, "lfdvr_composite", hardware)
+    group0 = g.bind_group(pipe, 0, {k: binds[k] for k in g.bindings("bricked", hardware)})
     wave_groups = [
         g.bind_group(
             pipe, 1, {0: {"buffer": wave_buf, "offset": i * WAVE_STRIDE, "size": WAVE_BYTES}}

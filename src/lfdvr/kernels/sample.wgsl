@@ -8,11 +8,13 @@
 // voxels four to a word, 16-bit two to a word, little end first.
 
 // The voxel block a ray samples: the whole volume (offset 0, origin 0) or a
-// pooled brick (VoxelBlock<T> of shared.h), in voxels.
+// pooled brick (VoxelBlock<T> of shared.h), in voxels; with hardware
+// sampling, where its voxels sit in the 3D texture (texel coordinate q + tex).
 struct Block {
     offset: u32,
     x0: i32, y0: i32, z0: i32,
     stride_y: u32, stride_z: u32,
+    tex: vec3<f32>,
 }
 
 var<private> blk: Block;
@@ -78,7 +80,9 @@ fn load_voxel(i: u32) -> f32 {
 }
 
 // Trilinear value at index-space q; the cell floor(q) is clamped to [0, n-2].
-fn trilinear(q: vec3<f32>) -> f32 {
+// (The module's `trilinear` is this, or the texture's filter with hardware
+// sampling: webgpu_compile.py writes it per variant.)
+fn trilinear_software(q: vec3<f32>) -> f32 {
     let i = clampi(i32(floor(q.x)), 0, P.nx - 2);
     let j = clampi(i32(floor(q.y)), 0, P.ny - 2);
     let k = clampi(i32(floor(q.z)), 0, P.nz - 2);

@@ -59,7 +59,7 @@ fn count_samples(local_index: u32, group: vec3<u32>, groups: vec3<u32>) {
 }
 
 fn whole_volume() -> Block {
-    return Block(0u, 0, 0, 0, u32(P.nx), u32(P.nx) * u32(P.ny));
+    return Block(0u, 0, 0, 0, u32(P.nx), u32(P.nx) * u32(P.ny), vec3<f32>(0.5));
 }
 
 // The ray of a ray caster's pixel, over a transparent accumulator (the
@@ -107,7 +107,8 @@ fn brick_pixel(b: BrickLaunch, e: EntryLaunch, sb: SubBuffer, x: i32, y: i32) {
     if (W.has_ended != 0u && atomicLoad(&ended[pixel]) < u32(e.buffer)) { return; }
     let bb = brick_bounds(b.size, vec3<i32>(b.nbx, b.nby, b.nbz), vec3<i32>(b.bx, b.by, b.bz));
     let r = pixel_ray(e.view, x, y);
-    blk = Block(b.pool_offset, b.x0, b.y0, b.z0, u32(b.sx), u32(b.sx) * u32(b.sy));
+    let tex = vec3<f32>(f32(b.ax - b.x0) + 0.5, f32(b.ay - b.y0) + 0.5, f32(b.az - b.z0) + 0.5);
+    blk = Block(b.pool_offset, b.x0, b.y0, b.z0, u32(b.sx), u32(b.sx) * u32(b.sy), tex);
     acc = vec4<f32>(subbuf[px], subbuf[px + 1u], subbuf[px + 2u], subbuf[px + 3u]);
     ray_dir = r.dir;
     march_brick(r, bb, W.leaf, vec3<i32>(W.lnx, W.lny, W.lnz));
