@@ -176,7 +176,7 @@ def add_parser(subparsers):
     opt.add_argument(
         "--sampling",
         choices=["software", "hardware"],
-        help="CUDA only: hardware = 3D texture filtering (faster, looser; docs/cuda.md)",
+        help="CUDA and WebGPU: hardware = 3D texture filtering (faster, looser; docs/cuda.md)",
     )
     opt.add_argument(
         "--ert",
@@ -423,7 +423,11 @@ def _world(args):
     """MPI.COMM_WORLD for --distributed (None without it); a missing mpi4py is a usage error."""
     if not args.distributed:
         return None
-    if args.method != "bricked" or args.backend == "cuda" or args.sampling == "hardware":
+    if (
+        args.method != "bricked"
+        or args.backend in ("cuda", "webgpu")
+        or args.sampling == "hardware"
+    ):
         args.parser.error("--distributed renders with the bricked renderer on the CPU")
     try:
         from mpi4py import MPI

@@ -24,7 +24,7 @@ class Backend:
             return value
         if value in ("software", "hardware"):
             raise ValueError(
-                f"sampling={value!r} (3D texture filtering) needs backend='cuda'; the "
+                f"sampling={value!r} (3D texture filtering) needs backend='cuda' or 'webgpu'; the "
                 f"{self.name.upper()} backend samples in {', '.join(self.sampling_modes)} only"
             )
         raise ValueError(f"sampling must be None, 'software' or 'hardware', got {value!r}")
