@@ -6,6 +6,7 @@ import asyncio
 import threading
 
 from .calibration import load_calibration, parse_calibration
+from .client_render import check_mode
 from .rig import Orbit, TFEdit
 from .server import ViewerServer
 from .timeline import Steps
@@ -75,6 +76,7 @@ def view(
     calibration=None,
     playing=True,
     open_browser=False,
+    render="auto",
     **render_options,
 ) -> ViewerHandle:
     """Serve a live view of `source` (a Volume, a 3D/4D array, a list of Volumes, a path,
@@ -84,6 +86,10 @@ def view(
     orbit; default 8x6 views of 128^2. `tf` (a TransferFunction or a preset
     name) the starting colours. `quilt=(cols, rows)` sends a horizontal rig as a
     Looking Glass quilt. `calibration` is a visual.json path or dict.
+    `render` is where the light field is drawn: "server" (frames from this process),
+    "client" (the page renders it with WebGPU from the volume, falling back to server
+    frames where it cannot) or "auto" (the default: as "client", but a page with only a
+    software WebGPU adapter takes server frames); see docs/viewer.md.
     `render_options` go to lfdvr.Renderer (backend, method, shading, ...).
     """
     from .._transfer import TransferFunction
@@ -125,6 +131,7 @@ def view(
         port=port,
         calibration=calibration,
         playing=playing,
+        render=check_mode(render),
         **render_options,
     )
     handle = ViewerHandle(server)

@@ -35,6 +35,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--backend", choices=["auto", "cpu", "cuda", "webgpu"], default="auto")
     p.add_argument("--shading", action="store_true", help="headlight Blinn-Phong shading")
     p.add_argument(
+        "--render",
+        choices=["auto", "client", "server"],
+        default="auto",
+        help="where the light field is drawn: the page's GPU (WebGPU) or this process "
+        "(auto: the page where it has a hardware WebGPU adapter)",
+    )
+    p.add_argument(
         "--lossless",
         action="store_true",
         help="render every step (default: the latest, dropping steps that wait)",
@@ -97,6 +104,7 @@ def run(args) -> int:
         open_browser=not args.no_browser,
         backend=args.backend,
         shading=True if args.shading else None,
+        render=args.render,
     )
     handle.server.player.set_fps(args.fps)
     print(

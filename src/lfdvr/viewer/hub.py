@@ -228,7 +228,7 @@ class Hub:
         for client in list(self.clients):
             if client.closed:
                 self.clients.discard(client)
-            else:
+            elif getattr(client, "side", None) != "client":  # a page that renders gets volumes
                 client.offer(frame_id, data, done)
 
     def say_all(self, message: dict):

@@ -86,6 +86,21 @@ def _range(name, v):
     return (lo, hi)
 
 
+def _choice(*values):
+    def check(name, v):
+        if v not in values:
+            raise MessageError(f"{name} must be one of {', '.join(values)}, got {v!r}")
+        return v
+
+    return check
+
+
+def _note(name, v):
+    if not isinstance(v, str) or len(v) > 300:
+        raise MessageError(f"{name} must be a string of at most 300 characters")
+    return v
+
+
 # type -> {field: (checker, required)}
 SCHEMA = {
     "ack": {"frame": (_integer(0, 2**53), True)},
@@ -106,6 +121,12 @@ SCHEMA = {
         "points": (_points, False),
         "range": (_range, False),
         "interacting": (_boolean, False),
+    },
+    # Which side renders this page's light field (client_render.py), and why.
+    "render": {
+        "side": (_choice("client", "server"), True),
+        "reason": (_note, False),
+        "adapter": (_note, False),
     },
 }
 

@@ -123,4 +123,5 @@ class TFEdit:
             "preset": self.preset,
             "range": list(self.value_range),
             "points": [list(p) for p in self.points] or self.default_points(),
+            "edited": bool(self.points),  # the points replace the preset's opacity
         }

@@ -20,7 +20,7 @@ from aiohttp import WSMsgType, web
 
 from .._render import make_job
 from .._stream import Renderer, StepError
-from . import encode
+from . import client_render, encode
 from .hub import Hub
 from .protocol import MessageError, load_json, pack_frame, parse_message
 from .rig import Orbit, TFEdit
@@ -72,6 +72,7 @@ class ViewerServer:
         playing=True,
         send_timeout=10.0,
         ack_timeout=30.0,
+        render="auto",
         **render_options,
     ):
         self.steps, self.orbit, self.tf_edit = steps, orbit, tf
@@ -90,6 +91,7 @@ class ViewerServer:
         )
         self.player = Player(steps, playing=playing)
         self.hub = Hub(send_timeout=send_timeout, ack_timeout=ack_timeout)
+        self.feed = client_render.ClientFeed(self, render)  # pages that render themselves
         self.frame_id = 0
         self.pipeline_dropped = 0
         self._dirty: dict = {}  # clients with pending changes, in order of arrival
@@ -107,6 +109,8 @@ class ViewerServer:
 
     # -- the render side (its own thread) ---------------------------------------
     def _render_loop(self):
+        if self.feed.mode != "server":
+            return self.feed.serve()  # client_render.py: frames only while a page wants them
         retry = False
         while not self._closing.is_set():
             try:
@@ -237,6 +241,7 @@ class ViewerServer:
             "presets": list(self.tf_edit.presets),
             "data_range": [lo, hi],
             "calibration": self.calibration,
+            "render": self.feed.info(),
         }
 
     def receive(self, client, data):
@@ -246,6 +251,9 @@ class ViewerServer:
         try:
             msg = parse_message(data)
             request_type = msg["type"]
+            if request_type == "render":  # which side renders this page's light field
+                self.feed.set_side(client, msg)
+                return
             if request_type == "ack":
                 if not client.ack(msg["frame"]):
                     raise MessageError(f"frame {msg['frame']} is not awaiting acknowledgement")
@@ -377,6 +385,7 @@ class ViewerServer:
         ws = web.WebSocketResponse(heartbeat=20.0, compress=False, max_msg_size=MAX_WS_BYTES)
         await ws.prepare(request)
         client = self.hub.add(ws)
+        self.feed.joined(client)
         client.say(self.info())
         try:
             async for msg in ws:
@@ -394,6 +403,7 @@ class ViewerServer:
         app.router.add_get("/", self._page)
         app.router.add_get("/ws", self._ws)
         app.router.add_get("/static/{name}", self._static)
+        app.router.add_get("/kernels/{dtype}/{shading}.wgsl", client_render.kernel_route(self))
         app.router.add_get("/favicon.ico", _no_content)
         return app
 

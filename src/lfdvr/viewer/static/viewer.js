@@ -2,6 +2,7 @@
 // shows one view chosen by the pointer (no round trip), steers playback, camera and TF.
 import { Lenticular, parseCalibration } from "./lenticular.js";
 import { TFEditor } from "./tfeditor.js";
+import { ClientRender, isVolumeMessage } from "./client_render.js";
 
 const $ = (id) => document.getElementById(id);
 const view = $("view"), ctx = view.getContext("2d");
@@ -22,10 +23,17 @@ ws.binaryType = "arraybuffer";
 const send = (msg) => { if (ws.readyState === WebSocket.OPEN) ws.send(JSON.stringify(msg)); };
 S.send = send;
 ws.onclose = () => { $("overlay").textContent = "disconnected"; };
-ws.onmessage = (e) => (typeof e.data === "string" ? onText(JSON.parse(e.data)) : onFrame(e.data));
+ws.onmessage = (e) => (typeof e.data === "string" ? onText(JSON.parse(e.data))
+  : isVolumeMessage(e.data) ? client.onVolume(e.data) : onFrame(e.data));
+
+// The page's own WebGPU render (client_render.js), where the server's mode allows it.
+const client = new ClientRender(S, {
+  send, token, draw: () => draw(), overlay: () => showOverlay(), step: (h) => showStep(h),
+  histogram: (h) => tfEditor.setHistogram(h),
+});
 
 function onText(msg) {
-  if (msg.type === "info") { S.info = msg; onInfo(msg); onState(msg); }
+  if (msg.type === "info") { S.info = msg; onInfo(msg); onState(msg); client.start(msg); }
   else if (msg.type === "state") onState(msg);
   else if (msg.type === "stats") S.stats = msg;
   else if (msg.type === "error") { S.lastError = msg; $("error").textContent = msg.message; }
@@ -33,6 +41,7 @@ function onText(msg) {
 
 let decoding = Promise.resolve();
 function onFrame(buf) {
+  if (client.active) return;  // sent before the server knew this page renders: not awaited
   const n = new DataView(buf).getUint32(4, true);
   const header = JSON.parse(new TextDecoder().decode(new Uint8Array(buf, 8, n)));
   const blob = new Blob([new Uint8Array(buf, 8 + n)], { type: "image/jpeg" });
@@ -106,10 +115,12 @@ function setView(i, j, eventTime) {
 
 // --- overlay and labels -------------------------------------------------------------
 function showOverlay() {
-  const h = S.header; if (!h) return;
+  if (client.active) { $("overlay").textContent = client.overlayText(); return; }
+  const why = S.sideReason ? `server renders: ${S.sideReason}\n` : "";
+  const h = S.header; if (!h) { if (why) $("overlay").textContent = why; return; }
   const d = S.drawn, rate = d.length > 1 ? (1000 * (d.length - 1)) / (d[d.length - 1] - d[0]) : 0;
   const t = h.timings, f = (x) => (x == null ? "-" : x.toFixed(1));
-  $("overlay").textContent =
+  $("overlay").textContent = why +
     `${rate.toFixed(1)} light fields/s   latency ${f(S.stats.latency_ms)} ms   ` +
     `dropped ${h.dropped} steps + ${S.clientDropped} frames\n` +
     `ingest ${f(t.ingest)}  prepare ${f(t.prepare)}  render ${f(t.render)}  ` +
@@ -133,7 +144,9 @@ function onInfo(info) {
 }
 
 function onState(st) {
+  if (dragging && S.state) st.camera = S.state.camera;  // the drag goes on from the page's own
   S.state = st;
+  client.syncState(st, { camera: !!dragging, tf: tfEditor.dragging !== null });
   $("play").textContent = st.playing ? "pause" : "play";
   for (const k of ["azimuth", "elevation", "zoom", "cone"]) if (!dragging) $(k).value = st.camera[k];
   if (!tfEditor.dragging) {
@@ -185,6 +198,7 @@ let pendingCamera = null;
 function sendCamera(interacting) {
   // Coalesced to one message per animation frame while dragging.
   const c = S.state.camera;
+  client.setCamera(c);  // drawn here at once where the page renders
   const msg = { type: "camera", azimuth: c.azimuth, elevation: c.elevation, zoom: c.zoom, cone: c.cone, interacting };
   if (!interacting) { pendingCamera = null; send(msg); return; }
   if (!pendingCamera) requestAnimationFrame(() => { if (pendingCamera) send(pendingCamera); pendingCamera = null; });
@@ -236,9 +250,14 @@ $("calfile").onchange = async () => {
 // --- transfer function ----------------------------------------------------------------
 const tfEditor = new TFEditor($("tf"), (points, interacting) => sendTF({ points, interacting }));
 function sendTF(extra) {
-  send({ type: "tf", range: [Number($("lo").value), Number($("hi").value)], interacting: false, ...extra });
+  const range = [Number($("lo").value), Number($("hi").value)];
+  client.setTF(extra.points ? { range, points: extra.points, edited: true } : { range });
+  send({ type: "tf", range, interacting: false, ...extra });
 }
-$("preset").onchange = () => send({ type: "tf", preset: $("preset").value });
+$("preset").onchange = () => {
+  client.setTF({ preset: $("preset").value, edited: false });
+  send({ type: "tf", preset: $("preset").value });
+};
 $("lo").onchange = $("hi").onchange = () => sendTF({});
 $("fullrange").onclick = () => {
   const [lo, hi] = S.info.data_range;

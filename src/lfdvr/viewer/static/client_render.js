@@ -1,0 +1,224 @@
+// Client rendering: which side draws this page's light field, and the page's side of it.
+// The server's info message says the mode ("server", "client", "auto"); in client and
+// auto modes the page opens WebGPU, tells the server {"type": "render", "side": ...}, and
+// then receives each step's volume once (b"LFVV" messages, lfdvr/viewer/volume_wire.py),
+// renders it, draws the atlas, and acknowledges it (at most 2 unacknowledged, as frames).
+// Orbit, zoom, view cone and TF edits re-render here at once; they still go to the server,
+// which keeps the other pages in step. Any failure falls back to server frames, its reason
+// in the overlay.
+import { GpuUnavailable, openGpu } from "./gpu_render.js";
+
+const MAGIC = "LFVV";
+const HOLD_MS = 800;  // a local edit wins over the server's echo of older values this long
+
+export function isVolumeMessage(buf) {
+  const b = new Uint8Array(buf, 0, 4);
+  return String.fromCharCode(...b) === MAGIC;
+}
+
+function decodeFloats(b64) {
+  const s = atob(b64), bytes = new Uint8Array(s.length);
+  for (let i = 0; i < s.length; i++) bytes[i] = s.charCodeAt(i);
+  return new Float32Array(bytes.buffer);
+}
+
+async function inflate(bytes) {
+  const stream = new Blob([bytes]).stream().pipeThrough(new DecompressionStream("deflate"));
+  return new Response(stream).arrayBuffer();
+}
+
+function unshuffle(planes, itemsize) {
+  if (itemsize === 1) return planes;
+  const src = new Uint8Array(planes), n = src.length / itemsize, out = new Uint8Array(src.length);
+  for (let k = 0; k < itemsize; k++) {
+    const plane = src.subarray(k * n, (k + 1) * n);
+    for (let i = 0, o = k; i < n; i++, o += itemsize) out[o] = plane[i];
+  }
+  return out.buffer;
+}
+
+const ITEMSIZE = { float32: 4, uint8: 1, uint16: 2, int8: 1, int16: 2, float16: 2 };
+
+export class ClientRender {
+  // S: the page's shared state (window.lfv); hooks: {send, draw, overlay, step, histogram,
+  // token, serverState}
+  constructor(S, hooks) {
+    this.S = S;
+    this.hooks = hooks;
+    this.gpu = null;
+    this.local = null;        // {camera, tf}: what the page renders
+    this.touched = { camera: -1e9, tf: -1e9 };
+    this.pending = [];        // volume messages received, not yet rendered
+    this.busy = false;
+    this.dirty = false;
+    this.drawnAt = [];
+    Object.assign(S, {
+      side: "server", sideReason: "", adapter: null, renders: 0, volumes: 0, volumeBytes: null,
+      rawBytes: null, renderTimings: null, editToPixelsMs: null, gpuError: null,
+    });
+    S.readLightField = () => (this.gpu ? this.gpu.readLightField() : Promise.resolve(null));
+  }
+
+  get active() { return this.S.side === "client"; }
+
+  // The info message: starts WebGPU where the server's mode allows it.
+  async start(info) {
+    const r = info.render || { mode: "server" };
+    this.info = r;
+    this.views = info.views; this.viewSize = info.view_size; this.layout = info.layout;
+    if (r.mode === "server") { this.S.sideReason = "the server renders (render='server')"; return; }
+    this.S.side = "probing";
+    this.base = Object.fromEntries(Object.entries(r.tf_tables).map(([k, v]) => [k, decodeFloats(v)]));
+    this.local = { camera: { ...info.camera }, tf: { ...info.tf } };
+    try {
+      this.gpu = await openGpu();
+      this.S.adapter = `${this.gpu.adapter.name}${this.gpu.adapter.software ? " (software)" : ""}`;
+      if (this.gpu.adapter.software && r.mode === "auto") {
+        throw new GpuUnavailable(`only a software WebGPU adapter (${this.gpu.adapter.name}); render='client' takes it`);
+      }
+      this.gpu.onLost = (why) => this.fallback(`the WebGPU device was lost: ${why}`);
+      const shading = r.march.shading ? "shaded" : "plain";
+      await this.gpu.pipeline(this.url("float32", shading), "float32", shading, r.method);  // compiles here, or falls back
+    } catch (err) {
+      this.fallback(err instanceof GpuUnavailable ? err.message : `WebGPU failed: ${err.message}`);
+      return;
+    }
+    this.S.side = "client";
+    this.S.sideReason = "";
+    this.hooks.send({ type: "render", side: "client", adapter: this.S.adapter.slice(0, 300) });
+    this.hooks.overlay();
+  }
+
+  url(dtype, shading) {
+    const token = this.hooks.token;
+    return this.info.kernels.replace("{dtype}", dtype).replace("{shading}", shading) +
+      (token ? `?token=${encodeURIComponent(token)}` : "");
+  }
+
+  fallback(reason) {
+    const wasClient = this.S.side === "client" || this.S.side === "probing";
+    this.S.side = "server";
+    this.S.sideReason = reason;
+    this.pending = [];
+    if (this.gpu) { try { this.gpu.destroy(); } catch (_) { /* already gone */ } this.gpu = null; }
+    if (wasClient) this.hooks.send({ type: "render", side: "server", reason: reason.slice(0, 300) });
+    this.hooks.overlay();
+  }
+
+  // --- volumes ---------------------------------------------------------------------
+  onVolume(buf) {
+    const n = new DataView(buf).getUint32(4, true);
+    const header = JSON.parse(new TextDecoder().decode(new Uint8Array(buf, 8, n)));
+    if (!this.active) return;  // sent before the page fell back: not awaited any more
+    this.S.volumes += 1;
+    this.S.volumeBytes = buf.byteLength;
+    this.S.rawBytes = header.bytes;
+    this.pending.push({ header, payload: new Uint8Array(buf, 8 + n) });
+    this.pump();
+  }
+
+  // Local camera or TF changes (from the page's own controls).
+  setCamera(camera) { if (!this.local) return; this.local.camera = { ...camera }; this.touched.camera = performance.now(); this.changed(); }
+  setTF(tf) {
+    if (!this.local) return;
+    this.local.tf = { ...this.local.tf, ...tf };
+    this.touched.tf = performance.now();
+    this.editAt = performance.now();
+    this.changed();
+  }
+
+  // A server state message: taken where the page has not just edited that part itself.
+  syncState(st, holding) {
+    if (!this.local) return;
+    const now = performance.now();
+    let changed = false;
+    if (!holding.camera && now - this.touched.camera > HOLD_MS && JSON.stringify(st.camera) !== JSON.stringify(this.local.camera)) {
+      this.local.camera = { ...st.camera }; changed = true;
+    }
+    if (!holding.tf && now - this.touched.tf > HOLD_MS && JSON.stringify(st.tf) !== JSON.stringify(this.local.tf)) {
+      this.local.tf = { ...st.tf }; changed = true;
+    }
+    if (changed) this.changed();
+  }
+
+  changed() { if (this.active && this.gpu && this.gpu.volume) { this.dirty = true; this.pump(); } }
+
+  // One thing at a time: the newest volume (older ones acknowledged unrendered), else a
+  // re-render when the rig or TF changed meanwhile.
+  async pump() {
+    if (this.busy) return;
+    this.busy = true;
+    try {
+      while (this.active && (this.pending.length || this.dirty)) {
+        let volume = null;
+        if (this.pending.length) {
+          const skipped = this.pending.splice(0, this.pending.length - 1);
+          for (const v of skipped) this.hooks.send({ type: "ack", frame: v.header.volume });
+          this.S.clientDropped += skipped.length;
+          volume = this.pending.shift();
+        }
+        this.dirty = false;
+        await this.renderOnce(volume);
+      }
+    } catch (err) {
+      this.fallback(err instanceof GpuUnavailable ? err.message : `the page's render failed: ${err.message}`);
+    } finally {
+      this.busy = false;
+    }
+  }
+
+  async renderOnce(volume) {
+    const S = this.S, t0 = performance.now();
+    let load = null;
+    if (volume) {
+      const h = volume.header;
+      let bytes = h.codec === "deflate" ? await inflate(volume.payload) : volume.payload.slice().buffer;
+      if (h.shuffle) bytes = unshuffle(bytes, ITEMSIZE[h.dtype]);
+      const t1 = performance.now();
+      load = { decode: t1 - t0, ...this.gpu.setVolume(h, bytes, this.info.octree_leaf) };
+    }
+    const h = this.gpu.volume.header, L = this.local;
+    const edit = this.editAt;
+    const out = await this.gpu.render({
+      url: (dtype, shading) => this.url(dtype, shading), method: this.info.method, info: this.info,
+      orbit: L.camera, tf: L.tf, base: this.base[L.tf.preset] || this.base.fire,
+      views: this.views, viewSize: this.viewSize, layout: this.layout,
+    });
+    if (S.atlas) S.atlas.close();
+    S.atlas = out.bitmap;
+    S.header = {
+      frame: h.volume, step: h.step, steps: h.steps, first: h.first, time: h.time, stamp: h.stamp,
+      done: h.done, views: this.views, view_size: this.viewSize, layout: this.layout, full: true,
+      playing: h.playing, dropped: h.dropped || 0, histogram: h.histogram, timings: {}, quality: null,
+    };
+    this.hooks.draw();
+    S.renders += 1;
+    S.renderTimings = { ...(S.renderTimings || {}), ...(load || {}), ...out.timings };
+    if (edit != null && edit === this.editAt) { S.editToPixelsMs = performance.now() - edit; this.editAt = null; }
+    this.drawnAt.push(performance.now());
+    if (this.drawnAt.length > 30) this.drawnAt.shift();
+    if (volume) {
+      this.hooks.send({ type: "ack", frame: h.volume });
+      this.hooks.histogram(h.histogram);
+      this.hooks.step(S.header);
+    }
+    this.hooks.overlay();
+  }
+
+  rate() {
+    const d = this.drawnAt;
+    return d.length > 1 ? (1000 * (d.length - 1)) / (d[d.length - 1] - d[0]) : 0;
+  }
+
+  // The overlay's lines in client mode.
+  overlayText() {
+    const S = this.S, t = S.renderTimings || {}, f = (x) => (x == null ? "-" : x.toFixed(1));
+    const mb = (n) => (n == null ? "-" : `${(n / 2 ** 20).toFixed(2)} MiB`);
+    return `page renders (WebGPU ${this.info.method}): ${S.adapter}\n` +
+      `${this.rate().toFixed(1)} light fields/s   render ${f(t.render)} ms   GPU ${t.gpu == null ? "n/a" : `${f(t.gpu)} ms`}   ` +
+      `edit to pixels ${f(S.editToPixelsMs)} ms\n` +
+      `step on the wire ${mb(S.volumeBytes)} (voxels ${mb(S.rawBytes)})   decode ${f(t.decode)}  upload ${f(t.upload)}  ` +
+      `octree ${f(t.octree)} ms   dropped ${S.clientDropped} volumes\n` +
+      `view ${S.view[0]},${S.view[1]}  switch ${f(S.switchMs)} ms  ${this.viewSize[0]}x${this.viewSize[1]}`;
+  }
+}
