@@ -180,7 +180,7 @@ from lfdvr.io import read_quilt_metadata  # noqa: E402
 def test_quilt_stills_from_quilt_and_device(argv, name, views, tmp_path):
     assert main(SCENE + argv + ["--formats", "quilt", "--out", str(tmp_path)]) == 0
     [path] = tmp_path.glob("*_qs*.png")
-    assert path.name == "lightfield_0000" + name
+    assert path.name == ("heart_preview" if "--preview" in argv else "heart") + name
     meta = read_quilt_metadata(path)
     assert meta["LKGNumViews"] == views and meta["LKGType"] == "quilt"
     from PIL import Image
@@ -237,25 +237,39 @@ def test_quilt_video_is_named_like_a_still_and_streams_every_step(tmp_path, caps
         == 0
     )
     [video] = tmp_path.glob("*.mp4")
-    assert video.name == "lightfield_qs3x2a0.75.mp4"
+    assert video.name == "heart_qs3x2a0.75.mp4"
     meta, frames = _video_info(video)
     assert frames == 3 and meta["fps"] == 5 and tuple(meta["size"]) == (36, 32)
     err = capsys.readouterr().err
     assert "render+encode 3/3" in err  # stderr is not a terminal here: plain log lines
 
 
-def test_video_fps_comes_from_the_data_unless_given(tmp_path, monkeypatch):
-    import lfdvr.io
+def _nifti_4d(path, frame_time, units="sec"):
+    nib = pytest.importorskip("nibabel")
+    data = np.random.default_rng(0).random((10, 10, 10, 2)).astype(np.float32)
+    img = nib.Nifti1Image(data, np.eye(4))
+    img.header.set_xyzt_units("mm", units)
+    img.header["pixdim"][4] = frame_time
+    nib.save(img, str(path))
 
-    path = tmp_path / "seq.npy"
-    np.save(path, np.random.default_rng(0).random((2, 10, 10, 10), dtype=np.float32))
-    real = lfdvr.io.probe
-    monkeypatch.setattr(lfdvr.io, "probe", lambda *a, **k: {**real(*a, **k), "fps": 4.0})
+
+def test_video_fps_comes_from_the_files_frame_time_unless_given(tmp_path, capsys):
+    path = tmp_path / "seq.nii.gz"
+    _nifti_4d(path, 250.0, "msec")  # 4 steps a second
     common = ["render", str(path), "--quilt", "2x1", "--view-size", "8x8", "--formats", "mp4"]
     assert main(common + ["--out", str(tmp_path / "a")]) == 0
-    assert _video_info(next((tmp_path / "a").glob("*.mp4")))[0]["fps"] == 4
+    assert _video_info(tmp_path / "a" / "seq_qs2x1a1.mp4")[0]["fps"] == 4
     assert main(common + ["--fps", "12", "--out", str(tmp_path / "b")]) == 0
-    assert _video_info(next((tmp_path / "b").glob("*.mp4")))[0]["fps"] == 12
+    assert _video_info(tmp_path / "b" / "seq_qs2x1a1.mp4")[0]["fps"] == 12
+    _nifti_4d(path, 2000.0)  # 2000 s a step: not a rate to watch; the default, and a note
+    capsys.readouterr()
+    assert main(common + ["--out", str(tmp_path / "c")]) == 0
+    assert _video_info(tmp_path / "c" / "seq_qs2x1a1.mp4")[0]["fps"] == 10
+    assert "frame time, 2000 s" in capsys.readouterr().err
+    np.save(tmp_path / "plain.npy", np.zeros((2, 6, 6, 6), np.float32))  # no time: 10 fps
+    common[1] = str(tmp_path / "plain.npy")
+    assert main(common + ["--out", str(tmp_path / "d")]) == 0
+    assert _video_info(tmp_path / "d" / "plain_qs2x1a1.mp4")[0]["fps"] == 10
 
 
 # --- inputs, transfer functions, backgrounds --------------------------------------------------

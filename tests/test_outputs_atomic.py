@@ -294,7 +294,7 @@ def test_render_failing_mid_run_leaves_no_partial_file(tmp_path, disk_fills, cap
     out.mkdir()
     (out / "lf_0001_grid.png").write_bytes(b"previous step 1")
     disk_fills(after_files=1, room=30)  # step 0 is written, step 1 fails
-    rc = main(render_args(out, "--frames", "3"))
+    rc = main(render_args(out, "--frames", "3", "--overwrite"))
     err = capsys.readouterr().err
     assert rc != 0
     assert error_lines(err) == [f"lfdvr: error: cannot write {out}/lf_0001_grid.png: {NO_SPACE}"]
@@ -312,12 +312,12 @@ def test_render_through_a_planted_symlink_replaces_the_link(tmp_path):
     victim.write_bytes(b"not yours")
     out = tmp_path / "out"
     out.mkdir()
-    (out / "lf_0000_grid.png").symlink_to(victim)
-    (out / "lf_0000.npy").symlink_to(victim)
-    assert main(render_args(out, formats="grid,npy")) == 0
+    (out / "lf_grid.png").symlink_to(victim)
+    (out / "lf.npy").symlink_to(victim)
+    assert main(render_args(out, "--overwrite", formats="grid,npy")) == 0
     assert victim.read_bytes() == b"not yours"
-    assert not (out / "lf_0000_grid.png").is_symlink()
-    assert np.load(out / "lf_0000.npy").shape == (1, 4, 16, 16, 4)
+    assert not (out / "lf_grid.png").is_symlink()
+    assert np.load(out / "lf.npy").shape == (1, 4, 16, 16, 4)
 
 
 def test_ctrl_c_during_a_video_render_leaves_the_previous_video(tmp_path):
@@ -326,7 +326,7 @@ def test_ctrl_c_during_a_video_render_leaves_the_previous_video(tmp_path):
     out.mkdir()
     video = out / "lf_qs2x2a1.mp4"
     video.write_bytes(b"previous video")
-    args = render_args(out, "--frames", "400", formats="mp4")
+    args = render_args(out, "--frames", "400", "--overwrite", formats="mp4")
     proc = subprocess.Popen(
         [sys.executable, "-m", "lfdvr.cli", *args],
         stdout=subprocess.PIPE,
@@ -389,12 +389,12 @@ def test_a_render_to_a_full_disk_fails_and_keeps_the_previous_output(tiny_disk, 
         pytest.importorskip("imageio_ffmpeg")
     disk, fill = tiny_disk
     out = disk / "out"
-    rc, _, err = run_cli(render_args(out, formats=formats))
+    rc, _, err = run_cli(render_args(out, "--frames", "4", formats=formats))  # the same names
     assert rc == 0, err
     previous = {p.name: p.read_bytes() for p in out.iterdir()}
     assert previous
     fill(leave=2048)  # tmpfs counts whole pages: nothing is left
-    args = render_args(out, "--frames", "4", formats=formats)
+    args = render_args(out, "--frames", "4", "--overwrite", formats=formats)
     args[args.index("--view-size") + 1] = "64x64"
     args[args.index("--size") + 1] = "32"
     rc, _, err = run_cli(args)

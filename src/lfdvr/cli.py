@@ -33,7 +33,9 @@ SUBCOMMAND_MODULES = ("lfdvr.render_cli", "lfdvr.viewer.cli", "lfdvr.interleave_
 
 
 def cmd_demo(args) -> int:
-    run_demo(args.out, size=args.size, steps=args.steps, backend=args.backend)
+    run_demo(
+        args.out, size=args.size, steps=args.steps, backend=args.backend, overwrite=args.overwrite
+    )
     return 0
 
 
@@ -91,6 +93,9 @@ def _add_demo(sub):
     p.add_argument("--size", type=A.positive_int, default=128, help="voxels per side (128)")
     p.add_argument("--steps", type=A.positive_int, default=12, help="time steps (12)")
     p.add_argument("--backend", choices=["auto", "cpu", "cuda", "webgpu"], default="auto")
+    p.add_argument(
+        "--overwrite", action="store_true", help="replace an earlier demo's files in --out"
+    )
     p.set_defaults(func=cmd_demo)
 
 

@@ -126,3 +126,35 @@ def colour(text):
         return "none" if rgb is None else rgb
     except ValueError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def calibration_display(path, device=None):
+    """The Looking Glass a calibration (visual.json) is of, by its serial: the display
+    the rig takes when no other is named. An explicit `device` that is another display
+    is a ValueError naming both; a serial of no known display gives None (and one line on
+    stderr, unless `device` names the display)."""
+    from .io.devices import display
+    from .lenticular import Calibration
+
+    cal = Calibration.load(path)
+    found = cal.display
+    if device is not None:
+        chosen = display(device)
+        if found is not None and found != chosen:
+            raise ValueError(
+                f"--calibration {path} is of a {found.title} (serial {cal.serial}), "
+                f"--device {device} is a {chosen.title}: give the display's own "
+                f"--device {found.name}, or leave --device out"
+            )
+        return chosen
+    if found is None:
+        what = (
+            f"its serial {cal.serial!r} is of no display lfdvr knows"
+            if cal.serial
+            else "it has no serial"
+        )
+        print(
+            f"lfdvr: {path}: {what}; --device or --quilt gives the display's quilt",
+            file=sys.stderr,
+        )
+    return found

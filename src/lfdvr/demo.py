@@ -10,7 +10,7 @@ from __future__ import annotations
 import os
 import time
 
-from . import io, scenes
+from . import io, outputs, scenes
 from ._camera import LightFieldCamera
 from ._stream import Renderer
 from ._transfer import TransferFunction
@@ -22,6 +22,10 @@ BACKGROUND = (0.0, 0.0, 0.0)  # displays show light on black
 # The supernova's shell stays within 0.65 of the volume's bounding sphere: a zoom of 1.4 on
 # the default framing (the whole sphere in every view) fills the views without cropping it.
 ZOOM = 1.4
+# What the demo writes in its folder.
+VIDEO = "supernova_quilt_qs8x6a0.75.mp4"
+STILL = "supernova"  # + _qs8x6a0.75.png
+GRID = "supernova_grid_5x5.png"
 
 
 def _quilt_camera(volume, step, view_size):
@@ -37,7 +41,19 @@ def _quilt_camera(volume, step, view_size):
     )
 
 
-def run_demo(out="out", size=128, steps=12, backend="auto", log=print):
+def demo_outputs(out="out") -> list[str]:
+    """The files the demo writes in `out`."""
+    still = io.quilt_filename(os.path.join(out, STILL), 8, 6, 0.75)
+    return [os.path.join(out, VIDEO), still, os.path.join(out, GRID)]
+
+
+def run_demo(out="out", size=128, steps=12, backend="auto", log=print, overwrite=False):
+    """Writes the demo's files in `out`; files of an earlier demo there are replaced only
+    with `overwrite` (else a FileExistsError naming one, before anything is rendered)."""
+    if not overwrite:
+        problem = outputs.refusal(demo_outputs(out), elsewhere="--out")
+        if problem:
+            raise FileExistsError(problem)
     os.makedirs(out, exist_ok=True)
     tf = TransferFunction.preset("fire")
     first = scenes.supernova(size, t=0.0)
@@ -61,7 +77,7 @@ def run_demo(out="out", size=128, steps=12, backend="auto", log=print):
     W, H = QUILT_VIEW_SIZE  # the encoder starts before the stream (see write_quilt_video)
     video = io.write_quilt_video(
         quilts(),
-        os.path.join(out, "supernova_quilt_qs8x6a0.75.mp4"),
+        os.path.join(out, VIDEO),
         fps=8,
         columns=8,
         rows=6,
@@ -79,7 +95,7 @@ def run_demo(out="out", size=128, steps=12, backend="auto", log=print):
     )
     path = io.write_quilt(
         still.render(still_volume).images,
-        os.path.join(out, "supernova"),
+        os.path.join(out, STILL),
         columns=8,
         rows=6,
         background=BACKGROUND,
@@ -90,8 +106,6 @@ def run_demo(out="out", size=128, steps=12, backend="auto", log=print):
         still_volume, step=6, views=(5, 5), view_size=(160, 160), zoom=ZOOM
     )
     grid = Renderer(grid_cam, tf, backend=backend, shading=True, jitter=True).render(still_volume)
-    path = io.write_grid(
-        grid.images, os.path.join(out, "supernova_grid_5x5.png"), background=BACKGROUND
-    )
+    path = io.write_grid(grid.images, os.path.join(out, GRID), background=BACKGROUND)
     log(f"wrote {path}")
     log(f"demo done in {time.perf_counter() - t0:.1f} s")

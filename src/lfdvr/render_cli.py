@@ -17,9 +17,9 @@ import types
 
 import numpy as np
 
-from . import Frame, LightFieldCamera, Renderer, _memory, io, scenes
+from . import Frame, LightFieldCamera, Renderer, _memory, io, outputs, scenes
 from . import cli_args as A
-from ._transfer import TransferSpec, percentile_range
+from ._transfer import TransferSpec, percentile_range, preset_names
 from .distributed import render as render_distributed
 from .io.devices import NAMES, display
 from .io.readers import detect_format, expand_pattern
@@ -46,9 +46,10 @@ def add_parser(subparsers):
     )
     p.add_argument(
         "input",
-        nargs="?",
+        nargs="*",
+        metavar="INPUT",
         help="volume file, 4D file, glob ('frames/*.nrrd') or "
-        "printf pattern ('step_%%03d.nrrd'), or a folder",
+        "printf pattern ('step_%%03d.nrrd'), or a folder; several files are a sequence",
     )
     p.add_argument("--scene", help="built-in scene: supernova, heart, vortex, marschner_lobb")
     p.add_argument("--size", type=A.positive_int, help="voxels per side of a built-in scene (96)")
@@ -75,6 +76,12 @@ def add_parser(subparsers):
         metavar="NAME",
         help="Looking Glass display: its quilt layout, tile size and view cone "
         f"({', '.join(NAMES)})",
+    )
+    rig.add_argument(
+        "--calibration",
+        metavar="VISUAL_JSON",
+        help="a Looking Glass's visual.json: its display (by the serial) is the rig "
+        "when no --device, --quilt or --views is given",
     )
     size = rig.add_mutually_exclusive_group()
     size.add_argument(
@@ -137,8 +144,7 @@ def add_parser(subparsers):
     look.add_argument(
         "--tf",
         default="fire",
-        help="fire, bone, cool, grey/gray, ct-bone, ct-soft-tissue, ct-lung, "
-        "mr-default, ultrasound, any matplotlib colormap, or a .json/.csv table",
+        help=f"{', '.join(preset_names())}, any matplotlib colormap, or a .json/.csv table",
     )
     look.add_argument(
         "--range",
@@ -191,12 +197,19 @@ def add_parser(subparsers):
         "--fps", type=A.positive_number, help="video frame rate (default: the file's, else 10)"
     )
     out.add_argument("--out", default="out", help="output folder (out)")
-    out.add_argument("--name", default="lightfield", help="file name stem (lightfield)")
+    out.add_argument(
+        "--name",
+        help="file name stem (default: the input's name, scan for scan.nii.gz, or the scene's)",
+    )
+    out.add_argument(
+        "--overwrite", action="store_true", help="replace outputs that exist (default: refuse)"
+    )
     out.add_argument(
         "--preview",
         action="store_true",
         help=f"a quick check of the command: at most {PREVIEW_STEPS} steps, views of "
-        f"at most {PREVIEW_PIXELS} px, scenes of {PREVIEW_SIZE}^3",
+        f"at most {PREVIEW_PIXELS} px, scenes of {PREVIEW_SIZE}^3, written as "
+        f"NAME{outputs.PREVIEW_SUFFIX}* (replacing an earlier preview)",
     )
     p.set_defaults(func=run, parser=p)
     return p
@@ -270,6 +283,10 @@ def _check(args):
     """Every check that needs no data; returns what the run needs. Errors exit with code 2."""
 
     error = args.parser.error
+    if isinstance(args.input, list):  # INPUT...: none, one path or pattern, or a sequence
+        args.input = (
+            None if not args.input else args.input[0] if len(args.input) == 1 else args.input
+        )
     if (args.input is None) == (args.scene is None):
         error("give an INPUT file (or pattern) or --scene NAME, not both or neither")
     if args.input is not None and (args.size is not None or args.frames is not None):
@@ -288,6 +305,13 @@ def _check(args):
                 f"{free / 2**30:.3g} GiB are available"
             )
     formats = _formats(args.formats, error)
+    if args.calibration is not None:
+        try:
+            implied = A.calibration_display(args.calibration, args.device)
+        except (ValueError, OSError) as exc:
+            error(str(exc))
+        if implied is not None and args.device is None and not (args.quilt or args.views):
+            args.device = implied.name
     rig = _rig(args, formats, error)
     if args.baseline is not None and args.view_cone is not None:
         error("give --baseline or --view-cone, not both")
@@ -314,7 +338,7 @@ def _check(args):
     files = None
     if args.input is not None:
         try:
-            files = expand_pattern(args.input)
+            files = list(args.input) if isinstance(args.input, list) else expand_pattern(args.input)
             for f in files:
                 if not os.path.exists(f):
                     raise FileNotFoundError(f"no such file or folder: {f!r}")
@@ -353,8 +377,19 @@ def _check_options(args, rig, tf_spec, error):
         error(str(exc))
 
 
+def _step_count(args, files):
+    """(steps to render, seconds between steps or None), from the scene or the header."""
+    if args.scene is not None:
+        count, frame_time = args.frames, None
+    else:
+        info = io.probe(files[0], dataset=args.dataset)
+        count = (info.get("nframes") or 1) * len(files)
+        frame_time = info.get("frame_time")
+    return (min(count, PREVIEW_STEPS) if args.preview else count), frame_time
+
+
 def _first_step(args, files):
-    """(first volume, iterator of all steps, step count or None, the data's fps or None)."""
+    """(first volume, iterator of all steps)."""
 
     if args.scene is not None:
 
@@ -364,19 +399,31 @@ def _first_step(args, files):
             return scenes.get(args.scene, size=args.size, t=t)
 
         volumes = (build(t) for t in np.linspace(0.0, 1.0, args.frames))
-        count, fps = args.frames, None
     else:
-        info = io.probe(files[0], dataset=args.dataset)
-        per_file = info.get("nframes") or 1
-        count = per_file * len(files)
-        fps = info.get("fps")
         volumes = io.read_sequence(files if len(files) > 1 else files[0], dataset=args.dataset)
     if args.preview:
-        count = min(count, PREVIEW_STEPS)
         volumes = itertools.islice(volumes, PREVIEW_STEPS)
     first = next(iter(volumes))
-    fps = getattr(first, "fps", None) or fps
-    return first, itertools.chain([first], volumes), count, fps
+    return first, itertools.chain([first], volumes)
+
+
+def _output_stem(args, formats, rig, count, comm) -> str:
+    """The stem of this run's files; a run whose outputs exist stops here (before any
+    voxel is read) unless --overwrite (a preview replaces an earlier preview)."""
+    stem = args.name or outputs.input_stem(args.input, args.scene)
+    if args.preview:
+        stem += outputs.PREVIEW_SUFFIX
+    problem = None
+    if not (args.overwrite or args.preview) and (comm is None or comm.Get_rank() == 0):
+        planned = outputs.planned_outputs(
+            args.out, stem, formats, count, views=rig.views, layout=rig.layout, aspect=rig.aspect
+        )
+        problem = outputs.refusal(planned)
+    if comm is not None:
+        problem = comm.bcast(problem, root=0)  # every rank stops, not only the writer
+    if problem:
+        args.parser.error(problem)
+    return stem
 
 
 def _camera(args, rig, volume):
@@ -445,7 +492,9 @@ def run(args) -> int:
     comm = _world(args)
     writer = comm is None or comm.Get_rank() == 0  # the one process that writes and reports
     t0 = time.perf_counter()
-    first, volumes, count, data_fps = _first_step(args, files)
+    count, frame_time = _step_count(args, files)
+    name = _output_stem(args, formats, rig, count, comm)
+    first, volumes = _first_step(args, files)
     value_range = tuple(args.range) if args.range else None
     tf = tf_spec.build(value_range, lambda: percentile_range(first.data))
     cam = _camera(args, rig, first)
@@ -459,11 +508,13 @@ def run(args) -> int:
     cols, rows = rig.layout if rig.layout else (None, None)
     video = None
     if "mp4" in formats and writer:
-        fps = args.fps or data_fps or DEFAULT_FPS
+        fps, note = (args.fps, None) if args.fps else outputs.video_fps(frame_time, DEFAULT_FPS)
+        if note:
+            log(note)
         W, H = rig.view_size
         # Started before the render threads: a fork beside a busy BLAS thread can deadlock.
         video = QuiltVideoWriter(
-            quilt_filename(os.path.join(args.out, args.name), cols, rows, rig.aspect, ".mp4"),
+            quilt_filename(os.path.join(args.out, name), cols, rows, rig.aspect, ".mp4"),
             fps,
             columns=cols,
             rows=rows,
@@ -490,7 +541,7 @@ def run(args) -> int:
         quiet = contextlib.nullcontext(types.SimpleNamespace(update=lambda n: None))
         with Progress(count, desc) if writer else quiet as bar:
             for frame in frame_source:
-                stem = os.path.join(args.out, f"{args.name}_{frame.index:04d}")
+                stem = os.path.join(args.out, outputs.step_stem(name, frame.index, count))
                 images = frame.images
                 if "grid" in formats:
                     io.write_grid(images, stem + "_grid.png", background=png_bg)
@@ -526,6 +577,6 @@ def run(args) -> int:
     print(
         f"rendered {frames} step(s) of {cam.views[0]}x{cam.views[1]} views of "
         f"{cam.view_size[0]}x{cam.view_size[1]} px in {time.perf_counter() - t0:.1f} s "
-        f"({stats.get('method')} on {stats.get('backend')}) to {args.out}/"
+        f"({stats.get('method')} on {stats.get('backend')}) to {args.out}/ as {name}*"
     )
     return 0
