@@ -11,7 +11,7 @@ import numpy as np
 
 from . import _core
 from ._camera import LightFieldCamera
-from ._params import BRICK_LEAF, OCTREE_LEAF, camera_params, default_brick_size, march_params
+from ._params import BRICK_LEAF, OCTREE_LEAF, camera_params, march_params
 from ._transfer import TransferFunction
 from ._validate import as_volume
 from ._volume import Volume
@@ -101,11 +101,13 @@ def make_job(
         )
     if not isinstance(leaf_skip, (bool, np.bool_)):
         raise TypeError(f"leaf_skip must be True or False, got {leaf_skip!r}")
+    chosen = select(backend)
     bricks = 0
     if method == "bricked":
-        bricks = default_brick_size(volume) if brick_size is None else _brick_size(brick_size)
+        bricks = (
+            chosen.default_brick_size(volume) if brick_size is None else _brick_size(brick_size)
+        )
     leaf = BRICK_LEAF if (method == "bricked" and leaf_skip) else 0
-    chosen = select(backend)
     return RenderJob(
         volume,
         tf,

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from .. import _params
+
 
 class Backend:
     """What every backend provides (see the module docstring)."""
@@ -28,6 +30,10 @@ class Backend:
                 f"{self.name.upper()} backend samples in {', '.join(self.sampling_modes)} only"
             )
         raise ValueError(f"sampling must be None, 'software' or 'hardware', got {value!r}")
+
+    def default_brick_size(self, volume) -> int:
+        """The brick size of a bricked render that names none: the CPU's cache rule."""
+        return _params.default_brick_size(volume)
 
     def prepare(self, job):
         raise NotImplementedError

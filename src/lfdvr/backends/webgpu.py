@@ -393,6 +393,16 @@ class WebGpuBackend(Backend):
             return value
         raise ValueError(f"sampling must be None, 'software' or 'hardware', got {value!r}")
 
+    def default_brick_size(self, volume) -> int:
+        """64 cells, or the largest power of two the volume's longest axis holds: each wave of
+        bricks is a dispatch and compositing walks every sub-buffer of a view, so fewer,
+        larger bricks than the CPU's cache rule gives (docs/webgpu.md, "Measured")."""
+        longest = max(volume.dims) - 1
+        size = 16
+        while size < 64 and 2 * size <= longest:
+            size *= 2
+        return size
+
     def prepare(self, job):
         """The CPU half of the pipeline: a stream plans step t + 1 while step t renders."""
         return cpu_backend.CPU.prepare(job)
