@@ -10,11 +10,11 @@ bricks in render order into the sub-buffers, with leaf skipping and the ERT map,
 tile compositing). The kernels are the WGSL twins of the C++ headers
 (lfdvr/kernels/*.wgsl, put together by webgpu_compile.py).
 
-Adapters: ``LFDVR_WEBGPU_ADAPTER`` (or `adapter=` of `WebGpuBackend.device`) picks one by
-``hardware``, ``software`` or a part of its name. `backend="webgpu"` takes a hardware
-adapter where there is one, else a software one; `backend="auto"` takes only hardware
-(see lfdvr.backends.select). Sampling is "software" (the CPU's trilinear formula on
-voxels in storage buffers). See docs/webgpu.md.
+Adapters: ``LFDVR_WEBGPU_ADAPTER`` picks one by ``hardware``, ``software`` or a part of
+its name. `backend="webgpu"` takes a hardware adapter where there is one, else a software
+one; `backend="auto"` takes only hardware (see lfdvr.backends.select). Sampling is
+"software" (the CPU's trilinear formula on voxels in storage buffers) or "hardware" (a
+3D texture's linear filter). See docs/webgpu.md.
 """
 
 from __future__ import annotations
@@ -122,7 +122,7 @@ def describe_adapter(adapter) -> str:
 def choose_adapter(spec: str | None = None, hardware_only: bool = False):
     """The adapter `spec` names ("hardware", "software", or part of its name; None:
     $LFDVR_WEBGPU_ADAPTER, else the best hardware adapter, else a software one unless
-    `hardware_only`), or None with the reason in `choice_reason(...)`."""
+    `hardware_only`), or None (`unavailable_reason` says why)."""
     return _choose(spec, hardware_only)[0]
 
 
@@ -396,7 +396,7 @@ class WebGpuBackend(Backend):
     def default_brick_size(self, volume) -> int:
         """64 cells, or the largest power of two the volume's longest axis holds: each wave of
         bricks is a dispatch and compositing walks every sub-buffer of a view, so fewer,
-        larger bricks than the CPU's cache rule gives (docs/webgpu.md, "Measured")."""
+        larger bricks than the CPU's cache rule gives (docs/webgpu.md, "Timing")."""
         longest = max(volume.dims) - 1
         size = 16
         while size < 64 and 2 * size <= longest:
@@ -425,7 +425,6 @@ class WebGpuBackend(Backend):
         launch.view_batches(work, job.camera, g.binding_cap())
         stats = work.stats
         stats.update(device=g.name, sampling=job.sampling)
-        stats.pop("defines", None)
         t0 = time.perf_counter()
         entries = (
             ("lfdvr_bricked", "lfdvr_composite")
