@@ -40,6 +40,13 @@ def cmd_demo(args) -> int:
 
 
 def cmd_info(args) -> int:
+    if args.file:
+        from .file_info import describe, lines
+
+        inputs = args.file[0] if len(args.file) == 1 else list(args.file)
+        for line in lines(describe(inputs, dataset=args.dataset), " ".join(args.file)):
+            print(line)
+        return 0
     print(f"lfdvr {__version__}")
     print(
         f"cpu backend: {_core.max_threads()} OpenMP threads, SIMD {simd_isa()} of "
@@ -130,7 +137,16 @@ def _add_bench(sub):
 
 
 def _add_info(sub):
-    p = sub.add_parser("info", help="backends, devices, caches and the chosen brick size")
+    p = sub.add_parser(
+        "info",
+        help="backends, devices, caches and the chosen brick size; with FILE, what the file holds",
+        description="Without FILE: lfdvr's backends, devices, caches and brick size. With "
+        "FILE (a volume file, 4D file, pattern, folder, or several files as a sequence): its "
+        "shape, sample type, spacing, orientation, time steps and frame time, the first "
+        "step's value range and percentiles, and a --tf and --range to start from.",
+    )
+    p.add_argument("file", nargs="*", metavar="FILE", help="a volume file (optional)")
+    p.add_argument("--dataset", help="dataset path inside an HDF5/Zarr file, or DICOM series")
     p.set_defaults(func=cmd_info)
 
 
