@@ -214,8 +214,14 @@ def test_the_docs_show_commands_and_python():
 @pytest.mark.parametrize(
     "doc, line, cmd, expected", COMMANDS, ids=[f"{d}:{n}:{c[:60]}" for d, n, c, _ in COMMANDS]
 )
-def test_documented_command_runs(doc, line, cmd, expected, tmp_path):
+def test_documented_command_runs(doc, line, cmd, expected, tmp_path, monkeypatch, request):
     words = _prepare(cmd, tmp_path)
+    if words[1] == "bridge":  # against a stand-in for Looking Glass Bridge (tests/test_bridge.py)
+        from test_bridge import serve_stand_in
+
+        url, stop = serve_stand_in()
+        request.addfinalizer(stop)
+        monkeypatch.setenv("LFDVR_BRIDGE_URL", url)
     if _needs_gpu(words):
         from lfdvr.backends import cuda
 

@@ -29,7 +29,12 @@ USER_ERRORS = (
 
 # Modules that add a subcommand with `add_parser(subparsers)` (each sets `func` on its parser);
 # a module that is not there (an optional part) is skipped.
-SUBCOMMAND_MODULES = ("lfdvr.render_cli", "lfdvr.viewer.cli", "lfdvr.interleave_cli")
+SUBCOMMAND_MODULES = (
+    "lfdvr.render_cli",
+    "lfdvr.viewer.cli",
+    "lfdvr.interleave_cli",
+    "lfdvr.bridge_cli",
+)
 
 
 def cmd_demo(args) -> int:
