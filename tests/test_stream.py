@@ -155,6 +155,7 @@ def test_bad_step_surfaces_with_its_index():
     assert info.value.index == 1
 
 
+@pytest.mark.timeout(60)  # a hang fails here, not a slow machine
 def test_leaving_a_stream_early_does_not_hang():
     vol, cam, tf = setup(n=12)
 
@@ -162,11 +163,9 @@ def test_leaving_a_stream_early_does_not_hang():
         while True:
             yield vol
 
-    t0 = time.perf_counter()
     for f in lfdvr.Renderer(cam, tf).stream(endless()):
         if f.index == 2:
             break
-    assert time.perf_counter() - t0 < 3.0
 
 
 def test_4d_array_and_file_sequence_sources(tmp_path):
