@@ -39,6 +39,7 @@ from aiohttp import web
 from .. import _core
 from .._params import OCTREE_LEAF, shading_values
 from .._stream import StepError
+from .._transfer import preset_table
 from ..backends import webgpu_compile
 from . import volume_wire
 from .hub import MAX_IN_FLIGHT
@@ -106,8 +107,9 @@ class ClientFeed:
         shade = shading_values(options.get("shading"))
         ref = s.reference
         method = "naive" if options.get("method") == "naive" else "octree"
-        tables = {}
+        tables, ranges = {}, {}
         for preset in s.tf_edit.presets:
+            ranges[preset] = None if preset == "custom" else _own_range(preset)
             edit = type(s.tf_edit)(
                 preset, s.tf_edit.value_range, custom=s.tf_edit.custom
             )  # the preset's own table (the page applies the opacity points)
@@ -137,6 +139,7 @@ class ClientFeed:
                 else {k: float(getattr(shade, k)) for k in ("ka", "kd", "ks", "shininess")},
             },
             "tf_tables": tables,
+            "tf_ranges": ranges,  # a preset's own value range (CT presets), taken when chosen
             "dtypes": list(volume_wire.DTYPES),
         }
 
@@ -323,6 +326,14 @@ class ClientFeed:
 
 def _opt_float(v):
     return None if v is None else float(v)
+
+
+def _own_range(preset: str):
+    try:
+        own = preset_table(preset)[1]
+    except (ValueError, TypeError):
+        return None
+    return None if own is None else [float(own[0]), float(own[1])]
 
 
 def kernel_route(server):

@@ -10,6 +10,7 @@ import { GpuUnavailable, openGpu } from "./gpu_render.js";
 
 const MAGIC = "LFVV";
 const HOLD_MS = 800;  // a local edit wins over the server's echo of older values this long
+const REFINE_MS = 300;  // while the user drags only the view shown is drawn; all of them after this
 
 export function isVolumeMessage(buf) {
   const b = new Uint8Array(buf, 0, 4);
@@ -37,6 +38,13 @@ function unshuffle(planes, itemsize) {
   return out.buffer;
 }
 
+// What of the camera or TF state the picture depends on (the editor's points only when
+// they replace the preset's opacity).
+function drawnBy(part, v) {
+  if (part === "camera") return JSON.stringify([v.azimuth, v.elevation, v.zoom, v.cone]);
+  return JSON.stringify([v.preset, v.range, !!v.edited, v.edited ? v.points : null]);
+}
+
 const ITEMSIZE = { float32: 4, uint8: 1, uint16: 2, int8: 1, int16: 2, float16: 2 };
 
 export class ClientRender {
@@ -50,13 +58,15 @@ export class ClientRender {
     this.touched = { camera: -1e9, tf: -1e9 };
     this.pending = [];        // volume messages received, not yet rendered
     this.busy = false;
-    this.dirty = false;
+    this.want = null;         // the render owed: "full", "view" (the view shown only) or null
+    this.refine = null;
     this.drawnAt = [];
     Object.assign(S, {
       side: "server", sideReason: "", adapter: null, renders: 0, volumes: 0, volumeBytes: null,
-      rawBytes: null, renderTimings: null, editToPixelsMs: null, gpuError: null,
+      rawBytes: null, renderTimings: null, editToPixelsMs: null, editToFullMs: null, lastRender: null,
     });
     S.readLightField = () => (this.gpu ? this.gpu.readLightField() : Promise.resolve(null));
+    S.client = this;  // (tests and the benchmark)
   }
 
   get active() { return this.S.side === "client"; }
@@ -114,34 +124,54 @@ export class ClientRender {
     this.S.volumeBytes = buf.byteLength;
     this.S.rawBytes = header.bytes;
     this.pending.push({ header, payload: new Uint8Array(buf, 8 + n) });
+    if (!this.want) this.want = this.refine ? "view" : "full";
     this.pump();
   }
 
   // Local camera or TF changes (from the page's own controls).
-  setCamera(camera) { if (!this.local) return; this.local.camera = { ...camera }; this.touched.camera = performance.now(); this.changed(); }
-  setTF(tf) {
+  setCamera(camera, interacting = false) {
     if (!this.local) return;
+    this.local.camera = { ...camera };
+    this.touched.camera = this.editAt = performance.now();
+    this.changed(interacting);
+  }
+  setTF(tf, interacting = false) {
+    if (!this.local) return;
+    const own = this.info.tf_ranges && this.info.tf_ranges[tf.preset];
+    if (tf.preset && tf.preset !== this.local.tf.preset && own) tf = { ...tf, range: own };  // as the server
     this.local.tf = { ...this.local.tf, ...tf };
-    this.touched.tf = performance.now();
-    this.editAt = performance.now();
-    this.changed();
+    this.touched.tf = this.editAt = performance.now();
+    this.changed(interacting);
   }
 
-  // A server state message: taken where the page has not just edited that part itself.
+  // A server state message: taken where the page has not just edited that part itself
+  // (the server may still echo older values); held back until then otherwise, so that what
+  // the server decided (another page's edit, a preset's own range, a refusal) wins in the end.
   syncState(st, holding) {
     if (!this.local) return;
     const now = performance.now();
-    let changed = false;
-    if (!holding.camera && now - this.touched.camera > HOLD_MS && JSON.stringify(st.camera) !== JSON.stringify(this.local.camera)) {
-      this.local.camera = { ...st.camera }; changed = true;
+    let changed = false, later = false;
+    for (const part of ["camera", "tf"]) {
+      if (drawnBy(part, st[part]) === drawnBy(part, this.local[part])) { this.local[part] = { ...st[part] }; continue; }
+      if (holding[part] || now - this.touched[part] < HOLD_MS) { later = true; continue; }
+      this.local[part] = { ...st[part] };
+      changed = true;
     }
-    if (!holding.tf && now - this.touched.tf > HOLD_MS && JSON.stringify(st.tf) !== JSON.stringify(this.local.tf)) {
-      this.local.tf = { ...st.tf }; changed = true;
-    }
-    if (changed) this.changed();
+    clearTimeout(this.resync);
+    if (later) this.resync = setTimeout(() => this.syncState(this.hooks.serverState(), this.hooks.holding()), HOLD_MS);
+    if (changed) this.changed(false);
   }
 
-  changed() { if (this.active && this.gpu && this.gpu.volume) { this.dirty = true; this.pump(); } }
+  // While the user drags (in the one-view display), only the view shown is drawn; the whole
+  // light field once the input has paused for REFINE_MS.
+  changed(interacting) {
+    if (!this.active || !this.gpu || !this.gpu.volume) return;
+    const oneView = interacting && this.S.mode === "view" && this.views[0] * this.views[1] > 1;
+    this.want = oneView ? "view" : "full";
+    clearTimeout(this.refine);
+    this.refine = oneView ? setTimeout(() => { this.refine = null; this.want = "full"; this.pump(); }, REFINE_MS) : null;
+    this.pump();
+  }
 
   // One thing at a time: the newest volume (older ones acknowledged unrendered), else a
   // re-render when the rig or TF changed meanwhile.
@@ -149,7 +179,7 @@ export class ClientRender {
     if (this.busy) return;
     this.busy = true;
     try {
-      while (this.active && (this.pending.length || this.dirty)) {
+      while (this.active && (this.pending.length || this.want)) {
         let volume = null;
         if (this.pending.length) {
           const skipped = this.pending.splice(0, this.pending.length - 1);
@@ -157,8 +187,9 @@ export class ClientRender {
           this.S.clientDropped += skipped.length;
           volume = this.pending.shift();
         }
-        this.dirty = false;
-        await this.renderOnce(volume);
+        const mode = this.want || "full";
+        this.want = null;
+        await this.renderOnce(volume, mode);
       }
     } catch (err) {
       this.fallback(err instanceof GpuUnavailable ? err.message : `the page's render failed: ${err.message}`);
@@ -167,7 +198,7 @@ export class ClientRender {
     }
   }
 
-  async renderOnce(volume) {
+  async renderOnce(volume, mode) {
     const S = this.S, t0 = performance.now();
     let load = null;
     if (volume) {
@@ -183,9 +214,16 @@ export class ClientRender {
       url: (dtype, shading) => this.url(dtype, shading), method: this.info.method, info: this.info,
       orbit: L.camera, tf: L.tf, base: this.base[L.tf.preset] || this.base.fire,
       views: this.views, viewSize: this.viewSize, layout: this.layout,
+      only: mode === "view" ? S.view[1] * this.views[0] + S.view[0] : null,
     });
-    if (S.atlas) S.atlas.close();
-    S.atlas = out.bitmap;
+    const [aw, ah] = out.atlas, [px, py, pw, ph] = out.part;
+    if (!this.canvas || this.canvas.width !== aw || this.canvas.height !== ah) {
+      this.canvas = new OffscreenCanvas(aw, ah);
+      this.canvasCtx = this.canvas.getContext("2d");
+    }
+    this.canvasCtx.putImageData(new ImageData(out.pixels, pw, ph), px, py);
+    if (S.atlas && S.atlas !== this.canvas && S.atlas.close) S.atlas.close();
+    S.atlas = this.canvas;  // the page's atlas: drawn from as a server frame's would be
     S.header = {
       frame: h.volume, step: h.step, steps: h.steps, first: h.first, time: h.time, stamp: h.stamp,
       done: h.done, views: this.views, view_size: this.viewSize, layout: this.layout, full: true,
@@ -193,8 +231,14 @@ export class ClientRender {
     };
     this.hooks.draw();
     S.renders += 1;
-    S.renderTimings = { ...(S.renderTimings || {}), ...(load || {}), ...out.timings };
-    if (edit != null && edit === this.editAt) { S.editToPixelsMs = performance.now() - edit; this.editAt = null; }
+    S.renderTimings = { ...(S.renderTimings || {}), ...(load || {}), ...out.timings, total: performance.now() - t0 };
+    // From the newest edit to its first pixels, and to the whole light field.
+    if (edit != null && edit === this.editAt) {
+      const ms = performance.now() - edit;
+      if (edit !== this.shownEdit) { S.editToPixelsMs = ms; this.shownEdit = edit; }
+      if (out.only == null) { S.editToFullMs = ms; this.editAt = null; }
+    }
+    S.lastRender = { only: out.only, ms: out.timings.total, at: performance.now() };
     this.drawnAt.push(performance.now());
     if (this.drawnAt.length > 30) this.drawnAt.shift();
     if (volume) {
@@ -216,7 +260,7 @@ export class ClientRender {
     const mb = (n) => (n == null ? "-" : `${(n / 2 ** 20).toFixed(2)} MiB`);
     return `page renders (WebGPU ${this.info.method}): ${S.adapter}\n` +
       `${this.rate().toFixed(1)} light fields/s   render ${f(t.render)} ms   GPU ${t.gpu == null ? "n/a" : `${f(t.gpu)} ms`}   ` +
-      `edit to pixels ${f(S.editToPixelsMs)} ms\n` +
+      `edit to pixels ${f(S.editToPixelsMs)} ms (all views ${f(S.editToFullMs)})\n` +
       `step on the wire ${mb(S.volumeBytes)} (voxels ${mb(S.rawBytes)})   decode ${f(t.decode)}  upload ${f(t.upload)}  ` +
       `octree ${f(t.octree)} ms   dropped ${S.clientDropped} volumes\n` +
       `view ${S.view[0]},${S.view[1]}  switch ${f(S.switchMs)} ms  ${this.viewSize[0]}x${this.viewSize[1]}`;

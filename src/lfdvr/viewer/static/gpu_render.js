@@ -1,8 +1,9 @@
 // The light field rendered in the page with WebGPU: the WebGPU backend's own WGSL module
 // (served by the viewer, lfdvr/backends/webgpu_compile.py), its naive or octree ray caster
 // (an invocation per pixel, the views along the dispatch's z), into the float RGBA image
-// buffer the backend reads back; then a small pass of our own packs the views into an RGBA8
-// atlas (the server's atlas layout: grid, or Looking Glass quilt) that the page draws from.
+// buffer the backend reads back; then a small pass of our own packs the views into RGBA8
+// pixels of the server's atlas layout (grid, or Looking Glass quilt): all of it, or the tile
+// of the one view rendered while the user drags; the page draws from its atlas canvas.
 //
 // The octree's empty flags depend on the transfer function: the page computes each node's
 // value range once per volume (as the core's build_octree does) and classifies the nodes
@@ -19,14 +20,17 @@ const MIN_BYTES = 16;
 export class GpuUnavailable extends Error {}
 
 const PACK_WGSL = `
-struct Atlas { w: u32, h: u32, nu: u32, views: u32, cols: u32, rows: u32, quilt: u32, aw: u32, ah: u32 }
+struct Atlas { w: u32, h: u32, nu: u32, views: u32, cols: u32, rows: u32, quilt: u32, aw: u32, ah: u32,
+               ox: u32, oy: u32, pw: u32, ph: u32 }  // the part packed: pw x ph pixels from (ox, oy)
 @group(0) @binding(0) var<uniform> a: Atlas;
 @group(0) @binding(1) var<storage, read> image: array<f32>;
 @group(0) @binding(2) var<storage, read_write> atlas: array<u32>;
 // encode.atlas: clip to [0, 1], * 255, + 0.5, truncated; premultiplied colour over black.
 fn byte(v: f32) -> u32 { return u32(clamp(v, 0.0, 1.0) * 255.0 + 0.5); }
 @compute @workgroup_size(8, 8, 1)
-fn pack(@builtin(global_invocation_id) id: vec3<u32>) {
+fn pack(@builtin(global_invocation_id) gid: vec3<u32>) {
+  if (gid.x >= a.pw || gid.y >= a.ph) { return; }
+  let id = vec2<u32>(gid.x + a.ox, gid.y + a.oy);
   if (id.x >= a.aw || id.y >= a.ah) { return; }
   let c = id.x / a.w;
   let r = id.y / a.h;
@@ -37,7 +41,7 @@ fn pack(@builtin(global_invocation_id) id: vec3<u32>) {
     let o = 4u * ((view * a.h + id.y % a.h) * a.w + id.x % a.w);
     px = byte(image[o]) | (byte(image[o + 1u]) << 8u) | (byte(image[o + 2u]) << 16u) | 0xff000000u;
   }
-  atlas[id.y * a.aw + id.x] = px;
+  atlas[gid.y * a.pw + gid.x] = px;
 }`;
 
 const TYPED = {
@@ -186,15 +190,21 @@ export class GpuRenderer {
 
   // Renders the light field of the current volume. `s`: {url, method, info (the server's
   // render info), orbit, tf {preset, range, points, edited}, base (the preset's table),
-  // views, viewSize, layout}. Returns {bitmap, width, height, timings}.
+  // views, viewSize, layout, only}. `only` (a view's index, or null) renders that view alone
+  // (the dispatch's view0; the other views keep what they held): what the page shows while
+  // the user drags. Returns {pixels (RGBA8), part [x, y, w, h] of the atlas they cover,
+  // atlas [width, height], only, timings}.
   async render(s) {
     if (!this.volume) throw new Error("no volume to render");
     const t0 = performance.now();
     const device = this.device, u = GPUBufferUsage;
     const h = this.volume.header, [W, H] = s.viewSize, [nu, nv] = s.views, views = nu * nv;
     if (views > MAX_VIEWS) throw new GpuUnavailable(`${views} views exceed the dispatch's ${MAX_VIEWS}`);
-    const imageBytes = views * W * H * 16;
+    const imageBytes = views * W * H * 16, slot = W * H * 16;
     this.checkSize(imageBytes, "light field");
+    let only = s.only;
+    if (only != null && ((only * slot) % this.limits.minStorageBufferOffsetAlignment || !this.buffers.image
+      || this.buffers.image.size !== imageBytes)) only = null;  // not bindable alone: all views
     const shading = s.info.march.shading ? "shaded" : "plain";
     const pipe = await this.pipeline(s.url(h.dtype, shading), h.dtype, shading, s.method);
     const packPipe = await this.packPipeline();
@@ -210,9 +220,12 @@ export class GpuRenderer {
     device.queue.writeBuffer(tfBuf, 0, table);
     const image = this.buffer("image", imageBytes, u.STORAGE | u.COPY_SRC);
     device.queue.writeBuffer(this.counters, 0, new Uint32Array(256));
-    const binds = { 0: this.P, 1: tfBuf, 2: this.buffers.voxels, 3: image, 4: this.counters };
+    const binds = {
+      0: this.P, 1: tfBuf, 2: this.buffers.voxels, 4: this.counters,
+      3: only == null ? image : { buffer: image, offset: only * slot, size: slot },
+    };
     const wave = new ArrayBuffer(Math.max(this.wave.size, 16));
-    new DataView(wave).setUint32(this.wave.offset.view0, 0, true);  // every view in one dispatch
+    new DataView(wave).setUint32(this.wave.offset.view0, only == null ? 0 : only, true);
     device.queue.writeBuffer(this.W, 0, wave);
     let tOctree = 0;
     if (s.method === "octree") {
@@ -234,9 +247,15 @@ export class GpuRenderer {
     }
     const L = s.layout, quilt = L.order === "quilt";
     const aw = L.cols * W, ah = L.rows * H;
-    device.queue.writeBuffer(this.A, 0, new Uint32Array([W, H, nu, views, L.cols, L.rows, quilt ? 1 : 0, aw, ah]));
-    const atlas = this.buffer("atlas", aw * ah * 4, u.STORAGE | u.COPY_SRC);
-    const readback = this.buffer("readback", aw * ah * 4, u.MAP_READ | u.COPY_DST);
+    let part = [0, 0, aw, ah];  // the whole atlas, or the tile of the one view rendered
+    if (only != null) {
+      part = quilt ? [(only % L.cols) * W, (L.rows - 1 - Math.floor(only / L.cols)) * H, W, H]
+        : [(only % nu) * W, Math.floor(only / nu) * H, W, H];
+    }
+    device.queue.writeBuffer(this.A, 0, new Uint32Array([W, H, nu, views, L.cols, L.rows, quilt ? 1 : 0, aw, ah, ...part]));
+    const partBytes = part[2] * part[3] * 4;
+    const atlas = this.buffer(only == null ? "atlas" : "tile", partBytes, u.STORAGE | u.COPY_SRC);
+    const readback = this.buffer(only == null ? "readback" : "tileback", partBytes, u.MAP_READ | u.COPY_DST);
 
     device.pushErrorScope("validation");
     device.pushErrorScope("out-of-memory");
@@ -245,14 +264,14 @@ export class GpuRenderer {
     pass.setPipeline(pipe);
     pass.setBindGroup(0, bindGroup(device, pipe, binds));
     pass.setBindGroup(1, bindGroup(device, pipe, { 0: this.W }, 1));
-    pass.dispatchWorkgroups(Math.ceil(W / 8), Math.ceil(H / 8), views);
+    pass.dispatchWorkgroups(Math.ceil(W / 8), Math.ceil(H / 8), only == null ? views : 1);
     pass.end();
     const p2 = enc.beginComputePass();
     p2.setPipeline(packPipe);
     p2.setBindGroup(0, bindGroup(device, packPipe, { 0: this.A, 1: image, 2: atlas }));
-    p2.dispatchWorkgroups(Math.ceil(aw / 8), Math.ceil(ah / 8), 1);
+    p2.dispatchWorkgroups(Math.ceil(part[2] / 8), Math.ceil(part[3] / 8), 1);
     p2.end();
-    enc.copyBufferToBuffer(atlas, 0, readback, 0, aw * ah * 4);
+    enc.copyBufferToBuffer(atlas, 0, readback, 0, partBytes);
     if (this.timestamps) {
       enc.resolveQuerySet(this.querySet, 0, 2, this.resolve, 0);
       enc.copyBufferToBuffer(this.resolve, 0, this.stamps, 0, 16);
@@ -265,7 +284,7 @@ export class GpuRenderer {
     if (invalid) throw new GpuUnavailable(`WebGPU refused the render: ${invalid.message}`);
     await readback.mapAsync(GPUMapMode.READ);
     const t2 = performance.now();
-    const pixels = new Uint8ClampedArray(readback.getMappedRange().slice(0));
+    const pixels = new Uint8ClampedArray(readback.getMappedRange(0, partBytes).slice(0));
     readback.unmap();
     let gpuMs = null;
     if (this.timestamps) {
@@ -274,11 +293,9 @@ export class GpuRenderer {
       gpuMs = Number(b - a) / 1e6;
       this.stamps.unmap();
     }
-    const bitmap = await createImageBitmap(new ImageData(pixels, aw, ah));
-    const t3 = performance.now();
     return {
-      bitmap, width: aw, height: ah,
-      timings: { prepare: t1 - t0, octree: tOctree, render: t2 - t1, display: t3 - t2, gpu: gpuMs, total: t3 - t0 },
+      pixels, part, atlas: [aw, ah], only,
+      timings: { prepare: t1 - t0, octree: tOctree, render: t2 - t1, gpu: gpuMs },
     };
   }
 
@@ -303,7 +320,7 @@ export class GpuRenderer {
 function bindGroup(device, pipe, buffers, group = 0) {
   return device.createBindGroup({
     layout: pipe.getBindGroupLayout(group),
-    entries: Object.entries(buffers).map(([b, buffer]) => ({ binding: Number(b), resource: { buffer } })),
+    entries: Object.entries(buffers).map(([b, r]) => ({ binding: Number(b), resource: r instanceof GPUBuffer ? { buffer: r } : r })),
   });
 }
 

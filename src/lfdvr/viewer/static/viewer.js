@@ -29,7 +29,8 @@ ws.onmessage = (e) => (typeof e.data === "string" ? onText(JSON.parse(e.data))
 // The page's own WebGPU render (client_render.js), where the server's mode allows it.
 const client = new ClientRender(S, {
   send, token, draw: () => draw(), overlay: () => showOverlay(), step: (h) => showStep(h),
-  histogram: (h) => tfEditor.setHistogram(h),
+  histogram: (h) => tfEditor.setHistogram(h), serverState: () => S.state,
+  holding: () => ({ camera: !!dragging, tf: tfEditor.dragging !== null }),
 });
 
 function onText(msg) {
@@ -49,7 +50,7 @@ function onFrame(buf) {
   decoding = decoding.then(async () => {
     const atlas = await createImageBitmap(blob);
     if (S.header && header.frame > S.header.frame + 1) S.clientDropped += header.frame - S.header.frame - 1;
-    if (S.atlas) S.atlas.close();
+    if (S.atlas && S.atlas.close) S.atlas.close();  // (the page's own render draws from a canvas)
     S.atlas = atlas;
     S.header = header;
     draw();
@@ -146,7 +147,7 @@ function onInfo(info) {
 function onState(st) {
   if (dragging && S.state) st.camera = S.state.camera;  // the drag goes on from the page's own
   S.state = st;
-  client.syncState(st, { camera: !!dragging, tf: tfEditor.dragging !== null });
+  client.syncState(st, { camera: !!dragging, tf: tfEditor.dragging !== null });  // (the page's render)
   $("play").textContent = st.playing ? "pause" : "play";
   for (const k of ["azimuth", "elevation", "zoom", "cone"]) if (!dragging) $(k).value = st.camera[k];
   if (!tfEditor.dragging) {
@@ -198,7 +199,7 @@ let pendingCamera = null;
 function sendCamera(interacting) {
   // Coalesced to one message per animation frame while dragging.
   const c = S.state.camera;
-  client.setCamera(c);  // drawn here at once where the page renders
+  client.setCamera(c, interacting);  // drawn here at once where the page renders
   const msg = { type: "camera", azimuth: c.azimuth, elevation: c.elevation, zoom: c.zoom, cone: c.cone, interacting };
   if (!interacting) { pendingCamera = null; send(msg); return; }
   if (!pendingCamera) requestAnimationFrame(() => { if (pendingCamera) send(pendingCamera); pendingCamera = null; });
@@ -251,7 +252,7 @@ $("calfile").onchange = async () => {
 const tfEditor = new TFEditor($("tf"), (points, interacting) => sendTF({ points, interacting }));
 function sendTF(extra) {
   const range = [Number($("lo").value), Number($("hi").value)];
-  client.setTF(extra.points ? { range, points: extra.points, edited: true } : { range });
+  client.setTF(extra.points ? { range, points: extra.points, edited: true } : { range }, !!extra.interacting);
   send({ type: "tf", range, interacting: false, ...extra });
 }
 $("preset").onchange = () => {
