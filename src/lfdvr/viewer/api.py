@@ -105,7 +105,7 @@ def view(
     if hi <= lo:
         hi = lo + 1.0
     if tf is None or isinstance(tf, str):
-        edit = TFEdit(tf or "fire", (lo, hi))
+        edit = TFEdit(tf or "fire", TFEdit.own_range(tf or "fire") or (lo, hi))
     elif isinstance(tf, TransferFunction):
         edit = TFEdit.from_transfer_function(tf)
     else:

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import argparse
 
-from ..cli_args import pair
+from ..cli_args import calibration_display, pair
 from ..io.devices import DISPLAYS
+from .rig import PRESETS
 
 VIEW_HEIGHT = 128  # default pixels per view: interactive on a CPU
 
@@ -17,7 +18,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         description="Renders a volume stream and serves it to a browser page with parallax, "
         "playback, camera and transfer-function controls; see docs/viewer.md.",
     )
-    p.add_argument("input", nargs="?", help="volume file, 4D file, glob or printf pattern")
+    p.add_argument(
+        "input",
+        nargs="*",
+        metavar="INPUT",
+        help="volume file, 4D file, glob or printf pattern; several files are a sequence",
+    )
     p.add_argument("--scene", help="built-in scene: supernova, heart, vortex, marschner_lobb")
     p.add_argument("--size", type=int, default=96, help="voxels per side of a built-in scene")
     p.add_argument("--frames", type=int, default=24, help="time steps of a built-in scene")
@@ -31,7 +37,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "--device", choices=sorted(DISPLAYS), help="a Looking Glass's quilt and aspect"
     )
     p.add_argument("--view-size", type=pair("--view-size"), help="pixels per view, WxH")
-    p.add_argument("--tf", default="fire", help="starting preset: fire, bone, cool, grey")
+    p.add_argument(
+        "--tf",
+        default="fire",
+        help=f"starting preset: {', '.join(PRESETS)} or a matplotlib colormap (fire)",
+    )
     p.add_argument("--backend", choices=["auto", "cpu", "cuda", "webgpu"], default="auto")
     p.add_argument("--shading", action="store_true", help="headlight Blinn-Phong shading")
     p.add_argument(
@@ -47,7 +57,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         help="render every step (default: the latest, dropping steps that wait)",
     )
     p.add_argument("--fps", type=float, default=0.0, help="playback limit (0: as fast as rendered)")
-    p.add_argument("--calibration", help="Looking Glass visual.json for the lenticular mode")
+    p.add_argument(
+        "--calibration",
+        help="Looking Glass visual.json for the lenticular mode; its display (by the "
+        "serial) is the rig when no --device, --quilt or --views is given",
+    )
     p.add_argument(
         "--host",
         default="127.0.0.1",
@@ -82,10 +96,20 @@ def run(args) -> int:
     from .calibration import load_calibration
     from .timeline import Steps
 
+    if isinstance(args.input, list):  # INPUT...: none, one path or pattern, or a sequence
+        args.input = args.input[0] if len(args.input) == 1 else args.input or None
     if (args.input is None) == (args.scene is None):
         raise ValueError("give an INPUT file (or pattern) or --scene NAME, not both or neither")
+    if args.calibration:
+        implied = calibration_display(args.calibration, args.device)
+        if implied is not None and not (args.device or args.quilt or args.views):
+            args.device = implied.name
     if args.scene:
         steps = Steps.scene(args.scene, args.size, args.frames)
+    elif isinstance(args.input, list):
+        from ..io import read_sequence
+
+        steps = Steps.from_source(read_sequence(args.input, dataset=args.dataset))
     else:
         steps = Steps.from_source(args.input, dataset=args.dataset)
     views, size, quilt = rig_of(args)

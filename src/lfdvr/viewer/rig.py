@@ -8,10 +8,11 @@ import math
 import numpy as np
 
 from .._camera import LightFieldCamera
-from .._transfer import TransferFunction
+from .._transfer import ALIASES, TransferFunction, preset_names, preset_table
 from .._volume import Volume
 
-PRESETS = ("fire", "bone", "cool", "grey")
+# The page's preset menu: every named transfer function (the aliases once).
+PRESETS = tuple(name for name in preset_names() if name not in ALIASES)
 
 
 @dataclasses.dataclass
@@ -94,7 +95,15 @@ class TFEdit:
 
     @property
     def presets(self) -> tuple[str, ...]:
-        return PRESETS + (("custom",) if self.custom is not None else ())
+        """The menu: PRESETS, the starting one if it is another (a matplotlib colormap,
+        an alias), and "custom" for a table given from Python."""
+        extra = () if self.preset in PRESETS or self.preset == "custom" else (self.preset,)
+        return PRESETS + extra + (("custom",) if self.custom is not None else ())
+
+    @staticmethod
+    def own_range(preset: str) -> tuple[float, float] | None:
+        """A preset's own value range (a CT preset's, in Hounsfield units), or None."""
+        return None if preset == "custom" else preset_table(preset)[1]
 
     def _base(self) -> TransferFunction:
         if self.preset == "custom":

@@ -286,6 +286,9 @@ class ViewerServer:
                     )
                 if change["preset"] != edit.preset and "points" not in change:
                     edit.points = []  # a new preset brings its own opacity curve
+                own = TFEdit.own_range(change["preset"])
+                if change["preset"] != edit.preset and own is not None:
+                    edit.value_range = own  # a CT preset's Hounsfield units, as lfdvr render
                 edit.preset = change["preset"]
             if "points" in change:
                 edit.points = list(change["points"])
