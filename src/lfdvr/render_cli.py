@@ -171,6 +171,14 @@ def add_parser(subparsers):
         "view in visibility order; rank 0 writes the files (docs/distributed.md)",
     )
     opt.add_argument(
+        "--stall-timeout",
+        type=A.positive_number,
+        default=300.0,
+        metavar="SECONDS",
+        help="with --distributed: a rank that waits this long for another rank at any "
+        "stage aborts the job, saying which stage (default 300)",
+    )
+    opt.add_argument(
         "--jitter",
         action="store_true",
         help="start each ray's samples at its own fraction of a step: no wood-grain "
@@ -451,16 +459,24 @@ def _single_frame(light_field):
     yield Frame(index=0, timestamp=time.time(), light_field=light_field, timings={})
 
 
-def _distributed_frames(args, volumes, cam, tf, comm):
-    """Each step rendered by all the ranks of `comm` (a collective per step); the frames
-    come out on rank 0 only, the other ranks yield nothing."""
+def _distributed_frames(args, volumes, cam, tf, comm, count):
+    """Each step rendered by all the ranks of `comm` (a collective per step, which first
+    checks that the ranks agree on the input, the options and the `count` of steps); the
+    frames come out on rank 0 only, the other ranks yield nothing."""
 
     opts = dict(
         step=args.step, ert=args.ert, shading=True if args.shading else None, jitter=args.jitter
     )
     for index, volume in enumerate(volumes):
         lf = render_distributed(
-            cam, tf, volume=volume, comm=comm, brick_size=args.brick_size, **opts
+            cam,
+            tf,
+            volume=volume,
+            comm=comm,
+            brick_size=args.brick_size,
+            timeout=args.stall_timeout,
+            agree_on={"steps": count},
+            **opts,
         )
         if lf is not None:
             yield Frame(index=index, timestamp=time.time(), light_field=lf, timings={})
@@ -526,7 +542,7 @@ def run(args) -> int:
     desc = "render+encode" if video is not None else "render"
     try:
         if comm is not None:
-            frame_source = _distributed_frames(args, volumes, cam, tf, comm)
+            frame_source = _distributed_frames(args, volumes, cam, tf, comm, count)
         elif count == 1 and video is None:
             # One long render: the core counts its rows or bricks, so the bar moves within it.
             with Progress(100, "render", unit="%") as bar:

@@ -139,6 +139,67 @@ def case_error():
         raise AssertionError("no DistributedError")
 
 
+def expect_disagreement(call, *fields):
+    """`call()` must raise the agreement's DistributedError on this rank, within seconds,
+    naming exactly `fields` as differing and rank 1 as the odd one out."""
+    t0 = time.monotonic()
+    try:
+        call()
+    except distributed.DistributedError as e:
+        message = str(e)
+    else:
+        raise AssertionError(f"rank {rank}: no DistributedError for differing {fields}")
+    assert time.monotonic() - t0 < 10, message
+    head = message.split("):")[0]
+    named = head.split("(", 1)[1].rsplit(" differ", 1)[0].split(", ")
+    assert named == list(fields), message
+    same = "rank 0:" if size == 2 else f"ranks 0,2{'-' + str(size - 1) if size > 3 else ''}:"
+    assert "rank 1:" in message and same in message, message
+
+
+def case_agreement():
+    # Rank 1 differs from the others in one input at a time: every rank raises the same
+    # error naming what differs; a matching call after it still renders.
+    vol, cam, tf = scene.volume(), scene.rigs()[0], scene.tf()
+    odd = rank == 1
+    other_tf = lfdvr.TransferFunction.preset("fire", (0.3, 0.9)) if odd else tf
+    expect_disagreement(
+        lambda: distributed.render(cam, other_tf, volume=vol, brick_size=scene.BRICK),
+        "tf range",
+    )
+    data = vol.data.copy()
+    if odd:
+        data[20, 18, 30] += 0.01  # one voxel
+    one_voxel = lfdvr.Volume(data, spacing=vol.spacing, origin=vol.origin)
+    expect_disagreement(
+        lambda: distributed.render(cam, tf, volume=one_voxel, brick_size=scene.BRICK), "data"
+    )
+    rig = cam.replace(view_size=(40, 30)) if odd else cam
+    expect_disagreement(
+        lambda: distributed.render(rig, tf, volume=vol, brick_size=scene.BRICK),
+        "view size",
+        "camera",
+    )
+    # Time-parallel streams: the steps (and groups) are agreed before the groups split.
+    steps = 3 if odd else 2
+    expect_disagreement(
+        lambda: list(
+            distributed.render_stream(
+                lambda s: vol, steps, cam, tf, groups=size, brick_size=scene.BRICK
+            )
+        ),
+        "steps",
+    )
+    # In situ: one rank at another step.
+    grid = distributed.GlobalGrid.of(vol)
+    xs = slabs(vol.dims[0] - 1, size, scene.BRICK)
+    cells = (xs[rank], (0, vol.dims[1] - 1), (0, vol.dims[2] - 1))
+    block, lo = my_block(vol, cells, 0)
+    adapter = distributed.InSitu(cam, tf, grid, brick_size=scene.BRICK)
+    expect_disagreement(lambda: adapter.execute(4 if odd else 3, block, lo, cells), "step")
+    check_equal(adapter.execute(3, block, lo, cells), cam, None, "in situ after a mismatch")
+
+
 def case_stall():
     # Rank 1 never reaches the render's agreement: the others abort the job after the timeout.
     vol = scene.volume()

@@ -44,7 +44,7 @@ def mpirun(n, case, timeout=120):
 
 
 @pytest.mark.parametrize("n", [2, 3])
-@pytest.mark.parametrize("case", ["sort_last", "insitu", "stream", "error"])
+@pytest.mark.parametrize("case", ["sort_last", "insitu", "stream", "error", "agreement"])
 def test_case(n, case):
     run = mpirun(n, case)
     assert run.returncode == 0 and f"OK {case}" in run.stdout, (

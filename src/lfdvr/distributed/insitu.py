@@ -52,6 +52,8 @@ class InSitu:
         if step % self.every:
             return None
         comm = _mpi().COMM_WORLD if self.comm is None else self.comm
+        kw = dict(self.kw)
+        agree_on = {**(kw.pop("agree_on", None) or {}), "step": step}  # every rank, one step
         lf = render(
             self.camera,
             self.tf,
@@ -62,7 +64,8 @@ class InSitu:
             comm=comm,
             root=self.root,
             timeout=self.timeout,
-            **self.kw,
+            agree_on=agree_on,
+            **kw,
         )
         with Guard(comm, self.timeout).stage(f"output of step {step}"):  # a failed write stops all
             if lf is not None and callable(self.output):

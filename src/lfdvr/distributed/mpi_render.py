@@ -18,6 +18,7 @@ from .._camera import LightFieldCamera
 from .._render import LightField
 from .._transfer import TransferFunction
 from .._volume import Volume
+from .agreement import agree, data_checksum, data_summary, extra_fields, settings_fields
 from .boxes import BrickBox, brick_grid, kd_from_boxes, kd_split
 from .guard import Guard, _mpi
 from .local import GlobalGrid, block_of, brick_work, make_settings, render_local, view_eyes
@@ -119,6 +120,7 @@ def render(
     tile: int = TILE,
     timeout: float = 300.0,
     brick_size: int | None = None,
+    agree_on: dict | None = None,
     **kw,
 ) -> LightField | None:
     """Renders one step across the ranks of `comm` (default MPI.COMM_WORLD); a collective.
@@ -131,6 +133,11 @@ def render(
     GlobalGrid). The block holds the owned cells' voxels and the layer past their upper
     faces, plus one ghost layer either way with shading. The other keywords are those of
     `lfdvr.render` (step, ref_step, ert, shading, leaf_skip, jitter; method is bricked).
+
+    Before rendering, the ranks agree (one collective) on the volume's geometry and dtype, a
+    crc32 of the voxels (with `volume=`), the transfer function, the rig, these options and
+    `agree_on` (a dict of a caller's own values, such as a run's number of steps); any
+    difference is a DistributedError on every rank naming the fields and ranks.
 
     Returns the LightField on `root` (stats: the slowest rank's stage times, per-rank
     stats under "ranks"), None on the other ranks. Any rank's error is raised on every
@@ -158,6 +165,21 @@ def render(
             my_cells = tuple(tuple(int(c) for c in axis) for axis in cells)
             if len(my_cells) != 3 or any(len(axis) != 2 for axis in my_cells):
                 raise ValueError(f"cells must be ((x0, x1), (y0, y1), (z0, z1)), got {cells!r}")
+        fields = {
+            "mode": "every rank holds the volume" if volume is not None else "blocks",
+            **settings_fields(settings),
+            "data": "each rank's own block" if volume is None else data_checksum(volume.data),
+            "brick size": repr(brick_size),
+            "tile": repr(tile),
+            "root": repr(root),
+            **extra_fields(agree_on),
+        }
+    agree(
+        comm,
+        fields,
+        guard,
+        notes=None if volume is None else lambda: {"data": data_summary(volume.data)},
+    )
     if volume is not None:
         with guard.stage("split"):
             tree = kd_split(_work_shared(volume, settings, comm), size, settings.brick_size)

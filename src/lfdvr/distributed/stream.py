@@ -14,6 +14,7 @@ from collections.abc import Callable, Iterator
 import numpy as np
 
 from .._render import LightField
+from .agreement import agree, camera_fields, tf_fields
 from .guard import Guard, _mpi
 from .mpi_render import render as render_step
 
@@ -31,17 +32,32 @@ def render_stream(
 ) -> Iterator[tuple[int, LightField]]:
     """Yields (step, LightField) for steps 0..steps-1 in order on world rank 0 (nothing on the
     other ranks, which must still iterate to the end). `source(step)` returns the step's
-    Volume on each rank of the group that renders it. The keywords are `distributed.render`'s."""
+    Volume on each rank of the group that renders it. The keywords are `distributed.render`'s.
+    Before the first step all ranks agree on the rig, the TF, `steps`, `groups` and the
+    keywords, and the ranks of a group on each step's volume (a DistributedError otherwise)."""
     world = _mpi().COMM_WORLD if comm is None else comm
     size, rank = world.Get_size(), world.Get_rank()
-    if isinstance(groups, bool) or not isinstance(groups, int) or not 1 <= groups <= size:
-        raise ValueError(f"groups must be an integer from 1 to the {size} ranks, got {groups!r}")
-    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 0:
-        raise ValueError(f"steps must be a non-negative integer, got {steps!r}")
+    guard = Guard(world, timeout)
+    with guard.stage("setup of the stream"):
+        if isinstance(groups, bool) or not isinstance(groups, int) or not 1 <= groups <= size:
+            raise ValueError(
+                f"groups must be an integer from 1 to the {size} ranks, got {groups!r}"
+            )
+        if isinstance(steps, bool) or not isinstance(steps, int) or steps < 0:
+            raise ValueError(f"steps must be a non-negative integer, got {steps!r}")
+        # Every group renders its own steps (each step's data is checked inside its group);
+        # what all the ranks must share is checked here, before the groups split.
+        fields = {
+            **camera_fields(camera),
+            **tf_fields(tf),
+            "steps": repr(steps),
+            "groups": repr(groups),
+            "options": repr(sorted(kw.items())),
+        }
+    agree(world, fields, guard)
     group = rank * groups // size
     roots = [min(r for r in range(size) if r * groups // size == g) for g in range(groups)]
     sub = world.Split(color=group, key=rank)
-    guard = Guard(world, timeout)
     nu, nv = camera.views
     W, H = camera.view_size
     try:
