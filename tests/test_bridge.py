@@ -150,3 +150,24 @@ def test_a_quilt_without_a_layout_is_refused(bridge_url, tmp_path, capsys):
     assert main(["bridge", "cast", str(f)]) == 2
     assert "give --columns" in capsys.readouterr().err
     assert StandIn.log == []  # nothing was sent
+
+
+def test_render_cast_shows_the_written_quilt(bridge_url, tmp_path):
+    out = tmp_path / "out"
+    args = ["render", "--scene", "supernova", "--size", "16", "--quilt", "4x3"]
+    args += ["--view-size", "12x16", "--formats", "quilt", "--out", str(out), "--cast"]
+    assert main(args) == 0
+    (png,) = out.glob("*_qs4x3a*.png")
+    entry = dict(StandIn.log)["insert_playlist_entry"]
+    assert entry["uri"] == str(png.resolve()) and (entry["cols"], entry["rows"]) == (4, 3)
+
+
+def test_render_cast_without_bridge_fails_before_rendering(monkeypatch, tmp_path, capsys):
+    monkeypatch.setenv("LFDVR_BRIDGE_URL", "http://127.0.0.1:9")
+    out = tmp_path / "out"
+    args = ["render", "--scene", "supernova", "--size", "16", "--quilt", "4x3"]
+    assert main([*args, "--formats", "quilt", "--out", str(out), "--cast"]) == 2
+    assert "Looking Glass Bridge is not running" in capsys.readouterr().err
+    assert not out.exists() or not any(out.iterdir())
+    assert main([*args, "--formats", "grid", "--out", str(out), "--cast"]) == 2
+    assert "--cast shows a quilt" in capsys.readouterr().err

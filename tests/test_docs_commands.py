@@ -216,7 +216,7 @@ def test_the_docs_show_commands_and_python():
 )
 def test_documented_command_runs(doc, line, cmd, expected, tmp_path, monkeypatch, request):
     words = _prepare(cmd, tmp_path)
-    if words[1] == "bridge":  # against a stand-in for Looking Glass Bridge (tests/test_bridge.py)
+    if words[1] == "bridge" or "--cast" in words:  # a stand-in for Bridge (tests/test_bridge.py)
         from test_bridge import serve_stand_in
 
         url, stop = serve_stand_in()

@@ -204,6 +204,12 @@ def add_parser(subparsers):
     out.add_argument(
         "--fps", type=A.positive_number, help="video frame rate (default: the file's, else 10)"
     )
+    out.add_argument(
+        "--cast",
+        action="store_true",
+        help="show the written quilt (the video where one is written) on the Looking Glass "
+        "through Looking Glass Bridge (lfdvr bridge)",
+    )
     out.add_argument("--out", default="out", help="output folder (out)")
     out.add_argument(
         "--name",
@@ -321,6 +327,8 @@ def _check(args):
         if implied is not None and args.device is None and not (args.quilt or args.views):
             args.device = implied.name
     rig = _rig(args, formats, error)
+    if args.cast and not QUILT_FORMATS & set(formats):
+        error("--cast shows a quilt: add quilt or mp4 to --formats")
     if args.baseline is not None and args.view_cone is not None:
         error("give --baseline or --view-cone, not both")
     if args.ert > 1:
@@ -507,6 +515,12 @@ def run(args) -> int:
     formats, rig, tf_spec, files = _check(args)
     comm = _world(args)
     writer = comm is None or comm.Get_rank() == 0  # the one process that writes and reports
+    bridge = None
+    if args.cast and writer:
+        from .bridge import Bridge
+
+        bridge = Bridge()
+        bridge.orchestration  # noqa: B018 - no Bridge: one line now, not after the render
     t0 = time.perf_counter()
     count, frame_time = _step_count(args, files)
     name = _output_stem(args, formats, rig, count, comm)
@@ -539,6 +553,7 @@ def run(args) -> int:
         )
     frames = 0
     stats = {}
+    cast = video.path if video is not None else None  # the file --cast shows
     desc = "render+encode" if video is not None else "render"
     try:
         if comm is not None:
@@ -564,7 +579,7 @@ def run(args) -> int:
                 if "views" in formats:
                     io.write_views(images, stem + "_views", prefix="view", background=png_bg)
                 if "quilt" in formats:
-                    io.write_quilt(
+                    still = io.write_quilt(
                         images,
                         stem,
                         aspect=rig.aspect,
@@ -572,6 +587,7 @@ def run(args) -> int:
                         rows=rows,
                         background=quilt_bg,
                     )
+                    cast = cast if video is not None else still
                 if "exr" in formats:
                     io.write_exr(io.grid(images), stem + ".exr")
                 if "npy" in formats:
@@ -595,4 +611,7 @@ def run(args) -> int:
         f"{cam.view_size[0]}x{cam.view_size[1]} px in {time.perf_counter() - t0:.1f} s "
         f"({stats.get('method')} on {stats.get('backend')}) to {args.out}/ as {name}*"
     )
+    if bridge is not None and cast is not None:
+        bridge.cast(cast, cols, rows, rig.aspect, cols * rows)
+        print(f"cast {cast} to the Looking Glass")
     return 0
