@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import asyncio
 import base64
+import io
 import json
 import time
 
@@ -21,6 +22,7 @@ import aiohttp
 import numpy as np
 import pytest
 from conftest import CHROMIUM
+from PIL import Image
 from test_flow import run_async, ws_url
 from tolerances import PARITY
 
@@ -47,6 +49,7 @@ WEBGPU_FLAGS = [
     "--disable-component-update",
     "--disable-sync",
     "--no-first-run",
+    "--js-flags=--expose-gc",
 ]
 VIEWS, VIEW_SIZE = (4, 3), (32, 32)
 WAIT = 60_000  # ms: SwiftShader is slow on a loaded machine
@@ -103,7 +106,7 @@ def settled(page, renders):
     """Waits for a full render after `renders`, nothing owed."""
     page.wait_for_function(
         f"lfv.renders > {renders} && !lfv.client.busy && !lfv.client.want "
-        "&& !lfv.client.refine && lfv.lastRender.only === null",
+        "&& !lfv.client.refine && !lfv.client.thenFull && lfv.lastRender.only === null",
         timeout=WAIT,
     )
 
@@ -549,3 +552,62 @@ def test_a_lost_device_falls_back(gpu_page, viewer):
     assert "device was lost" in page.evaluate("lfv.sideReason")
     page.click("#next")  # the server renders for this page now
     page.wait_for_function(f"lfv.frames > {frames}", timeout=WAIT)
+
+
+def test_the_render_option_on_the_command_line_and_in_python():
+    from lfdvr.cli import build_parser
+
+    parser = build_parser()
+    args = parser.parse_args(["view", "--scene", "supernova", "--render", "client"])
+    assert args.render == "client"
+    assert parser.parse_args(["view", "--scene", "supernova"]).render == "auto"
+    with pytest.raises(SystemExit):
+        parser.parse_args(["view", "--scene", "supernova", "--render", "gpu"])
+    with pytest.raises(ValueError, match="render must be one of"):
+        lfdvr.view(lfdvr.Volume(np.zeros((4, 4, 4), np.float32)), render="gpu")
+
+
+def test_the_looking_glass_mode_interleaves_the_pages_own_quilt(gpu_page):
+    values = dict(pitch=52.58, slope=-7.2, center=0.56, DPI=324.0, screenW=96.0, screenH=128.0)
+    values.update(flipImageX=0.0, flipImageY=0.0, invView=1.0, viewCone=40.0)
+    calibration = {k: {"value": v} for k, v in values.items()}
+    handle = client_viewer(frames=1, views=(8, 1), quilt=(4, 2), calibration=calibration)
+    try:
+        page = rendering(gpu_page, handle)
+        page.select_option("#mode", "lkg")
+        page.wait_for_function("lfv.lenticular !== null", timeout=WAIT)
+        page.wait_for_timeout(200)
+        shot = page.locator("#lkg").screenshot()
+        pixels = np.asarray(Image.open(io.BytesIO(shot)).convert("RGB"))
+        assert pixels.std() > 1.0, "the Looking Glass canvas is flat"
+        assert page.evaluate("lfv.frames") <= 1 and not page.errors
+    finally:
+        handle.close()
+
+
+def test_a_long_stream_leaves_the_pages_and_the_servers_memory_flat(gpu_page):
+    from test_flow import rss_bytes
+
+    handle = client_viewer(frames=8, views=(2, 1))
+    try:
+        page = rendering(gpu_page, handle)
+        heap = "(gc(), performance.memory.usedJSHeapSize)"
+
+        def stream(volumes):
+            n = page.evaluate("lfv.volumes")
+            page.evaluate("lfv.send({type: 'play'})")
+            page.wait_for_function(f"lfv.volumes >= {n + volumes}", timeout=120_000)
+            page.evaluate("lfv.send({type: 'pause'})")
+            page.wait_for_function("lfv.state.playing === false && !lfv.client.busy")
+
+        stream(20)
+        page_before, server_before = page.evaluate(heap), rss_bytes()
+        buffers = page.evaluate("Object.keys(lfv.client.gpu.buffers).length")
+        stream(150)
+        page_after, server_after = page.evaluate(heap), rss_bytes()
+        assert page.evaluate("Object.keys(lfv.client.gpu.buffers).length") == buffers
+        assert page_after - page_before < 4 << 20, (page_before, page_after)
+        assert server_after - server_before < 30 << 20, (server_before, server_after)
+        assert page.evaluate("lfv.frames") <= 1 and not page.errors
+    finally:
+        handle.close()

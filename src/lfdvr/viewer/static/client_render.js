@@ -11,6 +11,7 @@ import { GpuUnavailable, openGpu } from "./gpu_render.js";
 const MAGIC = "LFVV";
 const HOLD_MS = 800;  // a local edit wins over the server's echo of older values this long
 const REFINE_MS = 300;  // while the user drags only the view shown is drawn; all of them after this
+const SLOW_MS = 150;  // an edit is drawn in the view shown first where every view takes longer
 
 export function isVolumeMessage(buf) {
   const b = new Uint8Array(buf, 0, 4);
@@ -59,6 +60,8 @@ export class ClientRender {
     this.pending = [];        // volume messages received, not yet rendered
     this.busy = false;
     this.want = null;         // the render owed: "full", "view" (the view shown only) or null
+    this.thenFull = false;    // after the view shown, every view
+    this.fullMs = 0;          // the last whole light field's time
     this.refine = null;
     this.drawnAt = [];
     Object.assign(S, {
@@ -163,13 +166,21 @@ export class ClientRender {
   }
 
   // While the user drags (in the one-view display), only the view shown is drawn; the whole
-  // light field once the input has paused for REFINE_MS.
+  // light field once the input has paused for REFINE_MS. Where the whole light field takes
+  // longer than SLOW_MS, any other edit too draws the view shown first, then every view.
   changed(interacting) {
     if (!this.active || !this.gpu || !this.gpu.volume) return;
-    const oneView = interacting && this.S.mode === "view" && this.views[0] * this.views[1] > 1;
-    this.want = oneView ? "view" : "full";
+    const oneView = this.S.mode === "view" && this.views[0] * this.views[1] > 1;
     clearTimeout(this.refine);
-    this.refine = oneView ? setTimeout(() => { this.refine = null; this.want = "full"; this.pump(); }, REFINE_MS) : null;
+    this.refine = null;
+    this.thenFull = false;
+    if (oneView && interacting) {
+      this.want = "view";
+      this.refine = setTimeout(() => { this.refine = null; this.want = "full"; this.pump(); }, REFINE_MS);
+    } else if (oneView && this.fullMs > SLOW_MS) {
+      this.want = "view";
+      this.thenFull = true;
+    } else this.want = "full";
     this.pump();
   }
 
@@ -190,6 +201,7 @@ export class ClientRender {
         const mode = this.want || "full";
         this.want = null;
         await this.renderOnce(volume, mode);
+        if (mode === "view" && this.thenFull && !this.want) { this.thenFull = false; this.want = "full"; }
       }
     } catch (err) {
       this.fallback(err instanceof GpuUnavailable ? err.message : `the page's render failed: ${err.message}`);
@@ -238,10 +250,13 @@ export class ClientRender {
       if (edit !== this.shownEdit) { S.editToPixelsMs = ms; this.shownEdit = edit; }
       if (out.only == null) { S.editToFullMs = ms; this.editAt = null; }
     }
-    S.lastRender = { only: out.only, ms: out.timings.total, at: performance.now() };
+    S.lastRender = { only: out.only, at: performance.now() };
+    if (out.only == null) this.fullMs = performance.now() - t0;
     this.drawnAt.push(performance.now());
     if (this.drawnAt.length > 30) this.drawnAt.shift();
     if (volume) {
+      S.fromSource.push(performance.timeOrigin + performance.now() - 1000 * h.stamp);  // step left the source
+      if (S.fromSource.length > 1000) S.fromSource.shift();
       this.hooks.send({ type: "ack", frame: h.volume });
       this.hooks.histogram(h.histogram);
       this.hooks.step(S.header);

@@ -11,7 +11,7 @@ const view = $("view"), ctx = view.getContext("2d");
 const S = window.lfv = {
   info: null, header: null, atlas: null, state: null,
   view: [0, 0], mode: "view", frames: 0, drawn: [], latencies: [], clientDropped: 0, stats: {},
-  switchMs: null, lastError: null, calibration: null, lenticular: null,
+  switchMs: null, lastError: null, calibration: null, lenticular: null, fromSource: [], frameBytes: null,
 };
 
 // --- connection -------------------------------------------------------------------
@@ -59,6 +59,9 @@ function onFrame(buf) {
     if (S.drawn.length > 30) S.drawn.shift();
     // Render done on the server to drawn here (one clock on loopback).
     S.latencies.push(performance.timeOrigin + performance.now() - 1000 * header.done);
+    S.fromSource.push(performance.timeOrigin + performance.now() - 1000 * header.stamp);  // step left the source
+    if (S.fromSource.length > 1000) S.fromSource.shift();
+    S.frameBytes = buf.byteLength;
     if (S.latencies.length > 1000) S.latencies.shift();
     send({ type: "ack", frame: header.frame });
     tfEditor.setHistogram(header.histogram);
