@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Creates .venv (if missing) and installs lfdvr with its test, reader/writer, NVRTC, benchmark
-# (matplotlib, VTK), MPI and lint (ruff, mypy, clang-format, pre-commit) extras.
+# (matplotlib, VTK), MPI, stream-source (ADIOS2, OpenIGTLink) and lint (ruff, mypy,
+# clang-format, pre-commit) extras.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 if [ ! -x .venv/bin/python ]; then
@@ -9,4 +10,4 @@ fi
 .venv/bin/python -m pip install -q --upgrade pip
 # Build requirements first, so the editable build can reuse build/ between runs.
 .venv/bin/python -m pip install -q "scikit-build-core>=0.10" "nanobind>=2.0"
-.venv/bin/python -m pip install -q --no-build-isolation -e ".[test,io,nvrtc,bench,mpi,lint]"
+.venv/bin/python -m pip install -q --no-build-isolation -e ".[test,io,nvrtc,bench,mpi,streams,lint]"

@@ -3,7 +3,7 @@
 from importlib.metadata import PackageNotFoundError as _PackageNotFoundError
 from importlib.metadata import version as _version
 
-from . import io
+from . import io, sources
 from ._camera import LightFieldCamera
 from ._params import Shading
 from ._render import LightField, render
@@ -31,6 +31,7 @@ __all__ = [
     "render",
     "set_simd",
     "simd_isa",
+    "sources",
     "view",
 ]
 # The version is written once, in pyproject.toml; an installed package's metadata carries it.

@@ -23,7 +23,8 @@ def iter_volumes(
     is pulled from the source (before a generator resumes), so that a source may
     refill one buffer for every step (`buf[:] = ...; yield buf`). With
     `copy=False` the caller promises not to change an array once it is yielded.
-    Steps read from files are the reader's own arrays and are never copied.
+    Steps read from files, and from the stream sources of lfdvr.sources (their
+    `fresh_arrays`), are the reader's own arrays and are never copied.
     """
     if isinstance(source, Volume):
         return _owned(iter([source]), copy)
@@ -36,6 +37,9 @@ def iter_volumes(
         raise ValueError(f"source array must be 3D or 4D (time first), got shape {source.shape}")
     if isinstance(source, (str, os.PathLike)):
         return read_sequence(source, dataset=dataset)
+    if getattr(source, "fresh_arrays", False) is True:
+        # A stream source (lfdvr.sources) reads every step into an array of its own.
+        return _coerce(iter(source), spacing, origin, False)
     if isinstance(source, Iterable):
         return _coerce(iter(source), spacing, origin, copy)
     raise TypeError(

@@ -25,6 +25,7 @@ from .io.devices import NAMES, display
 from .io.readers import detect_format, expand_pattern
 from .io.writers import QuiltVideoWriter, quilt_filename, quilt_layout
 from .progress import Progress, log
+from .sources import cli as stream_cli
 
 FORMATS = ("grid", "views", "quilt", "exr", "npy", "mp4")
 QUILT_FORMATS = {"quilt", "mp4"}  # these need a horizontal-only rig
@@ -49,7 +50,8 @@ def add_parser(subparsers):
         nargs="*",
         metavar="INPUT",
         help="volume file, 4D file, glob ('frames/*.nrrd') or "
-        "printf pattern ('step_%%03d.nrrd'), or a folder; several files are a sequence",
+        "printf pattern ('step_%%03d.nrrd'), or a folder; several files are a sequence; "
+        "or a stream: adios2:PATH, igtl://HOST:PORT",
     )
     p.add_argument("--scene", help="built-in scene: supernova, heart, vortex, marschner_lobb")
     p.add_argument("--size", type=A.positive_int, help="voxels per side of a built-in scene (96)")
@@ -225,6 +227,7 @@ def add_parser(subparsers):
         f"at most {PREVIEW_PIXELS} px, scenes of {PREVIEW_SIZE}^3, written as "
         f"NAME{outputs.PREVIEW_SUFFIX}* (replacing an earlier preview)",
     )
+    stream_cli.add_arguments(p)
     p.set_defaults(func=run, parser=p)
     return p
 
@@ -352,7 +355,7 @@ def _check(args):
     except (ValueError, TypeError, OSError) as exc:
         error(f"--tf: {exc}")
     files = None
-    if args.input is not None:
+    if args.input is not None and not stream_cli.check(args, error):
         try:
             files = list(args.input) if isinstance(args.input, list) else expand_pattern(args.input)
             for f in files:
@@ -397,6 +400,8 @@ def _step_count(args, files):
     """(steps to render, seconds between steps or None), from the scene or the header."""
     if args.scene is not None:
         count, frame_time = args.frames, None
+    elif files is None:  # a stream: its steps are not known in advance
+        return (PREVIEW_STEPS if args.preview else None), None
     else:
         info = io.probe(files[0], dataset=args.dataset)
         count = (info.get("nframes") or 1) * len(files)
@@ -415,6 +420,8 @@ def _first_step(args, files):
             return scenes.get(args.scene, size=args.size, t=t)
 
         volumes = (build(t) for t in np.linspace(0.0, 1.0, args.frames))
+    elif files is None:
+        volumes = stream_cli.open_stream(args, mode="lossless")
     else:
         volumes = io.read_sequence(files if len(files) > 1 else files[0], dataset=args.dataset)
     if args.preview:

@@ -6,6 +6,7 @@ import argparse
 
 from ..cli_args import calibration_display, pair
 from ..io.devices import DISPLAYS
+from ..sources import cli as stream_cli
 from .rig import PRESETS
 
 VIEW_HEIGHT = 128  # default pixels per view: interactive on a CPU
@@ -22,7 +23,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "input",
         nargs="*",
         metavar="INPUT",
-        help="volume file, 4D file, glob or printf pattern; several files are a sequence",
+        help="volume file, 4D file, glob or printf pattern; several files are a sequence; "
+        "or a stream: adios2:PATH, igtl://HOST:PORT",
     )
     p.add_argument("--scene", help="built-in scene: supernova, heart, vortex, marschner_lobb")
     p.add_argument("--size", type=int, default=96, help="voxels per side of a built-in scene")
@@ -69,6 +71,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     )
     p.add_argument("--port", type=int, default=0, help="port (default: a free one)")
     p.add_argument("--no-browser", action="store_true", help="do not open a browser")
+    stream_cli.add_arguments(p)
     p.set_defaults(func=run)
     return p
 
@@ -86,6 +89,10 @@ def rig_of(args) -> tuple[tuple[int, int], tuple[int, int], tuple[int, int] | No
         views = (quilt[0] * quilt[1], 1)
     size = args.view_size or (max(8, round(VIEW_HEIGHT * aspect)), VIEW_HEIGHT)
     return views, size, quilt
+
+
+def _refuse(message):
+    raise ValueError(message)
 
 
 def run(args) -> int:
@@ -106,6 +113,9 @@ def run(args) -> int:
             args.device = implied.name
     if args.scene:
         steps = Steps.scene(args.scene, args.size, args.frames)
+    elif stream_cli.check(args, _refuse):
+        mode = "lossless" if args.lossless else "latest"
+        steps = Steps.from_source(stream_cli.open_stream(args, mode=mode))
     elif isinstance(args.input, list):
         from ..io import read_sequence
 

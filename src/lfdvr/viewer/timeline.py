@@ -49,7 +49,9 @@ class Steps:
             if not source:
                 raise ValueError("the source has no time steps")
             return cls(get=lambda i: source[i], count=len(source))
-        return cls(iterator=iter_volumes(source, **options))
+        # A stream source's `times` grows as its steps are read (lfdvr.sources).
+        times = getattr(source, "times", None) if getattr(source, "fresh_arrays", False) else None
+        return cls(iterator=iter_volumes(source, **options), times=times)
 
     @classmethod
     def scene(cls, name: str, size: int, frames: int) -> Steps:
