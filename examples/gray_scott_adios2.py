@@ -68,7 +68,7 @@ def main(argv=None) -> int:
     p.add_argument("--out", default="gs.bp", help="stream or file name (gs.bp)")
     p.add_argument("--file", action="store_true", help="write a BP5 file instead of SST")
     p.add_argument("--size", type=int, default=48, help="cells per side (48)")
-    p.add_argument("--steps", type=int, default=200, help="output steps (200)")
+    p.add_argument("--steps", type=int, default=1000, help="output steps (1000)")
     p.add_argument("--plotgap", type=int, default=10, help="iterations per output step (10)")
     p.add_argument("--rate", type=float, default=4.0, help="output steps a second, at most (4)")
     p.add_argument(

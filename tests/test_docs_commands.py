@@ -1,7 +1,8 @@
 """Every `lfdvr ...` command and every Python block shown in README.md, CONTRIBUTING.md and
 docs/*.md runs.
 
-Commands run as written, in a fresh folder holding the files they name (FIXTURES), with
+Commands run as written, in a fresh folder holding the files they name (FIXTURES; a stream
+source's writer is started beside the command, and stopped after it), with
 documented small-size flags appended so that the suite stays quick: `--preview` for
 `lfdvr render`, `--size`/`--steps` for `lfdvr demo`, the bench's own size flags for
 `lfdvr bench` (and only the first study of its preset). A `$ lfdvr ...` line followed by
@@ -154,6 +155,37 @@ def _tf_json(path):
     path.write_text(json.dumps({"table": [[0, 0, 0, 0], [1, 0.8, 0.6, 0.4]], "range": [0, 1000]}))
 
 
+# A stream source's command attaches to a writer that runs beside it: the example, started
+# in the background (small and bounded in time) and stopped when the test ends.
+BACKGROUND: list[subprocess.Popen] = []
+SST_WRITER = ["--background", "--size", "16", "--rate", "10"]  # docs/sources.md's gs.bp
+BP5_WRITER = ["--file", "--out", "run.bp", "--size", "16", "--steps", "3", "--rate", "0"]
+SENDER = ["--background", "--size", "16", "--seconds", "120"]
+
+
+def _example(folder, module, name, *args):
+    """Runs examples/NAME with `args` to its end, or beside the test with --background."""
+    pytest.importorskip(module)
+    background = "--background" in args
+    args = [a for a in args if a != "--background"]
+    cmd = [sys.executable, str(ROOT / "examples" / name), *args]
+    if not background:
+        subprocess.run(cmd, cwd=folder, check=True, capture_output=True, timeout=120)
+        return
+    with open(folder / f"{name}.log", "w") as log:
+        BACKGROUND.append(subprocess.Popen(cmd, cwd=folder, stdout=log, stderr=log))
+
+
+@pytest.fixture(autouse=True)
+def _stop_background():
+    yield
+    while BACKGROUND:
+        proc = BACKGROUND.pop()
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait()
+
+
 FIXTURES = {
     "scan.nii.gz": lambda d: _nifti(d / "scan.nii.gz"),
     "example4d.nii.gz": lambda d: _example4d(d / "example4d.nii.gz"),
@@ -162,6 +194,10 @@ FIXTURES = {
     "tf.json": lambda d: _tf_json(d / "tf.json"),
     "visual.json": lambda d: _calibration(d / "visual.json"),
     "scan_qs8x6a0.75.png": lambda d: _quilt_png(d / "scan_qs8x6a0.75.png"),
+    "adios2:gs.bp": lambda d: _example(d, "adios2", "gray_scott_adios2.py", *SST_WRITER),
+    "adios2:run.bp": lambda d: _example(d, "adios2", "gray_scott_adios2.py", *BP5_WRITER),
+    "igtl://127.0.0.1:18944": lambda d: _example(d, "pyigtl", "igtl_sender.py", *SENDER),
+    "igtl://127.0.0.1:18944/Phantom": lambda d: _example(d, "pyigtl", "igtl_sender.py", *SENDER),
 }
 FILE_LIKE = re.compile(
     r"\.(nii|nii\.gz|nrrd|nhdr|mha|mhd|h5|hdf5|zarr|tiff?|vti|npy|npz|dcm|json|csv)$"

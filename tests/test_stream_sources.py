@@ -15,6 +15,7 @@ from __future__ import annotations
 import importlib.util
 import os
 import pathlib
+import shutil
 import socket
 import subprocess
 import sys
@@ -248,6 +249,47 @@ def test_the_command_line_says_it_in_one_line(tmp_path, capsys):
     assert "give the variable to render, --var NAME" in capsys.readouterr().err
     assert main(["view", "igtl://127.0.0.1:1", "--var", "U"]) == 2
     assert "--var: not for igtl inputs" in capsys.readouterr().err
+
+
+MPIRUN = shutil.which(
+    "mpirun", path=str(pathlib.Path(sys.executable).parent) + os.pathsep + os.environ["PATH"]
+)
+
+
+@needs_adios2
+@pytest.mark.skipif(
+    MPIRUN is None or importlib.util.find_spec("mpi4py") is None,
+    reason="needs mpi4py and mpirun (pip install 'lfdvr[mpi]')",
+)
+def test_a_bp5_file_under_mpirun_renders_as_one_process(tmp_path):
+    path = _bp5(tmp_path / "sim.bp", U=step_array)
+    args = ["render", f"adios2:{path}", "--var", "U", "--views", "4x3", "--view-size", "12x10"]
+    args += ["--formats", "npy", "--tf", "fire", "--range", "0.2", "1.0"]
+    env = dict(
+        os.environ,
+        OMPI_ALLOW_RUN_AS_ROOT="1",
+        OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
+        OMP_NUM_THREADS="1",
+        OMPI_MCA_rmaps_base_oversubscribe="1",
+    )
+    cli = [sys.executable, "-m", "lfdvr.cli", *args]
+    one = subprocess.run([*cli, "--out", "one"], cwd=tmp_path, capture_output=True, text=True)
+    assert one.returncode == 0, one.stderr
+    two = subprocess.run(
+        [MPIRUN, "-n", "2", "--oversubscribe", *cli, "--out", "two", "--distributed"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=env,
+    )
+    assert two.returncode == 0, two.stdout[-3000:] + two.stderr[-3000:]
+    names = sorted(p.name for p in (tmp_path / "one").iterdir())
+    assert len(names) == 3 and names == sorted(p.name for p in (tmp_path / "two").iterdir())
+    for name in names:
+        np.testing.assert_allclose(
+            np.load(tmp_path / "two" / name), np.load(tmp_path / "one" / name), atol=1e-5
+        )
 
 
 # --- OpenIGTLink ------------------------------------------------------------------------------
