@@ -189,6 +189,35 @@ def _bp5(path, **variables):
     return str(path)
 
 
+@needs_adios2
+def test_openpmd_mesh_geometry_and_time(tmp_path):
+    import adios2
+
+    io = adios2.Adios().declare_io("openpmd")
+    io.set_engine("BP5")
+    data = step_array(0)  # (z, y, x) = (10, 12, 14)
+    with adios2.Stream(io, str(tmp_path / "pmd.bp"), "w") as out:
+        for iteration in (9, 10):  # one iteration a step, as openPMD-api writes them
+            out.begin_step()
+            mesh = f"/data/{iteration}/meshes/rho"
+            out.write(mesh, data + iteration)
+            out.write_attribute("gridSpacing", np.array([3.0, 2.0, 1.0]), mesh)  # z, y, x
+            out.write_attribute("gridGlobalOffset", np.array([30.0, 20.0, 10.0]), mesh)
+            out.write_attribute("gridUnitSI", np.array([1e-3]), mesh)
+            out.write_attribute("axisLabels", ["z", "y", "x"], mesh)
+            out.write_attribute("dataOrder", "C", mesh)
+            out.write_attribute(f"/data/{iteration}/time", np.array([0.5 * iteration]))
+            out.write_attribute(f"/data/{iteration}/timeUnitSI", np.array([2.0]))
+            out.end_step()
+    source = lfdvr.sources.adios2(tmp_path / "pmd.bp", "rho")
+    volumes = list(source)
+    assert len(volumes) == 2
+    np.testing.assert_array_equal(volumes[1].data, data + 10)
+    np.testing.assert_allclose(volumes[0].spacing, [1e-3, 2e-3, 3e-3])  # x, y, z, in metres
+    np.testing.assert_allclose(volumes[0].origin, [10e-3, 20e-3, 30e-3])
+    assert source.times == [9.0, 10.0]
+
+
 def _truncate(path, name, size):
     with open(os.path.join(path, name), "r+b") as f:
         f.truncate(size)

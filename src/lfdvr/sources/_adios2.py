@@ -69,6 +69,12 @@ def _params(params) -> dict[str, str]:
     return {str(k): str(v) for k, v in params.items()}
 
 
+def _iteration(name: str) -> tuple[int, str]:
+    """openPMD's iteration number of a name (/data/ITERATION/meshes/...), for sorting."""
+    m = re.match(r"^/?data/(\d+)/", name)
+    return (int(m.group(1)) if m else -1, name)
+
+
 class ADIOS2Source(StreamSource):
     """Volumes of one 3D variable, one per ADIOS2 step; see lfdvr.sources.adios2."""
 
@@ -95,7 +101,6 @@ class ADIOS2Source(StreamSource):
         self.timeout = check_timeout(timeout)
         self._spacing = None if spacing is None else spacing
         self._origin = None if origin is None else origin
-        self.steps: list[int] = []  # the ADIOS2 step of each Volume delivered
         self._stream = None
         self._io = None
         self._index: BP5Index | None = None
@@ -205,8 +210,8 @@ class ADIOS2Source(StreamSource):
             return self.variable, var
         names = sorted(io.available_variables())
         suffix = "/meshes/" + self.variable.strip("/")
-        matches = [n for n in names if n.endswith(suffix)]
-        if matches:
+        matches = sorted((n for n in names if n.endswith(suffix)), key=_iteration)
+        if matches:  # openPMD: the newest iteration of the step
             return matches[-1], io.inquire_variable(matches[-1])
         shown = ", ".join(names[:12]) + (", ..." if len(names) > 12 else "")
         step = self._stream.current_step()
@@ -251,8 +256,7 @@ class ADIOS2Source(StreamSource):
             volume = Volume(as_samples(data), spacing, origin)
         except (ValueError, TypeError) as exc:
             self._fail(f"step {step} of {name!r}: {exc}")
-        self.steps.append(int(step))
-        return volume, self._time(name, step)
+        return volume, self._time(name, step), int(step)
 
     def _needs(self, name: str, dtype) -> dict[int, int]:
         needs: dict[int, int] = {}

@@ -136,7 +136,8 @@ class StreamSource(Iterator[Volume]):
 
     Each step is read into an array of its own (``fresh_arrays``), so that
     ``Renderer.stream`` and ``lfdvr.view`` use it without a copy. ``times[i]`` is the
-    stream's time of the i-th Volume delivered; ``end_reason`` says why the stream ended
+    stream's time of the i-th Volume delivered and ``steps[i]`` its step in the stream
+    (counting the steps dropped before it); ``end_reason`` says why the stream ended
     (None while it runs). ``close()`` (from any thread; also ``with source:``) ends it.
     """
 
@@ -146,6 +147,7 @@ class StreamSource(Iterator[Volume]):
     def __init__(self, mode: str):
         self.mode = check_mode(mode)
         self.times: list[float] = []
+        self.steps: list[int] = []
         self.end_reason: str | None = None
         self._closed = threading.Event()
         self._done = False
@@ -156,8 +158,8 @@ class StreamSource(Iterator[Volume]):
         _OPEN.add(self)
 
     # -- what a subclass provides --------------------------------------------------------
-    def _next_volume(self) -> tuple[Volume, float] | None:
-        """The next step and its time, None when the stream ends (end_reason set)."""
+    def _next_volume(self) -> tuple[Volume, float, int] | None:
+        """The next step, its time and its number, None when the stream ends."""
         raise NotImplementedError
 
     def _release(self):
@@ -186,8 +188,9 @@ class StreamSource(Iterator[Volume]):
         if item is None:
             self._end()
             raise StopIteration
-        volume, t = item
+        volume, t, step = item
         self.times.append(float(t))
+        self.steps.append(int(step))
         return volume
 
     def _take_latest(self):

@@ -54,6 +54,7 @@ class IGTLSource(StreamSource):
         self.path = f"igtl://{self.host}:{self.port}"
         self.connections = 0  # connections made (a sender's restart adds one)
         self.skipped = 0  # messages that were not images of the device
+        self.received = 0  # images of the device
         self._sock: socket.socket | None = None
 
     def _fail(self, problem: str):
@@ -148,7 +149,9 @@ class IGTLSource(StreamSource):
                 continue
             if self.device is None:
                 self.device = name  # the first image's device, from now on
-            return self._volume(fields, body), float(fields["timestamp"])
+            volume = self._volume(fields, body)
+            self.received += 1
+            return volume, float(fields["timestamp"]), self.received - 1
         return None
 
     def _volume(self, fields, body) -> Volume:
