@@ -7,6 +7,7 @@ Every test here runs on loopback, bounds its waits and stops by itself.
 from __future__ import annotations
 
 import asyncio
+import concurrent.futures
 import json
 import re
 import socket
@@ -361,8 +362,10 @@ def test_the_inbox_merges_by_kind_and_limits_the_read_rate():
             await inbox.admit()
         return time.monotonic() - t0
 
-    # 20 at once, then 200 a second: 120 messages take at least 0.5 s.
-    assert asyncio.run(admit(120)) >= 0.45
+    # 20 at once, then 200 a second: 120 messages take at least 0.5 s. (In a thread of its
+    # own: a browser test's Playwright keeps an event loop running in this one.)
+    with concurrent.futures.ThreadPoolExecutor(1) as pool:
+        assert pool.submit(asyncio.run, admit(120)).result(timeout=30) >= 0.45
 
 
 def http_status(url: str, headers=None) -> int:
