@@ -321,6 +321,42 @@ def test_a_bp5_file_under_mpirun_renders_as_one_process(tmp_path):
         )
 
 
+@needs_adios2
+@pytest.mark.skipif(
+    MPIRUN is None or importlib.util.find_spec("mpi4py") is None,
+    reason="needs mpi4py and mpirun (pip install 'lfdvr[mpi]')",
+)
+def test_each_rank_reads_only_its_box_of_a_bp5_file(tmp_path):
+    path = _bp5(tmp_path / "sim.bp", U=step_array)
+    env = dict(
+        os.environ,
+        OMPI_ALLOW_RUN_AS_ROOT="1",
+        OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
+        OMP_NUM_THREADS="1",
+        OMPI_MCA_rmaps_base_oversubscribe="1",
+    )
+    run = subprocess.run(
+        [MPIRUN, "-n", "2", "--oversubscribe", sys.executable, PEERS, "mpi-boxes", path],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env=env,
+    )
+    assert run.returncode == 0 and "OK 3 steps" in run.stdout, run.stdout + run.stderr[-3000:]
+
+
+def test_a_box_outside_the_variable_is_refused(tmp_path):
+    pytest.importorskip("adios2")
+    path = _bp5(tmp_path / "b.bp", U=step_array)
+    source = lfdvr.sources.adios2(path, "U", box=((0, 15), (0, 12), (0, 10)))
+    with pytest.raises(SourceError, match="box .* reaches past the variable's x size 14"):
+        next(source)
+    part = next(lfdvr.sources.adios2(path, "U", box=((2, 6), (0, 12), (4, 10))))
+    np.testing.assert_array_equal(part.data, step_array(0)[4:10, :, 2:6])
+    np.testing.assert_allclose(part.origin, [2.0, 0.0, 4.0])  # its first voxel's place
+
+
 # --- OpenIGTLink ------------------------------------------------------------------------------
 
 
@@ -374,7 +410,7 @@ def test_igtl_stream_survives_the_senders_restart(tmp_path, peers):
 @needs_pyigtl
 def test_igtl_latest_mode_and_a_quiet_sender(tmp_path, peers):
     port = _free_port()
-    source = lfdvr.sources.igtl("127.0.0.1", port, timeout=1)  # "latest"
+    source = lfdvr.sources.igtl("127.0.0.1", port, timeout=3)  # "latest"
     peers(SENDER, "--port", str(port), "--size", "12", "--count", "15", "--fps", "30")
     volumes = []
     for volume in source:

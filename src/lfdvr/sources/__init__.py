@@ -35,6 +35,7 @@ def adios2(
     mode: str = "lossless",
     spacing=None,
     origin=None,
+    box=None,
 ) -> StreamSource:
     """The steps of the 3D ADIOS2 variable `variable` of the stream or file `path`.
 
@@ -49,6 +50,11 @@ def adios2(
     ``gridSpacing``, ``gridGlobalOffset`` (times ``gridUnitSI``: metres) in the order of
     ``axisLabels``, else 1 and 0; `spacing` and `origin` given here win over both. The time
     of a step (``source.times``) is a ``time`` variable or attribute, else the step index.
+
+    box: read only the voxels ((x0, x1), (y0, y1), (z0, z1)) (half-open) of each step, by an
+    ADIOS2 selection, as a Volume whose origin is its first voxel's; or a callable given
+    the variable's (nz, ny, nx) that returns the box (an MPI rank's block). ``grid`` holds
+    the whole variable's shape, spacing and origin of the last step read.
 
     mode "lossless" reads every step, each when it is asked for; "latest" reads steps in a
     thread as they come and hands out the newest, dropping the others (``dropped``):
@@ -68,6 +74,7 @@ def adios2(
         mode=mode,
         spacing=spacing,
         origin=origin,
+        box=box,
     )
 
 

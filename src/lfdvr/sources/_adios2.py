@@ -75,6 +75,26 @@ def _iteration(name: str) -> tuple[int, str]:
     return (int(m.group(1)) if m else -1, name)
 
 
+def _check_box(box, shape):
+    """((x0, x1), (y0, y1), (z0, z1)) as ints, half-open, at least 2 voxels each, inside
+    `shape` (nz, ny, nx) when given."""
+    try:
+        b = tuple((int(a0), int(a1)) for a0, a1 in box)
+    except (TypeError, ValueError):
+        raise ValueError(f"box must be ((x0, x1), (y0, y1), (z0, z1)), got {box!r}") from None
+    if len(b) != 3:
+        raise ValueError(f"box must be ((x0, x1), (y0, y1), (z0, z1)), got {box!r}")
+    for axis, (a0, a1) in zip("xyz", b):
+        if a0 < 0 or a1 - a0 < 2:
+            raise ValueError(f"box {b}: {axis} must run over 2 voxels or more from 0 up")
+    if shape is not None:
+        nz, ny, nx = shape
+        for axis, (_, a1), n in zip("xyz", b, (nx, ny, nz)):
+            if a1 > n:
+                raise ValueError(f"box {b} reaches past the variable's {axis} size {n}")
+    return b
+
+
 class ADIOS2Source(StreamSource):
     """Volumes of one 3D variable, one per ADIOS2 step; see lfdvr.sources.adios2."""
 
@@ -89,6 +109,7 @@ class ADIOS2Source(StreamSource):
         mode: str = "lossless",
         spacing=None,
         origin=None,
+        box=None,
     ):
         super().__init__(mode)
         self._adios2 = require("adios2", "reading ADIOS2 streams")
@@ -101,6 +122,10 @@ class ADIOS2Source(StreamSource):
         self.timeout = check_timeout(timeout)
         self._spacing = None if spacing is None else spacing
         self._origin = None if origin is None else origin
+        if box is not None and not callable(box):
+            _check_box(box, None)
+        self.box = box
+        self.grid: dict | None = None  # the whole variable's shape, spacing, origin (last step)
         self._stream = None
         self._io = None
         self._index: BP5Index | None = None
@@ -237,7 +262,17 @@ class ADIOS2Source(StreamSource):
         if min(shape) < 2:
             self._fail(f"{name!r} has shape {tuple(shape)}; a volume needs 2 voxels per axis")
         dtype = np.dtype(_TYPES[kind])
-        need = nbytes_of(shape, dtype)
+        box = self.box(tuple(shape)) if callable(self.box) else self.box
+        if box is not None:
+            try:
+                box = _check_box(box, shape)
+            except ValueError as exc:
+                self._fail(f"step {step} of {name!r}: {exc}")
+            (x0, x1), (y0, y1), (z0, z1) = box
+            start, count = [z0, y0, x0], [z1 - z0, y1 - y0, x1 - x0]
+        else:
+            start, count = [0, 0, 0], shape
+        need = nbytes_of(count, dtype)
         free = _memory.available()
         if free is not None and need > free:
             self._fail(
@@ -246,14 +281,21 @@ class ADIOS2Source(StreamSource):
             )
         if self._index is not None:
             self._index.check_step(step, self._needs(name, dtype))
-        data = np.empty(shape, dtype)  # this step's own array: the stream uses it as is
+        data = np.empty(count, dtype)  # this step's own array: the stream uses it as is
         try:
-            self._stream.read_in_buffer(var, data)
+            if box is None:
+                self._stream.read_in_buffer(var, data)
+            else:  # an ADIOS2 selection: only the box is read
+                self._stream.read_in_buffer(var, data, start, count)
         except Exception as exc:  # noqa: BLE001
             self._fail(f"step {step} of {name!r} could not be read: {adios_message(exc)}")
         spacing, origin = self._geometry(name)
+        spacing = np.asarray(spacing, np.float64)
+        origin = np.asarray(origin, np.float64)
+        self.grid = {"shape": tuple(shape), "spacing": spacing, "origin": origin}
         try:
-            volume = Volume(as_samples(data), spacing, origin)
+            corner = origin + np.array(start[::-1], np.float64) * spacing
+            volume = Volume(as_samples(data), spacing, corner)
         except (ValueError, TypeError) as exc:
             self._fail(f"step {step} of {name!r}: {exc}")
         return volume, self._time(name, step), int(step)
