@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import re
+import threading
 import time
 
 import numpy as np
@@ -130,6 +131,7 @@ class ADIOS2Source(StreamSource):
         self._io = None
         self._index: BP5Index | None = None
         self._opened = False
+        self._lock = threading.RLock()
         self.format = "ADIOS2 SST stream" if self.engine == "SST" else "ADIOS2 BP file"
 
     def _fail(self, problem: str):
@@ -175,12 +177,15 @@ class ADIOS2Source(StreamSource):
             elif not os.path.isdir(self.path) and self.engine in ("BP5", "BPFile"):
                 self._fail("not a BP4/BP5 folder (a BP file is a folder holding md.idx)")
         try:
-            self._ad = adios2.Adios()
-            io = self._ad.declare_io(f"lfdvr:{self.path}")
-            io.set_engine(self.engine)
-            io.set_parameters(params)
-            self._stream = adios2.Stream(io, self.path, "r")
-            self._io = io
+            with self._lock:
+                if self._closed.is_set():
+                    return False
+                self._ad = adios2.Adios()
+                io = self._ad.declare_io(f"lfdvr:{self.path}")
+                io.set_engine(self.engine)
+                io.set_parameters(params)
+                self._stream = adios2.Stream(io, self.path, "r")
+                self._io = io
         except Exception as exc:  # noqa: BLE001 - ADIOS2 raises RuntimeError, ValueError...
             message = adios_message(exc)
             if "did not find active Writer" in message:
@@ -199,14 +204,21 @@ class ADIOS2Source(StreamSource):
         bindings = self._adios2.bindings
         deadline = self._deadline()
         while True:
-            if self._closed.is_set():
-                return None
-            try:
-                status = self._stream.begin_step(timeout=0.0)
-            except Exception as exc:  # noqa: BLE001
-                self._fail(f"ADIOS2 failed to begin a step: {adios_message(exc)}")
-            if status == bindings.StepStatus.OK:
-                break
+            with self._lock:  # close() from another thread waits for this poll or read
+                if self._closed.is_set() or self._stream is None:
+                    return None
+                try:
+                    status = self._stream.begin_step(timeout=0.0)
+                except Exception as exc:  # noqa: BLE001
+                    self._fail(f"ADIOS2 failed to begin a step: {adios_message(exc)}")
+                if status == bindings.StepStatus.OK:
+                    try:
+                        return self._read_step()
+                    finally:
+                        try:
+                            self._stream.end_step()
+                        except Exception:  # noqa: BLE001 - the step is released either way
+                            pass
             if status == bindings.StepStatus.EndOfStream:
                 self.end_reason = "end of stream"
                 return None
@@ -218,13 +230,6 @@ class ADIOS2Source(StreamSource):
                 return None
             if not self._wait(POLL):
                 return None
-        try:
-            return self._read_step()
-        finally:
-            try:
-                self._stream.end_step()
-            except Exception:  # noqa: BLE001 - the step is released either way
-                pass
 
     def _find(self):
         """The variable of this step: the exact name, else the one openPMD mesh record
@@ -408,9 +413,10 @@ class ADIOS2Source(StreamSource):
         return float(step)
 
     def _release(self):
-        stream, self._stream = self._stream, None
-        if stream is not None:
-            try:
-                stream.close()
-            except Exception:  # noqa: BLE001 - a writer that went away: nothing to free
-                pass
+        with self._lock:
+            stream, self._stream = self._stream, None
+            if stream is not None:
+                try:
+                    stream.close()
+                except Exception:  # noqa: BLE001 - a writer that went away: nothing to free
+                    pass

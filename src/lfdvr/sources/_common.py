@@ -234,14 +234,14 @@ class StreamSource(Iterator[Volume]):
 
     def close(self):
         """Ends the stream: the iterator stops, the connection is released."""
+        if self.end_reason is None:
+            self.end_reason = "closed"
         self._closed.set()
         self._done = True
         if self._thread is None:
             self._release_once()
         elif self._thread is not threading.current_thread():
             self._thread.join(2.0)
-        if self.end_reason is None:
-            self.end_reason = "closed"
 
     def __enter__(self) -> StreamSource:
         return self
