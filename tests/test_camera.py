@@ -27,19 +27,32 @@ class Oriented(lfdvr.Volume):
     oriented = True
 
 
-RIGS = [((12, 1), (12, 16)), ((4, 3), (16, 12)), ((1, 1), (20, 10))]
+def fill(volume, cam, tf=OPAQUE, view=None):
+    """The share of the binding side (the larger of width and height fractions) that the
+    rendered content spans in the rig's middle view."""
+    a = lfdvr.render(volume, cam, tf, method="naive").images[..., 3]
+    nv, nu = a.shape[:2]
+    img = a[nv // 2, nu // 2] if view is None else a[view]
+    ys, xs = np.nonzero(img > 1e-3)
+    H, W = img.shape
+    return max((xs.max() - xs.min() + 1) / W, (ys.max() - ys.min() + 1) / H)
+
+
+RIGS = [((1, 1), (48, 36)), ((9, 1), (36, 48)), ((3, 3), (40, 40))]
 
 
 @pytest.mark.parametrize("views, size", RIGS)
 @pytest.mark.parametrize(
     "volume", [cube(), cube((8, 20, 12), (1.0, 0.5, 2.0))], ids=["cube", "anisotropic"]
 )
-def test_default_framing_keeps_border_pixels_clear_at_every_orbit_position(views, size, volume):
-    for step in range(50):
+def test_default_framing_fills_nine_tenths_of_the_binding_side(views, size, volume):
+    for step in range(0, 50, 7):
         cam = lfdvr.LightFieldCamera.orbit(volume, step=step, views=views, view_size=size)
+        # The box spans 90 % of the binding side unless perspective puts it off centre, where
+        # its nearest edge stops 2 % short of the window's; pixels round the span by 2 px.
+        assert 0.75 <= fill(volume, cam) <= 0.9 + 2.5 / min(size), (step, cam)
         border, least_peak = coverage(volume, cam)
-        assert border == 0.0, (step, cam)
-        assert least_peak == 1.0  # and every view sees the volume
+        assert least_peak == 1.0  # every view sees the volume
 
 
 @pytest.mark.parametrize(
@@ -53,13 +66,49 @@ def test_default_framing_keeps_border_pixels_clear_at_every_orbit_position(views
         dict(baseline=(3.0, 0.0)),
         dict(focus=70.0),
         dict(distance=50.0, focus=40.0),
+        dict(fill=0.6),
     ],
 )
 def test_framing_holds_for_each_option(kw):
     vol = cube()
+    share = kw.get("fill", 0.9)
     for step in range(0, 50, 7):
-        cam = lfdvr.LightFieldCamera.orbit(vol, step=step, views=(9, 1), view_size=(12, 16), **kw)
-        assert coverage(vol, cam)[0] == 0.0, (kw, step)
+        cam = lfdvr.LightFieldCamera.orbit(vol, step=step, views=(9, 1), view_size=(36, 48), **kw)
+        assert share - 0.12 <= fill(vol, cam) <= share + 2.5 / 36, (kw, step)
+
+
+def test_the_transfer_function_frames_what_it_shows():
+    from lfdvr import scenes
+
+    vol = scenes.supernova(64, t=0.5)
+    tf = lfdvr.TransferFunction.preset("fire")
+    box = lfdvr.LightFieldCamera.orbit(vol, views=(48, 1), view_size=(42, 56))
+    shown = lfdvr.LightFieldCamera.orbit(vol, views=(48, 1), view_size=(42, 56), tf=tf)
+    assert fill(vol, shown, tf, view=(0, 24)) >= 0.8  # the issue's measure: the centre view
+    assert fill(vol, shown, tf, view=(0, 24)) > fill(vol, box, tf, view=(0, 24)) + 0.2
+    # Nothing visible: the domain is framed.
+    clear = lfdvr.TransferFunction(np.zeros((2, 4)), (0.0, 1.0))
+    assert lfdvr.LightFieldCamera.orbit(vol, tf=clear).center.tolist() == box.center.tolist() or (
+        np.allclose(lfdvr.LightFieldCamera.orbit(vol, tf=clear).look_at, vol.center)
+    )
+
+
+def test_orbit_framing_keeps_one_distance_over_the_rotation():
+    vol = cube((8, 20, 12), (1.0, 0.5, 2.0))
+    per_step = [
+        np.linalg.norm(lfdvr.LightFieldCamera.orbit(vol, step=k).center - vol.center)
+        for k in range(0, 50, 5)
+    ]
+    whole = [
+        np.linalg.norm(
+            lfdvr.LightFieldCamera.orbit(vol, step=k, framing="orbit").center - vol.center
+        )
+        for k in range(0, 50, 5)
+    ]
+    assert np.ptp(per_step) > 0.05 * max(per_step)  # each step fitted to its own view
+    assert np.allclose(whole, whole[0]) and whole[0] >= max(per_step) - 1e-9
+    with pytest.raises(ValueError, match="framing"):
+        lfdvr.LightFieldCamera.orbit(vol, framing="tight")
 
 
 def test_zoom_magnifies_and_the_border_check_can_fail():
@@ -96,7 +145,7 @@ def test_up_defaults_to_superior_for_oriented_data_and_the_orbit_turns_about_it(
     vol = Oriented(np.ones((8, 8, 8), np.float32))
     heights, cams = [], []
     for step in range(0, 50, 5):
-        cam = lfdvr.LightFieldCamera.orbit(vol, step=step, views=(4, 1))
+        cam = lfdvr.LightFieldCamera.orbit(vol, step=step, views=(4, 1), framing="orbit")
         assert tuple(cam.up) == (0.0, 0.0, 1.0)
         heights.append(np.dot(cam.center - vol.center, cam.up))
         cams.append(cam)

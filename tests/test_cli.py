@@ -195,8 +195,8 @@ def test_device_sets_tile_size_and_view_cone(monkeypatch, tmp_path):
     seen = {}
     real = rc._camera
 
-    def spy(args, rig, volume):
-        seen["cam"] = real(args, rig, volume)
+    def spy(args, rig, volume, tf=None):
+        seen["cam"] = real(args, rig, volume, tf)
         return seen["cam"]
 
     monkeypatch.setattr(rc, "_camera", spy)

@@ -7,6 +7,8 @@ import math
 
 import numpy as np
 
+from . import _framing
+from ._framing import DEFAULT_FILL
 from ._validate import as_volume, finite_float, finite_vector, positive_float, positive_int_pair
 
 # The kernels compute in float32: coordinates whose squares overflow it, pixels smaller than
@@ -22,7 +24,6 @@ MAX_VIEW_CONE = 170.0  # degrees: the widest view cone `orbit` spreads a rig ove
 QUILT_VIEW_CONE = 40.0  # Looking Glass displays (horizontal-only rigs)
 GRID_VIEW_CONE = 20.0  # full-parallax grids
 DEFAULT_FOV_Y = 30.0
-DEFAULT_MARGIN = 0.05  # the framed sphere's radius is enlarged by this fraction
 
 
 class LightFieldCamera:
@@ -205,25 +206,33 @@ class LightFieldCamera:
         zoom=None,
         view_cone=None,
         focus=None,
-        margin=DEFAULT_MARGIN,
+        tf=None,
+        fill=DEFAULT_FILL,
+        framing="step",
     ):
-        """The rig on a circle about `volume`'s centre, turning about `up`: step `step` of `steps`.
+        """The rig on a circle about the framed content's centre, turning about `up`: step
+        `step` of `steps`.
 
         The paper's experiment is a full rotation in 50 steps. The rig looks at the
-        volume's centre from `elevation` degrees above the orbit plane.
+        content's centre from `elevation` degrees above the orbit plane.
 
-        Framing: whatever of `distance` and `fov_y` is not given is chosen so that the
-        volume's bounding sphere (radius enlarged by `margin`) lies inside every view of
-        the rig, inside the border pixels, at every orbit position; with neither given,
-        `fov_y` is 30 degrees (and with `focus` too, `fov_y` is fitted to it).
-        `zoom` then magnifies the images about the centre (2: twice as large).
+        Framing: the content is the volume's visible part where a transfer function `tf`
+        is given (the blocks of voxels it does not make transparent), else the whole
+        domain box. Whatever of `distance` and `fov_y` is not given is chosen so that the
+        content, seen from the rig's centre, fills `fill` (0.9) of the view's binding side
+        at the focal plane, the window every view shares; with neither given, `fov_y` is
+        30 degrees. `framing="step"` fits this step's view of the content; "orbit" fits
+        the widest of all `steps` positions, so that a rotation keeps one distance (the
+        benchmark's orbit, a video). `zoom` then magnifies the images about the centre
+        (2: twice as large).
 
         `up` defaults to the data's superior axis (+z of RAS world space) when the volume
-        is oriented, else +y. `view_cone` (degrees, default 40 for a horizontal-only rig
-        as Looking Glass displays expect, 20 for a full-parallax grid) spreads the cameras
-        so that the outermost ones are that angle apart seen from the focal plane; an
-        explicit `baseline` (bx, by) replaces it. `focus` is the distance from the rig to
-        the zero-parallax plane (default: through the volume's centre). `volume` may be a
+        is oriented, else +y; step 0 then looks at the front (anterior) of oriented data.
+        `view_cone` (degrees, default 40 for a horizontal-only rig as Looking Glass
+        displays expect, 20 for a full-parallax grid) spreads the cameras so that the
+        outermost ones are that angle apart seen from the focal plane; an explicit
+        `baseline` (bx, by) replaces it. `focus` is the distance from the rig to the
+        zero-parallax plane (default: through the content's centre). `volume` may be a
         3D numpy array (spacing 1); `total` splits a total resolution among the views.
         """
         volume = as_volume(volume)
@@ -248,11 +257,9 @@ class LightFieldCamera:
                 raise ValueError(f"total resolution {total} is not divisible by views {views}")
             view_size = (tw // nu, th // nv)
         W, H = positive_int_pair("view_size", view_size)
-        margin = finite_float("margin", margin)
-        if margin < 0:
-            raise ValueError(f"margin must be non-negative, got {margin}")
-        radius = float(getattr(volume, "radius", 0.5 * float(np.linalg.norm(volume.extent))))
-        sphere = radius * (1.0 + margin)
+        fill = finite_float("fill", fill)
+        if not 0.0 < fill <= 1.0:
+            raise ValueError(f"fill must lie in (0, 1], got {fill}")
         if baseline is not None and view_cone is not None:
             raise ValueError("give baseline or view_cone, not both")
         if baseline is not None:
@@ -272,17 +279,48 @@ class LightFieldCamera:
             fov_y = positive_float("fov_y", fov_y)
             if fov_y >= 180.0:
                 raise ValueError(f"fov_y must be below 180 degrees, got {fov_y}")
-        frame = _Framing(sphere, (nu, nv), (W, H), cone, baseline, focus)
-        fit_fov = fov_y is None
+
+        if framing not in ("step", "orbit"):
+            raise ValueError(f"framing must be 'step' or 'orbit', got {framing!r}")
+
+        # Step 0 looks from the front: +z for a +y up (as before), anterior (+y) for RAS +z up.
+        ref = np.array([0.0, 0.0, 1.0]) if abs(up[2]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        front = ref - np.dot(ref, up) * up
+        front /= np.linalg.norm(front)
+        side = np.cross(up, front)
+        el = math.radians(elevation)
+
+        def direction_at(s):
+            angle = 2.0 * math.pi * s / steps
+            return (
+                math.cos(el) * (math.cos(angle) * front + math.sin(angle) * side)
+                + math.sin(el) * up
+            )
+
+        direction = direction_at(step)
+        fitted = [direction] if framing == "step" else [direction_at(k) for k in range(steps)]
+
+        points = None if tf is None else _framing.visible_points(volume, tf)
+        if points is None:  # no transfer function, or one that shows nothing: the domain
+            points = _framing.box_corners(volume)
+        target = 0.5 * (points.min(axis=0) + points.max(axis=0))
+        reach = float(np.linalg.norm(points - target, axis=1).max())
+        if distance is not None and distance <= reach:
+            raise ValueError(
+                f"distance {distance:g} puts the rig inside the volume's bounding sphere "
+                f"(radius {reach:g} about the framed centre); give a larger distance"
+            )
+        aspect = W / H
         if distance is None:
-            # The distance for the focal plane through the centre; another focal plane then
-            # changes only the field of view (a focus far from the centre has no distance).
-            centred = _Framing(sphere, (nu, nv), (W, H), cone, baseline, None)
-            distance = centred.fit_distance(DEFAULT_FOV_Y if fov_y is None else fov_y)
             fov_y = DEFAULT_FOV_Y if fov_y is None else fov_y
-            fit_fov = fit_fov and focus is not None
-        if fit_fov:
-            fov_y = frame.fit_fov(distance)
+            distance = max(
+                _framing.fill_distance(points, target, d, up, fov_y, aspect, fill) for d in fitted
+            )
+            distance = max(distance, 1.001 * reach)  # the rig stays outside the content
+        elif fov_y is None:
+            fov_y = max(
+                _framing.fill_fov(points, target, d, up, distance, aspect, fill) for d in fitted
+            )
         if zoom is not None:
             zoom = positive_float("zoom", zoom)
             fov_y = math.degrees(2.0 * math.atan(math.tan(math.radians(fov_y) / 2.0) / zoom))
@@ -290,18 +328,6 @@ class LightFieldCamera:
         if baseline is None:
             spread = 2.0 * F * math.tan(math.radians(cone) / 2.0)
             baseline = (spread / (nu - 1) if nu > 1 else 0.0, spread / (nv - 1) if nv > 1 else 0.0)
-
-        # Step 0 looks from the front: +z for a +y up (as before), anterior (+y) for RAS +z up.
-        ref = np.array([0.0, 0.0, 1.0]) if abs(up[2]) < 0.9 else np.array([0.0, 1.0, 0.0])
-        front = ref - np.dot(ref, up) * up
-        front /= np.linalg.norm(front)
-        side = np.cross(up, front)
-        angle = 2.0 * math.pi * step / steps
-        el = math.radians(elevation)
-        direction = (
-            math.cos(el) * (math.cos(angle) * front + math.sin(angle) * side) + math.sin(el) * up
-        )
-        target = np.asarray(volume.center, dtype=np.float64)
         cam = cls(
             target + distance * direction,
             target,
@@ -353,98 +379,3 @@ class LightFieldCamera:
             f"views={self.views}, view_size={self.view_size}, fov_y={self.fov_y}, "
             f"baseline={self.baseline.tolist()}, focus={self.focus})"
         )
-
-
-class _Framing:
-    """Fits the distance or the field of view so that a sphere at the look-at point lies
-    inside every view of a rig.
-
-    Per axis the test is 2D: the frustum's side plane through an outermost camera (offset
-    -X or +X from the rig's centre) and the window's edge (half-size w on the focal plane
-    at F) must stay at least the radius from the sphere's centre (at depth d):
-    ((w + X) d - X F) / sqrt(F^2 + (w + X)^2) >= radius, and the same with -X. The
-    window fitted is the one inside the border pixels, so that they stay clear.
-    """
-
-    def __init__(self, radius, views, view_size, cone, baseline, focus):
-        if not (math.isfinite(radius) and radius > 0):
-            raise ValueError(f"cannot frame a volume whose bounding sphere has radius {radius}")
-        W, H = view_size
-        self.radius, self.views, self.aspect = radius, views, W / H
-        self.cone, self.baseline, self.focus = cone, baseline, focus
-        # The share of each half-window inside its border pixels (all of it below 3 pixels).
-        self.inner = (1.0 - 2.0 / W if W > 2 else 1.0, 1.0 - 2.0 / H if H > 2 else 1.0)
-
-    def _geometry(self, d):
-        F = d if self.focus is None else self.focus
-        offsets = []
-        for n, axis in zip(self.views, (0, 1)):
-            if self.baseline is not None:
-                offsets.append(0.5 * (n - 1) * float(self.baseline[axis]))
-            else:
-                offsets.append(F * math.tan(math.radians(self.cone) / 2.0) if n > 1 else 0.0)
-        return F, offsets
-
-    @staticmethod
-    def _clearance(half, offset, d, F):
-        return min(((half + o) * d - o * F) / math.hypot(F, half + o) for o in (offset, -offset))
-
-    def _fits(self, d, tan_y):
-        F, (X, Y) = self._geometry(d)
-        h = F * tan_y
-        w = h * self.aspect
-        return (
-            min(
-                self._clearance(w * self.inner[0], X, d, F),
-                self._clearance(h * self.inner[1], Y, d, F),
-            )
-            >= self.radius
-        )
-
-    def fit_distance(self, fov_y) -> float:
-        tan_y = math.tan(math.radians(fov_y) / 2.0)
-        lo, hi = self.radius, 2.0 * self.radius
-        while not self._fits(hi, tan_y):
-            lo, hi = hi, 2.0 * hi
-            if not hi <= 1e12 * self.radius:  # (also ends the search on a NaN)
-                raise ValueError(
-                    f"no distance frames the volume with fov_y={fov_y} and this "
-                    "baseline or focus: widen fov_y or lower the baseline"
-                )
-        for _ in range(100):
-            mid = 0.5 * (lo + hi)
-            lo, hi = (lo, mid) if self._fits(mid, tan_y) else (mid, hi)
-        return hi
-
-    def fit_fov(self, d) -> float:
-        F, (X, Y) = self._geometry(d)
-        if d <= self.radius * 1.0001:
-            raise ValueError(
-                f"distance {d:.4g} puts the cameras inside the volume's bounding "
-                f"sphere (radius {self.radius:.4g} with the margin): the volume "
-                "cannot fit in the views; give a larger distance, or fov_y"
-            )
-
-        def half_needed(offset):
-            lo, hi = 0.0, F
-            while not self._clearance(hi, offset, d, F) >= self.radius:
-                lo, hi = hi, 2.0 * hi
-                if not hi <= 1e12 * F:  # (also ends the search on a NaN)
-                    raise ValueError(
-                        f"no field of view frames the volume at distance {d:.4g} "
-                        "with this baseline or focus"
-                    )
-            for _ in range(100):
-                mid = 0.5 * (lo + hi)
-                fits = self._clearance(mid, offset, d, F) >= self.radius
-                lo, hi = (lo, mid) if fits else (mid, hi)
-            return hi
-
-        h = max(half_needed(Y) / self.inner[1], half_needed(X) / self.inner[0] / self.aspect)
-        fov = math.degrees(2.0 * math.atan(h / F))
-        if fov >= 179.0:
-            raise ValueError(
-                f"framing the volume at distance {d:.4g} needs fov_y={fov:.1f} "
-                "degrees; give a larger distance"
-            )
-        return fov

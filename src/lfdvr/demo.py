@@ -21,15 +21,15 @@ QUILT_VIEW_SIZE = (96, 128)  # aspect 0.75, as the Portrait's views
 BACKGROUND = (0.0, 0.0, 0.0)  # displays show light on black
 # The supernova's shell stays within 0.65 of the volume's bounding sphere: a zoom of 1.4 on
 # the default framing (the whole sphere in every view) fills the views without cropping it.
-ZOOM = 1.4
 # What the demo writes in its folder.
 VIDEO = "supernova_quilt_qs8x6a0.75.mp4"
 STILL = "supernova"  # + _qs8x6a0.75.png
 GRID = "supernova_grid_5x5.png"
 
 
-def _quilt_camera(volume, step, view_size):
-    # Views differ only horizontally: an off-axis row of cameras over a 40 degree view cone.
+def _quilt_camera(volume, step, view_size, tf, framing="step"):
+    # Views differ only horizontally: an off-axis row of cameras over a 40 degree view cone;
+    # the visible supernova fills the view ("orbit": one distance for the whole video).
     return LightFieldCamera.orbit(
         volume,
         step=step,
@@ -37,7 +37,8 @@ def _quilt_camera(volume, step, view_size):
         views=QUILT_VIEWS,
         view_size=view_size,
         elevation=10.0,
-        zoom=ZOOM,
+        tf=tf,
+        framing=framing,
     )
 
 
@@ -58,7 +59,11 @@ def run_demo(out="out", size=128, steps=12, backend="auto", log=print, overwrite
     tf = TransferFunction.preset("fire")
     first = scenes.supernova(size, t=0.0)
     renderer = Renderer(
-        _quilt_camera(first, 0, QUILT_VIEW_SIZE), tf, backend=backend, shading=True, jitter=True
+        _quilt_camera(first, 0, QUILT_VIEW_SIZE, tf, "orbit"),
+        tf,
+        backend=backend,
+        shading=True,
+        jitter=True,
     )
     t0 = time.perf_counter()
     times = [0.2 + 0.8 * k / max(steps - 1, 1) for k in range(steps)]
@@ -69,7 +74,7 @@ def run_demo(out="out", size=128, steps=12, backend="auto", log=print, overwrite
         source = (scenes.supernova(size, t=t) for t in times)
         for frame in renderer.stream(source):
             # The rig turns a little each step: a change of camera applies from the next step.
-            renderer.camera = _quilt_camera(first, frame.index + 1, QUILT_VIEW_SIZE)
+            renderer.camera = _quilt_camera(first, frame.index + 1, QUILT_VIEW_SIZE, tf, "orbit")
             stats.update(frame.light_field.stats)
             bar.update(1)
             yield frame.images
@@ -91,7 +96,11 @@ def run_demo(out="out", size=128, steps=12, backend="auto", log=print, overwrite
 
     still_volume = scenes.supernova(size, t=0.7)
     still = Renderer(
-        _quilt_camera(still_volume, 0, (192, 256)), tf, backend=backend, shading=True, jitter=True
+        _quilt_camera(still_volume, 0, (192, 256), tf),
+        tf,
+        backend=backend,
+        shading=True,
+        jitter=True,
     )
     path = io.write_quilt(
         still.render(still_volume).images,
@@ -103,7 +112,7 @@ def run_demo(out="out", size=128, steps=12, backend="auto", log=print, overwrite
     log(f"wrote {path}")
 
     grid_cam = LightFieldCamera.orbit(
-        still_volume, step=6, views=(5, 5), view_size=(160, 160), zoom=ZOOM
+        still_volume, step=6, views=(5, 5), view_size=(160, 160), tf=tf
     )
     grid = Renderer(grid_cam, tf, backend=backend, shading=True, jitter=True).render(still_volume)
     path = io.write_grid(grid.images, os.path.join(out, GRID), background=BACKGROUND)

@@ -449,7 +449,7 @@ def _output_stem(args, formats, rig, count, comm) -> str:
     return stem
 
 
-def _camera(args, rig, volume):
+def _camera(args, rig, volume, tf=None):
     baseline = None
     if args.baseline is not None:
         baseline = (args.baseline, args.baseline if rig.views[1] > 1 else 0.0)
@@ -466,6 +466,7 @@ def _camera(args, rig, volume):
         baseline=baseline,
         focus=args.focus,
         up=args.up,
+        tf=tf,  # frames what the transfer function shows
     )
 
 
@@ -534,7 +535,7 @@ def run(args) -> int:
     first, volumes = _first_step(args, files)
     value_range = tuple(args.range) if args.range else None
     tf = tf_spec.build(value_range, lambda: percentile_range(first.data))
-    cam = _camera(args, rig, first)
+    cam = _camera(args, rig, first, tf)
     renderer = Renderer(cam, tf, **_render_options(args))
 
     # Not given: grids and views keep their alpha; quilts and videos go on black, as the
