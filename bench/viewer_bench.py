@@ -186,8 +186,10 @@ EDIT_JS = """async ([preset, side]) => {
   const t0 = performance.now(), epoch = (performance.timeOrigin + t0) / 1000;
   const sel = document.getElementById('preset');
   sel.value = preset; sel.dispatchEvent(new Event('change'));
-  const until = (ok) => new Promise((done) => {
-    const poll = () => (ok() ? done(performance.now() - t0) : requestAnimationFrame(poll));
+  const until = (ok) => new Promise((done, fail) => {
+    const poll = () => (ok() ? done(performance.now() - t0)
+      : performance.now() - t0 > 600000 ? fail(new Error('no pixels in 10 minutes'))
+      : requestAnimationFrame(poll));
     poll();
   });
   if (side === 'client') {
@@ -232,6 +234,7 @@ def _drags(page, side, n):
     page.mouse.down()
     times = []
     for k in range(1, n + 1):
+        print(f"  {side}: TF drag {k} of {n}", file=sys.stderr, flush=True)
         f0 = page.evaluate("lfv.frames")
         page.evaluate("window.benchT0 = null")
         page.mouse.move(px, py - 4 * k)
@@ -243,6 +246,7 @@ def _drags(page, side, n):
 
 
 def _side(page, side, seconds, edits, presets):
+    print(f"measuring the {side} side", file=sys.stderr, flush=True)
     """One side's figures, measured on the open page (playing, then paused for the edits)."""
     count = "lfv.renders" if side == "client" else "lfv.frames"
     page.evaluate("lfv.fromSource.length = 0")
@@ -262,6 +266,7 @@ def _side(page, side, seconds, edits, presets):
     page.wait_for_timeout(500)
     first, full = [], []
     for k in range(edits):
+        print(f"  {side}: TF preset {k + 1} of {edits}", file=sys.stderr, flush=True)
         a, b = page.evaluate(EDIT_JS, [presets[k % len(presets)], side])
         first.append(a)
         full.append(b)

@@ -2,7 +2,9 @@
 // The server's info message says the mode ("server", "client", "auto"); in client and
 // auto modes the page opens WebGPU, tells the server {"type": "render", "side": ...}, and
 // then receives each step's volume once (b"LFVV" messages, lfdvr/viewer/volume_wire.py),
-// renders it, draws the atlas, and acknowledges it (at most 2 unacknowledged, as frames).
+// acknowledges it once it is on the GPU (at most 2 unacknowledged, as frames: the next
+// one arrives while this one renders, and a slow render never looks like a stalled
+// page), renders it and draws the atlas.
 // Orbit, zoom, view cone and TF edits re-render here at once; they still go to the server,
 // which keeps the other pages in step. Any failure falls back to server frames, its reason
 // in the overlay.
@@ -79,7 +81,7 @@ export class ClientRender {
     const r = info.render || { mode: "server" };
     this.info = r;
     this.views = info.views; this.viewSize = info.view_size; this.layout = info.layout;
-    if (r.mode === "server") { this.S.sideReason = "the server renders (render='server')"; return; }
+    if (r.mode === "server") { this.S.sideReason = "the viewer runs with render='server'"; return; }
     this.S.side = "probing";
     this.base = Object.fromEntries(Object.entries(r.tf_tables).map(([k, v]) => [k, decodeFloats(v)]));
     this.local = { camera: { ...info.camera }, tf: { ...info.tf } };
@@ -219,6 +221,7 @@ export class ClientRender {
       if (h.shuffle) bytes = unshuffle(bytes, ITEMSIZE[h.dtype]);
       const t1 = performance.now();
       load = { decode: t1 - t0, ...this.gpu.setVolume(h, bytes, this.info.octree_leaf) };
+      this.hooks.send({ type: "ack", frame: h.volume });  // on the GPU: its bytes are freed
     }
     const h = this.gpu.volume.header, L = this.local;
     const edit = this.editAt;
@@ -257,7 +260,6 @@ export class ClientRender {
     if (volume) {
       S.fromSource.push(performance.timeOrigin + performance.now() - 1000 * h.stamp);  // step left the source
       if (S.fromSource.length > 1000) S.fromSource.shift();
-      this.hooks.send({ type: "ack", frame: h.volume });
       this.hooks.histogram(h.histogram);
       this.hooks.step(S.header);
     }
