@@ -251,7 +251,7 @@ def _side(page, side, seconds, edits, presets):
     count = "lfv.renders" if side == "client" else "lfv.frames"
     page.evaluate("lfv.fromSource.length = 0")
     page.evaluate("lfv.state.playing || lfv.send({type: 'play'})")
-    page.wait_for_function("lfv.state.playing", timeout=60_000)
+    page.wait_for_function("lfv.state.playing", timeout=120_000, polling=250)
     n0, t0 = page.evaluate(f"[{count}, performance.now()]")
     sizes = []
     t_end = time.monotonic() + seconds
@@ -262,7 +262,7 @@ def _side(page, side, seconds, edits, presets):
         page.wait_for_timeout(200)
     n1, t1, latencies = page.evaluate(f"[{count}, performance.now(), lfv.fromSource.slice()]")
     page.evaluate("lfv.send({type: 'pause'})")
-    page.wait_for_function("lfv.state.playing === false", timeout=60_000)
+    page.wait_for_function("lfv.state.playing === false", timeout=120_000, polling=250)
     page.wait_for_timeout(500)
     first, full = [], []
     for k in range(edits):
@@ -311,6 +311,12 @@ def compare(args, argv) -> int:
             page.wait_for_function("lfv.renders > 0", timeout=600_000)
             adapter = page.evaluate("lfv.adapter")
             client = _side(page, "client", args.seconds, args.edits, presets)
+            # (switched once the page's last render is done: a device destroyed in the middle
+            # of a long dispatch holds a software adapter's GPU process up)
+            idle = (
+                "!lfv.client.busy && !lfv.client.want && !lfv.client.refine && !lfv.client.thenFull"
+            )
+            page.wait_for_function(idle, timeout=600_000, polling=250)
             page.evaluate("lfv.client.fallback('benchmark: server frames now')")
             page.wait_for_function("lfv.frames > 0", timeout=120_000)
             server = _side(page, "server", args.seconds, args.edits, presets)
