@@ -46,6 +46,24 @@ class TestBackend:
             return run_job(dataclasses.replace(job, backend=self.emulator))
         return lfdvr.render(vol, cam, tf, backend=self.name, **kw)
 
+    def renderer(self, cam, tf, **options) -> lfdvr.Renderer:
+        """An lfdvr.Renderer (streams included) whose every step renders on this backend."""
+        if self.name == "cuda-emulated":
+            return _EmulatedRenderer(self.emulator, cam, tf, **options)
+        return lfdvr.Renderer(cam, tf, backend=self.name, **options)
+
+
+class _EmulatedRenderer(lfdvr.Renderer):
+    """A Renderer whose jobs, validated as the CPU's, run on the emulated CUDA backend (its
+    prepare stage too: the CUDA backend's own)."""
+
+    def __init__(self, emulator, cam, tf, **options):
+        super().__init__(cam, tf, backend="cpu", **options)
+        self._emulator = emulator
+
+    def _job(self, volume):
+        return dataclasses.replace(super()._job(volume), backend=self._emulator)
+
 
 def under_test(name: str, emulator_builds) -> TestBackend:
     """Backend `name` for a test, or pytest.skip saying why it cannot run here."""

@@ -1,7 +1,8 @@
 """Sizes at and past the 32-bit boundaries, absurd settings and the memory guard:
 each is one clear error before any work, never a crash (the reproducers of the
-hardening review, as regression tests). Sparse memory maps make the huge
-volumes cheap: nothing reads their voxels before the checks refuse them."""
+hardening review, as regression tests), on every backend where a backend does the
+work. Sparse memory maps make the huge volumes cheap: nothing reads their voxels
+before the checks refuse them."""
 
 import subprocess
 import sys
@@ -10,6 +11,7 @@ import threading
 
 import numpy as np
 import pytest
+from tolerances import PARITY
 
 import lfdvr
 from lfdvr import _memory, scenes
@@ -27,37 +29,37 @@ def rig(vol, views=(2, 2), size=(8, 8)):
 TF = lfdvr.TransferFunction.preset("fire", (0, 255))
 
 
-def test_more_bricks_than_memory_is_refused_before_planning(tmp_path):
+def test_more_bricks_than_memory_is_refused_before_planning(backend, tmp_path):
     vol = sparse_volume(tmp_path, 1627)  # 4.3 GB, brick_size=1: 4.3e9 bricks
     with pytest.raises(MemoryError, match="planning needs .*brick ranges"):
-        lfdvr.render(vol, rig(vol), TF, brick_size=1)
+        backend.render(vol, rig(vol), TF, brick_size=1)
 
 
-def test_a_grid_past_the_32_bit_ids_is_refused_by_the_core(tmp_path, monkeypatch):
+def test_a_grid_past_the_32_bit_ids_is_refused_by_the_core(backend, tmp_path, monkeypatch):
     # Without the memory guard (limits unknown), the core itself refuses the
     # grid instead of wrapping its count (2048^3 leaves of 8 cells used to be 0).
     monkeypatch.setattr(_memory, "available", lambda: None)
     vol = sparse_volume(tmp_path, 16385)
     with pytest.raises(ValueError, match="exceeds the 2147483647 a render can index"):
-        lfdvr.render(vol, rig(vol), TF, method="octree")
+        backend.render(vol, rig(vol), TF, method="octree")
 
 
-def test_default_settings_on_a_huge_sparse_volume_are_refused_cleanly(tmp_path):
+def test_default_settings_on_a_huge_sparse_volume_are_refused_cleanly(backend, tmp_path):
     vol = sparse_volume(tmp_path, 16385)
     with pytest.raises(MemoryError, match="leaf ranges"):
-        lfdvr.render(vol, rig(vol), TF)
+        backend.render(vol, rig(vol), TF)
 
 
-def test_absurd_brick_sizes():
+def test_absurd_brick_sizes(backend):
     vol = scenes.supernova(16)
     tf = lfdvr.TransferFunction.preset("fire")
     with pytest.raises(ValueError, match="below 2\\*\\*31"):
-        lfdvr.render(vol, rig(vol), tf, brick_size=2**31)
+        backend.render(vol, rig(vol), tf, brick_size=2**31)
     # One brick bigger than the volume: the memory estimate is the volume's, not 3.7e19 GiB.
-    one = lfdvr.render(vol, rig(vol), tf, brick_size=2**31 - 1)
-    np.testing.assert_allclose(
-        one.images, lfdvr.render(vol, rig(vol), tf, method="naive").images, atol=1e-4
-    )
+    one = backend.render(vol, rig(vol), tf, brick_size=2**31 - 1)
+    naive = lfdvr.render(vol, rig(vol), tf, method="naive").images
+    assert naive[..., 3].max() > 0.1
+    np.testing.assert_allclose(one.images, naive, atol=PARITY)
 
 
 def test_a_step_far_below_the_voxel_is_refused():

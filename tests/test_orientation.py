@@ -1,18 +1,15 @@
 """A volume's stored orientation is honoured: the renderer samples in index space
 and moves the camera into the volume's frame, so any storage of the same anatomy
-renders the same picture from the same world camera (docs/conventions.md)."""
+renders the same picture from the same world camera (docs/conventions.md), on
+every backend: each renders the other storage, the CPU the plain one."""
 
 import numpy as np
 import pytest
 from strategies import RENDERERS
+from tolerances import SAME_PICTURE
 
 import lfdvr
 from lfdvr import scenes
-
-# Mirrored or permuted storage puts the same field at the same world points, but
-# index-space positions are rounded differently: float32 noise, and a sample
-# exactly on the domain's boundary may fall in or out.
-SAME_PICTURE = 2e-3
 
 
 def asymmetric(n=(18, 15, 12)):
@@ -56,22 +53,22 @@ def transposed(vol):
 
 @pytest.mark.parametrize("name", sorted(RENDERERS))
 @pytest.mark.parametrize("storage", [mirrored_x, transposed])
-def test_another_storage_of_the_same_image_renders_the_same_picture(storage, name):
+def test_another_storage_of_the_same_image_renders_the_same_picture(backend, storage, name):
     vol = asymmetric()
     other = storage(vol)
     assert np.allclose(other.center, vol.center) and other.oriented
     tf = lfdvr.TransferFunction.preset("fire", (0.05, 1.2))
     ref = lfdvr.render(vol, world_camera(vol), tf, brick_size=4, **RENDERERS[name])
-    out = lfdvr.render(other, world_camera(vol), tf, brick_size=4, **RENDERERS[name])
+    out = backend.render(other, world_camera(vol), tf, brick_size=4, **RENDERERS[name])
     assert ref.images[..., 3].max() > 0.3
     np.testing.assert_allclose(out.images, ref.images, atol=SAME_PICTURE)
     # ... and a renderer that ignored the orientation would not.
     naive_frame = lfdvr.Volume(other.data, spacing=other.spacing, origin=other.origin)
-    wrong = lfdvr.render(naive_frame, world_camera(vol), tf, brick_size=4, **RENDERERS[name])
+    wrong = backend.render(naive_frame, world_camera(vol), tf, brick_size=4, **RENDERERS[name])
     assert np.abs(wrong.images - ref.images).max() > 0.1
 
 
-def test_an_oblique_volume_seen_by_a_camera_turned_with_it():
+def test_an_oblique_volume_seen_by_a_camera_turned_with_it(backend):
     # Turning the volume and the camera together about the volume's origin
     # changes nothing in the picture: the kernels see the same rays in index space.
     vol = asymmetric()
@@ -95,7 +92,7 @@ def test_an_oblique_volume_seen_by_a_camera_turned_with_it():
     for name, kw in RENDERERS.items():
         ref = lfdvr.render(vol, cam, tf, brick_size=4, **kw).images
         np.testing.assert_allclose(
-            lfdvr.render(oblique, turned, tf, brick_size=4, **kw).images,
+            backend.render(oblique, turned, tf, brick_size=4, **kw).images,
             ref,
             atol=SAME_PICTURE,
             err_msg=name,

@@ -1,41 +1,49 @@
-"""Streams: per-step equality with single renders, settings changes, delivery modes, failures."""
+"""Streams: per-step equality with single renders (on every backend), settings changes,
+delivery modes, failures."""
 
 import threading
 import time
 
 import numpy as np
 import pytest
+from small_scene import small_scene
+from tolerances import PARITY
 
 import lfdvr
 from lfdvr import scenes
 
 
-def setup(n=24, views=(3, 2)):
-    vol = scenes.supernova(n, t=0.0)
-    cam = lfdvr.LightFieldCamera.orbit(vol, step=4, views=views, view_size=(12, 10))
-    tf = lfdvr.TransferFunction.preset("fire")
-    return vol, cam, tf
+def setup(n=24):
+    return small_scene(n, t=0.0, step=4, view_size=(12, 10))
 
 
 def sequence(n=24, steps=4):
     return [scenes.supernova(n, t=t) for t in np.linspace(0, 1, steps)]
 
 
+def assert_renders_its_step(frame, backend, vol, cam, tf, **kw):
+    """A frame is its step rendered alone on the stream's backend, and the CPU's picture."""
+    assert frame.light_field.stats["backend"] == backend.name
+    np.testing.assert_array_equal(frame.images, backend.render(vol, cam, tf, **kw).images)
+    if backend.name != "cpu":
+        ref = lfdvr.render(vol, cam, tf, **kw).images
+        np.testing.assert_allclose(frame.images, ref, atol=PARITY, rtol=0)
+
+
 @pytest.mark.parametrize("method", ["bricked", "octree", "naive"])
-def test_each_step_equals_a_single_render(method):
+def test_each_step_equals_a_single_render(backend, method):
     _, cam, tf = setup()
     vols = sequence()
-    r = lfdvr.Renderer(cam, tf, method=method, brick_size=8, shading=True)
-    frames = list(r.stream(iter(vols)))
+    kw = dict(method=method, brick_size=8, shading=True)
+    frames = list(backend.renderer(cam, tf, **kw).stream(iter(vols)))
     assert [f.index for f in frames] == list(range(len(vols)))
     for f, v in zip(frames, vols):
-        single = lfdvr.render(v, cam, tf, method=method, brick_size=8, shading=True)
-        np.testing.assert_array_equal(f.images, single.images)
+        assert_renders_its_step(f, backend, v, cam, tf, **kw)
         assert {"ingest", "prepare", "render", "latency"} <= set(f.timings)
     assert not np.array_equal(frames[0].images, frames[-1].images)
 
 
-def test_changes_apply_from_the_next_step():
+def test_changes_apply_from_the_next_step(backend):
     _, cam, tf = setup()
     vols = sequence(steps=3)
     gate = threading.Event()
@@ -48,7 +56,7 @@ def test_changes_apply_from_the_next_step():
         yield vols[1]
         yield vols[2]
 
-    r = lfdvr.Renderer(cam, tf, brick_size=8)
+    r = backend.renderer(cam, tf, brick_size=8)
     frames = []
     for f in r.stream(gated()):
         frames.append(f)
@@ -56,12 +64,9 @@ def test_changes_apply_from_the_next_step():
             r.tf = other_tf
             r.camera = other_cam
             gate.set()
-    np.testing.assert_array_equal(
-        frames[0].images, lfdvr.render(vols[0], cam, tf, brick_size=8).images
-    )
+    assert_renders_its_step(frames[0], backend, vols[0], cam, tf, brick_size=8)
     for k in (1, 2):
-        expect = lfdvr.render(vols[k], other_cam, other_tf, brick_size=8).images
-        np.testing.assert_array_equal(frames[k].images, expect)
+        assert_renders_its_step(frames[k], backend, vols[k], other_cam, other_tf, brick_size=8)
 
 
 def test_bad_settings_are_refused_at_once():

@@ -1,10 +1,12 @@
 """Each step is copied as it leaves the source, so a source that refills one buffer
-(`buf[:] = ...; yield buf`, a simulation in flight) still gets each frame of its own step."""
+(`buf[:] = ...; yield buf`, a simulation in flight) still gets each frame of its own step,
+on every backend."""
 
 import time
 
 import numpy as np
 import pytest
+from tolerances import PARITY
 
 import lfdvr
 from lfdvr._sources import copy_volume, iter_volumes
@@ -14,13 +16,13 @@ SHAPE = (4, 5, 6)
 
 
 @pytest.fixture(scope="module")
-def renderer():
+def rig():
     # A grey ramp: every step value k / (STEPS - 1) gives a different image.
     ramp = np.linspace(0, 1, 64, dtype=np.float32)
     tf = lfdvr.TransferFunction(np.stack([ramp, ramp, ramp, 0.2 + 0.5 * ramp], axis=1))
     vol = lfdvr.Volume(np.zeros(SHAPE, np.float32))
     cam = lfdvr.LightFieldCamera.orbit(vol, views=(2, 1), view_size=(4, 4))
-    return lfdvr.Renderer(cam, tf)
+    return cam, tf
 
 
 def value(k):
@@ -28,11 +30,23 @@ def value(k):
 
 
 @pytest.fixture(scope="module")
-def expected(renderer):
-    images = [renderer.render(lfdvr.Volume(np.full(SHAPE, value(k)))).images for k in range(STEPS)]
+def expected(rig):
+    """Each step's light field as the CPU renders it alone."""
+    cpu = lfdvr.Renderer(*rig)
+    images = [cpu.render(lfdvr.Volume(np.full(SHAPE, value(k)))).images for k in range(STEPS)]
     for a, b in zip(images, images[1:]):
-        assert not np.array_equal(a, b)  # so a frame that shows another step cannot pass
+        # so a frame that shows another step cannot pass, on any backend
+        assert np.abs(a - b).max() > 10 * PARITY
     return images
+
+
+def assert_shows_its_step(frames, expected, backend):
+    for f in frames:
+        want = expected[f.index]
+        if backend.name == "cpu":
+            np.testing.assert_array_equal(f.images, want, err_msg=f"step {f.index}")
+        else:
+            np.testing.assert_allclose(f.images, want, atol=PARITY, err_msg=f"step {f.index}")
 
 
 def reusing_source(wrap, pause):
@@ -45,7 +59,8 @@ def reusing_source(wrap, pause):
 
 @pytest.mark.parametrize("mode", ["lossless", "latest"])
 @pytest.mark.parametrize("wrap", [lambda b: b, lambda b: lfdvr.Volume(b)], ids=["array", "Volume"])
-def test_a_reused_source_buffer_gives_each_frame_its_own_step(renderer, expected, mode, wrap):
+def test_a_reused_source_buffer_gives_each_frame_its_own_step(backend, rig, expected, mode, wrap):
+    renderer = backend.renderer(*rig)
     frames = []
     # "latest" drops what the source outruns: a source about as fast as the render
     # refills its buffer while a step is being planned or rendered.
@@ -56,8 +71,7 @@ def test_a_reused_source_buffer_gives_each_frame_its_own_step(renderer, expected
     if mode == "lossless":
         assert [f.index for f in frames] == list(range(STEPS))
     assert frames[-1].index == STEPS - 1
-    for f in frames:
-        np.testing.assert_array_equal(f.images, expected[f.index], err_msg=f"step {f.index}")
+    assert_shows_its_step(frames, expected, backend)
 
 
 def test_steps_of_arrays_and_volumes_are_copied_when_pulled():
@@ -70,11 +84,11 @@ def test_steps_of_arrays_and_volumes_are_copied_when_pulled():
         data[0] = value(0)
 
 
-def test_copy_false_renders_every_step_of_fresh_buffers(renderer, expected):
+def test_copy_false_renders_every_step_of_fresh_buffers(backend, rig, expected):
     fresh = (np.full(SHAPE, value(k)) for k in range(STEPS))
-    frames = list(renderer.stream(fresh, copy=False))
-    for f in frames:
-        np.testing.assert_array_equal(f.images, expected[f.index])
+    frames = list(backend.renderer(*rig).stream(fresh, copy=False))
+    assert [f.index for f in frames] == list(range(STEPS))
+    assert_shows_its_step(frames, expected, backend)
 
 
 def test_copy_takes_a_private_buffer_only_when_one_is_shared():
@@ -101,6 +115,6 @@ def test_copy_volume_keeps_the_geometry():
     np.testing.assert_array_equal(c.origin, vol.origin)
 
 
-def test_copy_must_be_a_bool(renderer):
+def test_copy_must_be_a_bool(rig):
     with pytest.raises(TypeError, match="copy"):
-        renderer.stream([], copy="no")
+        lfdvr.Renderer(*rig).stream([], copy="no")

@@ -11,6 +11,12 @@ PARITY = 1e-4
 # hundred samples.
 REFERENCE = 2e-4
 
+# One picture from two storages of the same image (mirrored or permuted axes, a
+# direction matrix): the same field at the same world points, but index-space
+# positions rounded differently, so float32 noise, and a sample exactly on the
+# domain's boundary may fall in or out.
+SAME_PICTURE = 2e-3
+
 
 def ert_bound(ert: float) -> float:
     """With ERT on, a ray may stop one sample apart: the remaining light is at most 1 - ert."""
