@@ -239,9 +239,7 @@ class LightFieldCamera:
         if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
             raise ValueError(f"steps must be a positive integer, got {steps!r}")
         step = finite_float("step", step)
-        if up is None:
-            up = (0.0, 0.0, 1.0) if getattr(volume, "oriented", False) else (0.0, 1.0, 0.0)
-        up = finite_vector("up", up, 3)
+        up = finite_vector("up", orbit_up(volume) if up is None else up, 3)
         if np.linalg.norm(up) == 0:
             raise ValueError("up must be a non-zero vector")
         up = up / np.linalg.norm(up)
@@ -283,19 +281,8 @@ class LightFieldCamera:
         if framing not in ("step", "orbit"):
             raise ValueError(f"framing must be 'step' or 'orbit', got {framing!r}")
 
-        # Step 0 looks from the front: +z for a +y up (as before), anterior (+y) for RAS +z up.
-        ref = np.array([0.0, 0.0, 1.0]) if abs(up[2]) < 0.9 else np.array([0.0, 1.0, 0.0])
-        front = ref - np.dot(ref, up) * up
-        front /= np.linalg.norm(front)
-        side = np.cross(up, front)
-        el = math.radians(elevation)
-
         def direction_at(s):
-            angle = 2.0 * math.pi * s / steps
-            return (
-                math.cos(el) * (math.cos(angle) * front + math.sin(angle) * side)
-                + math.sin(el) * up
-            )
+            return orbit_direction(up, 2.0 * math.pi * s / steps, math.radians(elevation))
 
         direction = direction_at(step)
         fitted = [direction] if framing == "step" else [direction_at(k) for k in range(steps)]
@@ -322,12 +309,9 @@ class LightFieldCamera:
                 _framing.fill_fov(points, target, d, up, distance, aspect, fill) for d in fitted
             )
         if zoom is not None:
-            zoom = positive_float("zoom", zoom)
-            fov_y = math.degrees(2.0 * math.atan(math.tan(math.radians(fov_y) / 2.0) / zoom))
-        F = distance if focus is None else focus
+            fov_y = zoomed_fov(fov_y, positive_float("zoom", zoom))
         if baseline is None:
-            spread = 2.0 * F * math.tan(math.radians(cone) / 2.0)
-            baseline = (spread / (nu - 1) if nu > 1 else 0.0, spread / (nv - 1) if nv > 1 else 0.0)
+            baseline = cone_baseline(cone, distance if focus is None else focus, (nu, nv))
         cam = cls(
             target + distance * direction,
             target,
@@ -379,3 +363,42 @@ class LightFieldCamera:
             f"views={self.views}, view_size={self.view_size}, fov_y={self.fov_y}, "
             f"baseline={self.baseline.tolist()}, focus={self.focus})"
         )
+
+
+# -- the orbit's geometry (LightFieldCamera.orbit and the viewer's rig share it) --------------
+def orbit_up(volume) -> tuple[float, float, float]:
+    """The axis a rig orbits about by default: the data's superior axis (+z of RAS world
+    space) for an oriented volume, else +y."""
+    return (0.0, 0.0, 1.0) if getattr(volume, "oriented", False) else (0.0, 1.0, 0.0)
+
+
+def orbit_axes(up: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(front, side): the unit directions of azimuth 0 and 90 degrees in the plane normal to
+    the unit `up`. Azimuth 0 looks from the front: +z for a +y up, anterior (+y) for RAS +z up."""
+    ref = np.array([0.0, 0.0, 1.0]) if abs(up[2]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    front = ref - np.dot(ref, up) * up
+    front /= np.linalg.norm(front)
+    return front, np.cross(up, front)
+
+
+def orbit_direction(up: np.ndarray, azimuth: float, elevation: float) -> np.ndarray:
+    """The unit direction from the orbit's centre to the rig, `azimuth` about the unit `up`
+    and `elevation` above the orbit plane (radians)."""
+    front, side = orbit_axes(up)
+    return (
+        math.cos(elevation) * (math.cos(azimuth) * front + math.sin(azimuth) * side)
+        + math.sin(elevation) * up
+    )
+
+
+def zoomed_fov(fov_y: float, zoom: float) -> float:
+    """The vertical field of view (degrees) that magnifies `fov_y`'s images `zoom` times."""
+    return math.degrees(2.0 * math.atan(math.tan(math.radians(fov_y) / 2.0) / zoom))
+
+
+def cone_baseline(cone: float, focus: float, views) -> tuple[float, float]:
+    """The baseline (bx, by) that puts the outermost cameras `cone` degrees apart seen from
+    the focal plane `focus` away."""
+    nu, nv = views
+    spread = 2.0 * focus * math.tan(math.radians(cone) / 2.0)
+    return (spread / (nu - 1) if nu > 1 else 0.0, spread / (nv - 1) if nv > 1 else 0.0)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import asyncio
 import base64
+import dataclasses
 import io
 import json
 import time
@@ -33,7 +34,7 @@ from lfdvr.backends import webgpu_compile
 from lfdvr.viewer import Steps, volume_wire
 from lfdvr.viewer.hub import MAX_IN_FLIGHT
 from lfdvr.viewer.protocol import unpack_frame
-from lfdvr.viewer.rig import Orbit, TFEdit
+from lfdvr.viewer.rig import TFEdit
 
 # Headless Chromium with a SwiftShader WebGPU adapter (pixels read back from buffers).
 WEBGPU_FLAGS = [
@@ -137,9 +138,7 @@ def server_render(handle, page, method="bricked"):
     s = handle.server
     volume = s.steps.get(page.evaluate("lfv.header.step"))
     options = {**s.renderer.options, "backend": "cpu", "method": method}
-    return lfdvr.render(
-        volume, s.orbit.camera(s.reference), s.tf_edit.transfer_function(), **options
-    ).images
+    return lfdvr.render(volume, s.orbit.camera(), s.tf_edit.transfer_function(), **options).images
 
 
 # --- the wire format and the server's side (no browser) -------------------------------------
@@ -274,12 +273,14 @@ def test_the_pages_launch_params_equal_the_cores(page, viewer):
         ),
     ]
     rng = np.random.default_rng(3)
-    for orbit_state, views, size, direction, opts in rigs:
+    ups = [(0.0, 1.0, 0.0), (0.0, 0.0, 1.0), (0.6, 0.0, 0.8)]  # +y, RAS superior, oblique
+    for (orbit_state, views, size, direction, opts), up in zip(rigs, ups):
         data = rng.random((6, 7, 8), np.float32)
         vol = lfdvr.Volume(data, (0.3, 0.5, 0.7), (-1.5, 2.0, 0.25), direction)
-        ref = viewer.server.reference
-        orbit = Orbit(views=views, view_size=size, fov_y=viewer.server.orbit.fov_y, **orbit_state)
-        cam = orbit.camera(ref)
+        orbit = dataclasses.replace(
+            viewer.server.orbit, views=views, view_size=size, up=up, **orbit_state
+        )
+        cam = orbit.camera()
         tf = lfdvr.TransferFunction.preset("fire", (-0.25, 1.5))
         march = march_params(vol, **opts)
         want = _core.launch_params(
@@ -304,11 +305,7 @@ def test_the_pages_launch_params_equal_the_cores(page, viewer):
               return Array.from(new Uint8Array(m.fillRecord(layout, values)));
             }""",
             [
-                {
-                    "center": ref.center.tolist(),
-                    "extent": ref.extent.tolist(),
-                    "fov_y": orbit.fov_y,
-                },
+                orbit.rig(),
                 orbit_state,
                 list(views),
                 list(size),

@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import asyncio
+import math
 import threading
 
+from .._camera import LightFieldCamera
+from .._transfer import TransferFunction, percentile_range
 from .calibration import load_calibration, parse_calibration
 from .client_render import check_mode
 from .rig import Orbit, TFEdit
@@ -69,6 +72,7 @@ def view(
     camera=None,
     tf=None,
     *,
+    value_range=None,
     quilt=None,
     mode="latest",
     host="127.0.0.1",
@@ -82,34 +86,28 @@ def view(
     """Serve a live view of `source` (a Volume, a 3D/4D array, a list of Volumes, a path,
     or any iterable of steps) and return its handle.
 
-    `camera` (a LightFieldCamera) gives the views, view size, and the starting
-    orbit; default 8x6 views of 128^2. `tf` (a TransferFunction or a preset
-    name) the starting colours. `quilt=(cols, rows)` sends a horizontal rig as a
-    Looking Glass quilt. `calibration` is a visual.json path or dict.
+    `camera` (a LightFieldCamera) gives the views, view size, and the starting orbit: the
+    user then turns the rig about its look-at point and its up; default
+    LightFieldCamera.orbit's rig of 8x6 views of 128^2, framing what the transfer function
+    shows (the view lfdvr render gives: an oriented scan from the front, head up). `tf` (a
+    TransferFunction or a preset name, over its own range or the data's 0.5-99.5
+    percentiles, or over `value_range` (lo, hi)) the starting colours. `quilt=(cols,
+    rows)` sends a horizontal rig as a Looking Glass quilt. `calibration` is a
+    visual.json path or dict.
     `render` is where the light field is drawn: "server" (frames from this process),
     "client" (the page renders it with WebGPU from the volume, falling back to server
     frames where it cannot) or "auto" (the default: as "client", but a page with only a
     software WebGPU adapter takes server frames); see docs/viewer.md.
     `render_options` go to lfdvr.Renderer (backend, method, shading, ...).
     """
-    from .._transfer import TransferFunction
-
     steps = source if isinstance(source, Steps) else Steps.from_source(source)
     first = steps.get(0)
-    orbit = (
-        Orbit(views=(8, 6), view_size=(128, 128))
-        if camera is None
-        else Orbit.from_camera(camera, first)
-    )
-    lo, hi = first.finite_range()
-    if hi <= lo:
-        hi = lo + 1.0
-    if tf is None or isinstance(tf, str):
-        edit = TFEdit(tf or "fire", TFEdit.own_range(tf or "fire") or (lo, hi))
-    elif isinstance(tf, TransferFunction):
-        edit = TFEdit.from_transfer_function(tf)
-    else:
-        raise TypeError(f"tf must be a TransferFunction or a preset name, got {type(tf).__name__}")
+    edit = starting_edit(tf, first, value_range)
+    if camera is None:  # lfdvr render's default rig, framing what the TF shows
+        camera = LightFieldCamera.orbit(
+            first, views=(8, 6), view_size=(128, 128), tf=edit.transfer_function()
+        )
+    orbit = Orbit.from_camera(camera)
     if quilt is not None:
         cols, rows = quilt
         if orbit.views[1] != 1 or orbit.views[0] > cols * rows:
@@ -140,3 +138,22 @@ def view(
 
         webbrowser.open(handle.url)
     return handle
+
+
+def starting_edit(tf, volume, value_range=None) -> TFEdit:
+    """The viewer's starting transfer function: `tf` (a TransferFunction, a preset name, or
+    None for "fire") over `value_range`, else the preset's own range, else the 0.5-99.5
+    percentiles of `volume`, as lfdvr render takes them."""
+    if value_range is not None:
+        lo, hi = (float(v) for v in value_range)
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+            raise ValueError(f"value_range needs finite lo < hi, got {value_range!r}")
+    if tf is None or isinstance(tf, str):
+        preset = tf or "fire"
+        rng = value_range or TFEdit.own_range(preset) or percentile_range(volume.data)
+        return TFEdit(preset, tuple(float(v) for v in rng))
+    if value_range is not None:
+        raise ValueError("value_range is for a preset name; a TransferFunction has its own")
+    if isinstance(tf, TransferFunction):
+        return TFEdit.from_transfer_function(tf)
+    raise TypeError(f"tf must be a TransferFunction or a preset name, got {type(tf).__name__}")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from ..cli_args import calibration_display, pair
+from ..cli_args import calibration_display, number, pair
 from ..io.devices import DISPLAYS
 from ..sources import cli as stream_cli
 from .rig import PRESETS
@@ -43,6 +43,14 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "--tf",
         default="fire",
         help=f"starting preset: {', '.join(PRESETS)} or a matplotlib colormap (fire)",
+    )
+    p.add_argument(
+        "--range",
+        nargs=2,
+        type=number,
+        metavar=("LO", "HI"),
+        help="value range of the TF (default: the TF's own, else the 0.5-99.5 "
+        "percentiles of the first step, as lfdvr render)",
     )
     p.add_argument("--backend", choices=["auto", "cpu", "cuda", "webgpu"], default="auto")
     p.add_argument("--shading", action="store_true", help="headlight Blinn-Phong shading")
@@ -100,6 +108,7 @@ def run(args) -> int:
 
     from .. import LightFieldCamera
     from . import view
+    from .api import starting_edit
     from .calibration import load_calibration
     from .timeline import Steps
 
@@ -125,11 +134,16 @@ def run(args) -> int:
     views, size, quilt = rig_of(args)
     calibration = load_calibration(args.calibration) if args.calibration else None
     first = steps.get(0)
-    camera = LightFieldCamera.orbit(first, views=views, view_size=size)
+    value_range = tuple(args.range) if args.range else None
+    tf = starting_edit(args.tf, first, value_range).transfer_function()
+    # lfdvr render's rig: the same view of the same data from both commands.
+    cone = DISPLAYS[args.device].view_cone if args.device else None
+    camera = LightFieldCamera.orbit(first, views=views, view_size=size, tf=tf, view_cone=cone)
     handle = view(
         steps,
         camera,
         args.tf,
+        value_range=value_range,
         quilt=quilt,
         mode="lossless" if args.lossless else "latest",
         host=args.host,

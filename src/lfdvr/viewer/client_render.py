@@ -105,7 +105,6 @@ class ClientFeed:
         options = s.renderer.options
         layouts = _core.record_layouts()
         shade = shading_values(options.get("shading"))
-        ref = s.reference
         method = "naive" if options.get("method") == "naive" else "octree"
         tables, ranges = {}, {}
         for preset in s.tf_edit.presets:
@@ -124,11 +123,7 @@ class ClientFeed:
                 name: [layouts[name][0], [list(f[:3]) for f in layouts[name][1]]]
                 for name in RECORDS
             },
-            "rig": {
-                "center": [float(v) for v in ref.center],
-                "extent": [float(v) for v in ref.extent],
-                "fov_y": float(s.orbit.fov_y),
-            },
+            "rig": s.orbit.rig(),
             "march": {
                 "step": _opt_float(options.get("step")),
                 "ref_step": _opt_float(options.get("ref_step")),

@@ -7,9 +7,14 @@ import math
 
 import numpy as np
 
-from .._camera import LightFieldCamera
+from .._camera import (
+    LightFieldCamera,
+    cone_baseline,
+    orbit_axes,
+    orbit_direction,
+    zoomed_fov,
+)
 from .._transfer import ALIASES, TransferFunction, preset_names, preset_table
-from .._volume import Volume
 
 # The page's preset menu: every named transfer function (the aliases once).
 PRESETS = tuple(name for name in preset_names() if name not in ALIASES)
@@ -17,59 +22,72 @@ PRESETS = tuple(name for name in preset_names() if name not in ALIASES)
 
 @dataclasses.dataclass
 class Orbit:
-    """The rig on a sphere about the volume's centre, looking at it (camera.orbit's geometry)."""
+    """The rig on a circle about a fixed centre, looking at it: the geometry of
+    LightFieldCamera.orbit, with the distance it framed the content at kept while the user
+    turns the rig (so the content does not grow and shrink as it turns)."""
 
     views: tuple[int, int]
     view_size: tuple[int, int]
-    azimuth: float = 0.0  # degrees about +y
-    elevation: float = 15.0  # degrees above the xz plane
-    zoom: float = 1.0  # > 1 moves the rig closer
+    target: tuple[float, float, float]  # the point orbited and looked at
+    distance: float  # from the target to the rig's centre
+    up: tuple[float, float, float] = (0.0, 1.0, 0.0)  # the unit axis turned about
+    azimuth: float = 0.0  # degrees about `up`, from the front (camera.orbit's step 0)
+    elevation: float = 15.0  # degrees above the orbit plane
+    zoom: float = 1.0  # magnification (a narrower field of view), as orbit(zoom=)
     cone: float = 40.0  # degrees spanned by the outermost cameras, seen from the focus
-    fov_y: float = 30.0
+    fov_y: float = 30.0  # at zoom 1
 
-    def camera(self, volume: Volume, scale: float = 1.0) -> LightFieldCamera:
-        """The rig for `volume`; `scale` < 1 gives the reduced views shown while dragging."""
-        radius = 0.5 * float(np.linalg.norm(volume.extent))
-        distance = 2.2 * radius / self.zoom
-        az, el = math.radians(self.azimuth), math.radians(self.elevation)
-        direction = np.array(
-            [math.cos(el) * math.sin(az), math.sin(el), math.cos(el) * math.cos(az)]
-        )
-        nu, nv = self.views
-        spread = 2.0 * distance * math.tan(math.radians(self.cone) / 2.0)
-        baseline = (spread / max(nu - 1, 1), spread / max(nv - 1, 1) if nv > 1 else 0.0)
+    def camera(self, scale: float = 1.0) -> LightFieldCamera:
+        """The rig; `scale` < 1 gives the reduced views shown while dragging."""
+        up = np.array(self.up, np.float64)
+        direction = orbit_direction(up, math.radians(self.azimuth), math.radians(self.elevation))
+        target = np.array(self.target, np.float64)
         W, H = self.view_size
-        size = (max(8, round(W * scale)), max(8, round(H * scale)))
         return LightFieldCamera(
-            volume.center + distance * direction,
-            volume.center,
-            up=(0, 1, 0),
+            target + self.distance * direction,
+            target,
+            up=up,
             views=self.views,
-            view_size=size,
-            fov_y=self.fov_y,
-            baseline=baseline,
+            view_size=(max(8, round(W * scale)), max(8, round(H * scale))),
+            fov_y=zoomed_fov(self.fov_y, self.zoom),
+            baseline=cone_baseline(self.cone, self.distance, self.views),
         )
 
     @classmethod
-    def from_camera(cls, camera: LightFieldCamera, volume: Volume) -> Orbit:
-        """The orbit that starts where `camera` is (its views, view size and spread)."""
-        offset = camera.center - volume.center
+    def from_camera(cls, camera: LightFieldCamera) -> Orbit:
+        """The orbit that starts where `camera` is: its views, view size, centre, distance,
+        up (the axis turned about), field of view and spread; `camera` itself for a camera
+        made by LightFieldCamera.orbit."""
+        target = np.asarray(camera.look_at, np.float64)
+        offset = np.asarray(camera.center, np.float64) - target
         distance = float(np.linalg.norm(offset))
-        if distance == 0:
-            raise ValueError("the camera sits at the volume's centre; it cannot orbit it")
-        radius = 0.5 * float(np.linalg.norm(volume.extent))
-        x, y, z = offset / distance
-        nu, _ = camera.views
-        spread = float(camera.baseline[0]) * max(nu - 1, 1)
+        up = np.asarray(camera.up, np.float64)
+        up = up / np.linalg.norm(up)
+        front, side = orbit_axes(up)
+        d = offset / distance
+        nu, nv = camera.views
+        bx, by = (float(b) for b in camera.baseline)
+        spread = bx * (nu - 1) if nu > 1 else by * (nv - 1)  # the spread across the rig
         return cls(
             views=camera.views,
             view_size=camera.view_size,
-            azimuth=math.degrees(math.atan2(x, z)) % 360.0,
-            elevation=float(np.clip(math.degrees(math.asin(y)), -85.0, 85.0)),
-            zoom=float(np.clip(2.2 * radius / distance, 0.1, 10.0)),
+            target=tuple(float(v) for v in target),
+            distance=distance,
+            up=tuple(float(v) for v in up),
+            azimuth=math.degrees(math.atan2(float(d @ side), float(d @ front))) % 360.0,
+            elevation=float(np.clip(math.degrees(math.asin(np.clip(d @ up, -1, 1))), -85, 85)),
             cone=float(np.clip(2 * math.degrees(math.atan(spread / 2 / distance)), 0, 90)),
             fov_y=camera.fov_y,
         )
+
+    def rig(self) -> dict:
+        """What the page needs to make the same cameras from the state (camera.js)."""
+        return {
+            "target": list(self.target),
+            "distance": self.distance,
+            "up": list(self.up),
+            "fov_y": self.fov_y,
+        }
 
     def state(self) -> dict:
         return {

@@ -83,12 +83,10 @@ class ViewerServer:
             if token is not None
             else (None if is_loopback(host) else secrets.token_urlsafe(16))
         )
-        self.reference = steps.get(0)  # its extent places the rig
+        self.reference = steps.get(0)  # the step the settings are checked against
         self.scale = 1.0
         self._last_input = 0.0
-        self.renderer = Renderer(
-            orbit.camera(self.reference), tf.transfer_function(), **render_options
-        )
+        self.renderer = Renderer(orbit.camera(), tf.transfer_function(), **render_options)
         self.player = Player(steps, playing=playing)
         self.hub = Hub(send_timeout=send_timeout, ack_timeout=ack_timeout)
         self.feed = client_render.ClientFeed(self, render)  # pages that render themselves
@@ -187,8 +185,8 @@ class ViewerServer:
         changes nothing otherwise."""
         scale = REDUCED_SCALE if interacting else 1.0
         try:
-            camera = orbit.camera(self.reference, scale)
-            full = camera if scale == 1.0 else orbit.camera(self.reference)
+            camera = orbit.camera(scale)
+            full = camera if scale == 1.0 else orbit.camera()
             tf = edit.transfer_function()
             edit.state()  # what every state and info message will carry
             options = self.renderer.options

@@ -16,18 +16,36 @@ const norm = (a) => Math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]);
 const cross = (a, b) => [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]];
 const matvec = (m, v) => m.map((row) => row[0] * v[0] + row[1] * v[1] + row[2] * v[2]);
 
-// rig: {center, extent, fov_y} of the server's reference volume; orbit: {azimuth, elevation,
-// zoom, cone}; views [nu, nv]; viewSize [W, H].
+// The orbit's geometry, as lfdvr/_camera.py computes it (orbit_axes, orbit_direction,
+// zoomed_fov, cone_baseline).
+export function orbitAxes(up) {
+  const ref = Math.abs(up[2]) < 0.9 ? [0, 0, 1] : [0, 1, 0];
+  const d = ref[0] * up[0] + ref[1] * up[1] + ref[2] * up[2];
+  let front = sub(ref, scale(d, up));
+  front = scale(1 / norm(front), front);
+  return [front, cross(up, front)];
+}
+
+export function orbitDirection(up, azimuth, elevation) {
+  const [front, side] = orbitAxes(up);
+  const c = Math.cos(elevation);
+  return add(scale(c, add(scale(Math.cos(azimuth), front), scale(Math.sin(azimuth), side))),
+    scale(Math.sin(elevation), up));
+}
+
+const zoomedFov = (fovY, zoom) => (2 * Math.atan(Math.tan(radians(fovY) / 2) / zoom)) * (180 / Math.PI);
+
+function coneBaseline(cone, focus, [nu, nv]) {
+  const spread = 2.0 * focus * Math.tan(radians(cone) / 2.0);
+  return [nu > 1 ? spread / (nu - 1) : 0.0, nv > 1 ? spread / (nv - 1) : 0.0];
+}
+
+// rig: {target, distance, up, fov_y} of the server's orbit (Orbit.rig); orbit: {azimuth,
+// elevation, zoom, cone}; views [nu, nv]; viewSize [W, H].
 export function orbitCamera(rig, orbit, views, viewSize) {
-  const radius = 0.5 * norm(rig.extent);
-  const distance = (2.2 * radius) / orbit.zoom;
-  const az = radians(orbit.azimuth), el = radians(orbit.elevation);
-  const direction = [Math.cos(el) * Math.sin(az), Math.sin(el), Math.cos(el) * Math.cos(az)];
-  const [nu, nv] = views;
-  const spread = 2.0 * distance * Math.tan(radians(orbit.cone) / 2.0);
-  const baseline = [spread / Math.max(nu - 1, 1), nv > 1 ? spread / Math.max(nv - 1, 1) : 0.0];
-  return lightFieldCamera(add(rig.center, scale(distance, direction)), rig.center, [0, 1, 0],
-    views, viewSize, rig.fov_y, baseline);
+  const dir = orbitDirection(rig.up, radians(orbit.azimuth), radians(orbit.elevation));
+  return lightFieldCamera(add(rig.target, scale(rig.distance, dir)), rig.target, rig.up,
+    views, viewSize, zoomedFov(rig.fov_y, orbit.zoom), coneBaseline(orbit.cone, rig.distance, views));
 }
 
 export function lightFieldCamera(center, lookAt, up, views, viewSize, fovY, baseline) {
