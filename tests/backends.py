@@ -16,7 +16,7 @@ import dataclasses
 
 import lfdvr
 from lfdvr._render import make_job, run_job
-from lfdvr.backends import cuda, webgpu
+from lfdvr.backends import cuda, select, webgpu
 
 BACKENDS = ("cpu", "cuda-emulated", "cuda", "webgpu")
 
@@ -39,6 +39,13 @@ class TestBackend:
             # multiply-adds, which WGSL cannot forbid.
             return webgpu.is_software(webgpu.gpu().adapter)
         return self.name != "cuda"
+
+    @property
+    def sampling_modes(self) -> tuple[str, ...]:
+        """Its sampling modes: ("software",), or with "hardware" (texture filtering) too."""
+        if self.emulator is not None:
+            return self.emulator.sampling_modes
+        return select(self.name).sampling_modes
 
     def render(self, vol, cam, tf, **kw) -> lfdvr.LightField:
         if self.name == "cuda-emulated":

@@ -1,19 +1,18 @@
-"""What is the CUDA backend's own, beyond the parity suite (tests/test_parity.py,
-which runs it too): its launch grouping, leaf skipping and stats on the
-emulated device and on a GPU, and, on a GPU only (skipped where no CUDA
-device works, never failed), hardware sampling to a bound derived from the
-texture unit's 1/256 weight step (docs/cuda.md), the device memory check and
-streaming."""
+"""What is the CUDA backend's own, beyond the tests that run every backend (the parity
+suite, tests/test_parity.py, with texture sampling's bound; the analytic, orientation,
+stream and limit tests): its launch grouping, waves and ERT across sub-buffers, leaf
+skipping and stats on the emulated device and on a GPU, and, on a GPU only (skipped
+where no CUDA device works, never failed), shaded texture sampling, the device memory
+check, the texture limits and "auto"."""
 
 import backends
 import numpy as np
 import pytest
-from strategies import smooth_volume
-from tolerances import PARITY, ert_bound, hardware_bound
+from small_scene import small_scene
+from tolerances import PARITY, ert_bound
 
 import lfdvr
 from lfdvr import scenes
-from lfdvr._render import make_job
 from lfdvr.backends import cuda
 
 needs_gpu = pytest.mark.skipif(
@@ -38,17 +37,6 @@ def against_cpu(device, vol, cam, tf, method, **kw):
 
 
 # ------------------------------------------------- launches and their stats
-@pytest.mark.parametrize("dtype", [np.float32, np.uint8, np.uint16, np.float16])
-@pytest.mark.parametrize("shading", [None, True])
-def test_many_bricks_and_views(device, dtype, shading):
-    vol = scenes.supernova(24, t=0.4, dtype=dtype)
-    cam = lfdvr.LightFieldCamera.orbit(vol, step=11, views=(8, 6), view_size=(10, 8))
-    tf = lfdvr.TransferFunction.preset("fire")
-    for method in METHODS:
-        out, _ = against_cpu(device, vol, cam, tf, method, brick_size=4, shading=shading)
-    assert out.stats["launches"] > 1
-
-
 def test_launches_are_the_kernels_of_each_method(device):
     if device.name != "cuda-emulated":
         pytest.skip("the launch list is recorded by the emulated device")
@@ -56,7 +44,7 @@ def test_launches_are_the_kernels_of_each_method(device):
     cam = lfdvr.LightFieldCamera.orbit(vol, step=7, views=(3, 2), view_size=(9, 7))
     tf = lfdvr.TransferFunction.preset("fire")
     for method in METHODS:
-        out, _ = against_cpu(device, vol, cam, tf, method, brick_size=4)
+        out = device.render(vol, cam, tf, method=method, brick_size=4)
         names = [name for name, *_ in device.emulator.last_device.launches]
         if method == "bricked":
             assert (
@@ -114,8 +102,8 @@ def test_stats_time_every_device_stage(device):
     cam = lfdvr.LightFieldCamera.orbit(vol, step=1, views=(4, 4), view_size=(8, 8))
     tf = lfdvr.TransferFunction.preset("fire")
     for method in METHODS:
-        out, cpu = against_cpu(device, vol, cam, tf, method, brick_size=4)
-        s = out.stats
+        s = device.render(vol, cam, tf, method=method, brick_size=4).stats
+        cpu = lfdvr.render(vol, cam, tf, method=method, brick_size=4)
         assert set(cpu.stats) <= set(s)
         assert s["t_render"] > 0 and s["t_upload"] > 0 and s["t_download"] > 0
         if method == "bricked":
@@ -123,29 +111,6 @@ def test_stats_time_every_device_stage(device):
 
 
 # ------------------------------------------------------- hardware sampling
-@needs_gpu
-@pytest.mark.parametrize("dtype", [np.float32, np.uint8, np.uint16, np.float16])
-@pytest.mark.parametrize("method", METHODS)
-def test_hardware_sampling_within_its_bound(dtype, method, record_property):
-    vol = smooth_volume(dtype)
-    scale = np.iinfo(dtype).max if np.dtype(dtype).kind == "u" else 1.0
-    table = np.array(
-        [[0.9, 0.2, 0.1, 0.0], [0.8, 0.6, 0.2, 0.15], [0.3, 0.7, 0.9, 0.3], [1.0, 1.0, 1.0, 0.45]]
-    )
-    tf = lfdvr.TransferFunction(table, (0.1 * scale, 0.9 * scale))
-    cam = lfdvr.LightFieldCamera.orbit(vol, step=13, views=(4, 3), view_size=(16, 12))
-    kw = dict(method=method, brick_size=5)
-    hw = lfdvr.render(vol, cam, tf, backend="cuda", sampling="hardware", **kw)
-    sw = lfdvr.render(vol, cam, tf, backend="cpu", **kw)
-    assert hw.stats["sampling"] == "hardware" and "LFDVR_TEXTURE=1" in hw.stats["defines"]
-    bound = hardware_bound(vol, tf, make_job(vol, cam, tf, **kw))
-    err = float(np.abs(hw.images - sw.images).max())
-    record_property("hardware_error", f"{err:.3g}")  # the GPU check's summary prints these
-    record_property("hardware_bound", f"{bound:.3g}")
-    assert bound < 0.2, "the bound is meaningless for this case: make the volume smoother"
-    assert err <= bound
-
-
 @needs_gpu
 @pytest.mark.parametrize("method", METHODS)
 def test_hardware_sampling_with_shading_is_a_valid_image(method):
@@ -174,16 +139,9 @@ def test_memory_check_comes_before_any_allocation(monkeypatch):
 
 
 @needs_gpu
-def test_auto_picks_the_gpu_and_streams_run_on_it():
-    vols = [scenes.supernova(24, t=t) for t in (0.2, 0.5, 0.8)]
-    cam = lfdvr.LightFieldCamera.orbit(vols[0], step=4, views=(3, 2), view_size=(12, 10))
-    tf = lfdvr.TransferFunction.preset("fire")
-    assert lfdvr.render(vols[0], cam, tf, backend="auto").stats["backend"] == "cuda"
-    r = lfdvr.Renderer(cam, tf, backend="cuda", brick_size=8, shading=True)
-    frames = list(r.stream(iter(vols)))
-    for f, v in zip(frames, vols):
-        single = lfdvr.render(v, cam, tf, backend="cuda", brick_size=8, shading=True)
-        np.testing.assert_array_equal(f.images, single.images)
+def test_auto_picks_the_gpu():
+    vol, cam, tf = small_scene()
+    assert lfdvr.render(vol, cam, tf, backend="auto").stats["backend"] == "cuda"
 
 
 @needs_gpu

@@ -1,6 +1,7 @@
-"""The WebGPU backend's own checks (its renders are in every backend-fixture test): the
-records generated from the core's layout table, the voxel packing, broken kernels that
-the parity checks must catch, limits, adapter choice and the command line."""
+"""The WebGPU backend's own checks (its renders, texture sampling and streams are in
+every backend-fixture test): the records generated from the core's layout table, the
+voxel packing, broken kernels that the parity checks must catch, limits, adapter choice
+and the command line."""
 
 from __future__ import annotations
 
@@ -9,12 +10,10 @@ import re
 import numpy as np
 import pytest
 from backends import skip_reason
-from strategies import smooth_volume
-from tolerances import PARITY, hardware_bound
+from tolerances import PARITY
 
 import lfdvr
 from lfdvr import _core, scenes
-from lfdvr._render import make_job
 from lfdvr.backends import select, webgpu
 from lfdvr.backends import webgpu_compile as wc
 from lfdvr.backends import webgpu_launch as wl
@@ -151,33 +150,6 @@ def test_a_light_field_past_one_binding_renders_in_batches_of_views(monkeypatch,
 
 
 @needs_adapter
-@pytest.mark.parametrize("dtype", [np.float32, np.uint8, np.uint16, np.float16])
-@pytest.mark.parametrize("method", ["naive", "octree", "bricked"])
-def test_hardware_sampling_within_its_bound(dtype, method):
-    g = webgpu.gpu()
-    try:
-        g.texture_format(np.dtype(dtype).name)
-    except ValueError as exc:
-        pytest.skip(str(exc))
-    vol = smooth_volume(dtype)
-    scale = np.iinfo(dtype).max if np.dtype(dtype).kind == "u" else 1.0
-    table = np.array(
-        [[0.9, 0.2, 0.1, 0.0], [0.8, 0.6, 0.2, 0.15], [0.3, 0.7, 0.9, 0.3], [1.0, 1.0, 1.0, 0.45]]
-    )
-    tf = lfdvr.TransferFunction(table, (0.1 * scale, 0.9 * scale))
-    cam = lfdvr.LightFieldCamera.orbit(vol, step=13, views=(4, 3), view_size=(16, 12))
-    kw = dict(method=method, brick_size=5)
-    hw = lfdvr.render(vol, cam, tf, backend="webgpu", sampling="hardware", **kw)
-    sw = lfdvr.render(vol, cam, tf, backend="cpu", **kw)
-    assert hw.stats["sampling"] == "hardware"
-    bound = hardware_bound(vol, tf, make_job(vol, cam, tf, **kw))
-    err = float(np.abs(hw.images - sw.images).max())
-    assert bound < 0.2 and err <= bound
-    # The texture path really ran: a software render would be bitwise the CPU's here.
-    assert err > 0 or not webgpu.is_software(g.adapter)
-
-
-@needs_adapter
 def test_adapter_choice():
     sw = webgpu.choose_adapter("software")
     if sw is not None:
@@ -213,17 +185,3 @@ def test_cli_quilt_equals_the_cpus(tmp_path):
     assert quilts["cpu"].shape == quilts["webgpu"].shape
     assert np.abs(quilts["cpu"] - quilts["webgpu"]).max() <= 1  # 8-bit rounding of equal floats
     assert quilts["cpu"].max() > 0
-
-
-@needs_adapter
-def test_a_stream_on_webgpu_equals_its_steps_rendered_one_by_one():
-    steps = list(scenes.supernova_sequence(24, steps=3))
-    tf = lfdvr.TransferFunction.preset("fire")
-    cam = lfdvr.LightFieldCamera.orbit(steps[0], step=3, views=(3, 2), view_size=(16, 12))
-    r = lfdvr.Renderer(cam, tf, backend="webgpu", shading=True)
-    frames = list(r.stream(iter(steps)))
-    assert [f.index for f in frames] == [0, 1, 2]
-    for vol, frame in zip(steps, frames):
-        ref = lfdvr.render(vol, cam, tf, backend="cpu", shading=True)
-        assert frame.light_field.stats["backend"] == "webgpu"
-        np.testing.assert_allclose(frame.images, ref.images, atol=PARITY, rtol=0)
