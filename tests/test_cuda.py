@@ -12,7 +12,6 @@ from small_scene import small_scene
 from tolerances import PARITY, ert_bound
 
 import lfdvr
-from lfdvr import scenes
 from lfdvr.backends import cuda
 
 needs_gpu = pytest.mark.skipif(
@@ -40,9 +39,7 @@ def against_cpu(device, vol, cam, tf, method, **kw):
 def test_launches_are_the_kernels_of_each_method(device):
     if device.name != "cuda-emulated":
         pytest.skip("the launch list is recorded by the emulated device")
-    vol = scenes.supernova((13, 11, 9), t=0.3)
-    cam = lfdvr.LightFieldCamera.orbit(vol, step=7, views=(3, 2), view_size=(9, 7))
-    tf = lfdvr.TransferFunction.preset("fire")
+    vol, cam, tf = small_scene()
     for method in METHODS:
         out = device.render(vol, cam, tf, method=method, brick_size=4)
         names = [name for name, *_ in device.emulator.last_device.launches]
@@ -58,9 +55,7 @@ def test_launches_are_the_kernels_of_each_method(device):
 @pytest.mark.parametrize("waves", ["brick", "overlap"])
 def test_wave_groupings_give_the_same_image(device, waves, monkeypatch):
     monkeypatch.setenv(cuda.WAVES_ENV, waves)
-    vol = scenes.supernova(20, t=0.6)
-    cam = lfdvr.LightFieldCamera.orbit(vol, step=5, views=(4, 3), view_size=(16, 12))
-    tf = lfdvr.TransferFunction.preset("fire")
+    vol, cam, tf = small_scene(20, t=0.6, step=5, views=(4, 3), view_size=(16, 12))
     out, ref = against_cpu(device, vol, cam, tf, "bricked", brick_size=3)
     assert out.stats["launches"] > 1
 
@@ -72,9 +67,8 @@ def test_ert_across_sub_buffers_takes_the_cpus_samples(device, monkeypatch):
     # CPU's order, so the samples are the CPU's exactly; waves (threads of
     # several bricks at once, read before another lowers the map) stay within
     # the ERT bound.
-    vol = scenes.supernova(32, t=0.8)
-    cam = lfdvr.LightFieldCamera.orbit(vol, step=9, views=(4, 3), view_size=(14, 12), zoom=3.0)
     tf = lfdvr.TransferFunction(np.array([[1.0, 0.5, 0.2, 0.15], [0.2, 0.6, 1.0, 0.2]]), (0.0, 1.0))
+    vol, cam, tf = small_scene(32, t=0.8, tf=tf, step=9, views=(4, 3), view_size=(14, 12), zoom=3.0)
     plain = lfdvr.render(vol, cam, tf, method="bricked", brick_size=4, ert=1.0)
     monkeypatch.setenv(cuda.WAVES_ENV, "brick")
     out, ref = against_cpu(device, vol, cam, tf, "bricked", brick_size=4, ert=0.9)
@@ -86,9 +80,7 @@ def test_ert_across_sub_buffers_takes_the_cpus_samples(device, monkeypatch):
 
 
 def test_leaf_skipping_takes_the_cpus_samples(device):
-    vol = scenes.supernova(33, t=0.0)
-    cam = lfdvr.LightFieldCamera.orbit(vol, step=7, views=(3, 2), view_size=(9, 7))
-    tf = lfdvr.TransferFunction.preset("fire")
+    vol, cam, tf = small_scene(33, t=0.0)
     skip, ref = against_cpu(
         device, vol, cam, tf, "bricked", brick_size=16
     )  # leaves of 8 cells inside
@@ -98,9 +90,7 @@ def test_leaf_skipping_takes_the_cpus_samples(device):
 
 
 def test_stats_time_every_device_stage(device):
-    vol = scenes.supernova(16)
-    cam = lfdvr.LightFieldCamera.orbit(vol, step=1, views=(4, 4), view_size=(8, 8))
-    tf = lfdvr.TransferFunction.preset("fire")
+    vol, cam, tf = small_scene(16, t=0.0, step=1, views=(4, 4), view_size=(8, 8))
     for method in METHODS:
         s = device.render(vol, cam, tf, method=method, brick_size=4).stats
         cpu = lfdvr.render(vol, cam, tf, method=method, brick_size=4)
@@ -114,9 +104,10 @@ def test_stats_time_every_device_stage(device):
 @needs_gpu
 @pytest.mark.parametrize("method", METHODS)
 def test_hardware_sampling_with_shading_is_a_valid_image(method):
-    vol = scenes.supernova(40, t=0.5, dtype=np.uint8)
-    cam = lfdvr.LightFieldCamera.orbit(vol, step=3, views=(4, 4), view_size=(16, 16))
     tf = lfdvr.TransferFunction.preset("fire", (0, 255))
+    vol, cam, tf = small_scene(
+        40, t=0.5, dtype=np.uint8, tf=tf, step=3, views=(4, 4), view_size=(16, 16)
+    )
     img = lfdvr.render(
         vol, cam, tf, method=method, backend="cuda", sampling="hardware", shading=True, brick_size=8
     ).images
@@ -130,9 +121,7 @@ def test_hardware_sampling_with_shading_is_a_valid_image(method):
 # ---------------------------------------------------- memory, streams
 @needs_gpu
 def test_memory_check_comes_before_any_allocation(monkeypatch):
-    vol = scenes.supernova(32)
-    cam = lfdvr.LightFieldCamera.orbit(vol, step=1, views=(4, 4), view_size=(16, 16))
-    tf = lfdvr.TransferFunction.preset("fire")
+    vol, cam, tf = small_scene(32, t=0.0, step=1, views=(4, 4), view_size=(16, 16))
     monkeypatch.setattr(cuda, "_free_bytes", lambda cp: 1024 * 1024)
     with pytest.raises(MemoryError, match="CUDA bricked render needs .* of device memory"):
         lfdvr.render(vol, cam, tf, backend="cuda", brick_size=8)
@@ -146,9 +135,7 @@ def test_auto_picks_the_gpu():
 
 @needs_gpu
 def test_hardware_sampling_of_a_volume_over_the_texture_limit_is_refused(monkeypatch):
-    vol = scenes.supernova(20)
-    cam = lfdvr.LightFieldCamera.orbit(vol, step=1, views=(2, 2), view_size=(8, 8))
-    tf = lfdvr.TransferFunction.preset("fire")
+    vol, cam, tf = small_scene(20, t=0.0, step=1, views=(2, 2), view_size=(8, 8))
     real = cuda._device_info
     monkeypatch.setattr(cuda, "_device_info", lambda cp: {**real(cp), "max_tex3d": 16})
     with pytest.raises(ValueError, match="texture limit"):

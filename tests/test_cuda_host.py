@@ -8,9 +8,10 @@ import dataclasses
 
 import numpy as np
 import pytest
+from small_scene import small_scene
 
 import lfdvr
-from lfdvr import _core, scenes
+from lfdvr import _core
 from lfdvr._params import camera_params, march_params, volume_args
 from lfdvr._render import make_job
 from lfdvr.backends import cpu as cpu_backend
@@ -20,12 +21,6 @@ from lfdvr.backends import cuda_memory as cm
 from lfdvr.plan import make_plan
 
 no_gpu = pytest.mark.skipif(cuda.available(), reason="a CUDA device works here")
-
-
-def scene(n=(13, 11, 9), views=(3, 2), size=(9, 7), dtype=np.float32, t=0.3):
-    vol = scenes.supernova(n, t=t, dtype=dtype)
-    cam = lfdvr.LightFieldCamera.orbit(vol, step=7, views=views, view_size=size)
-    return vol, cam, lfdvr.TransferFunction.preset("fire")
 
 
 def prepared_of(vol, cam, tf, brick):
@@ -86,7 +81,7 @@ def test_launch_params_are_the_cpus_parameters():
 
 
 def test_octree_record_carries_the_octree():
-    vol, cam, tf = scene()
+    vol, cam, tf = small_scene()
     o = _core.octree(*volume_args(vol), tf.table, *tf.value_range, 4)
     r = cm.octree_record(o, 12345)
     assert r["empty"] == 12345 and r["leaf"] == 4 and r["levels"] == o["levels"] > 1
@@ -96,7 +91,7 @@ def test_octree_record_carries_the_octree():
 # ----------------------------------------------------------- launch arrays
 @pytest.mark.parametrize("brick, apron", [(4, 0), (5, 1), (16, 1)])
 def test_launch_arrays_follow_the_plan(brick, apron):
-    vol, cam, tf = scene()
+    vol, cam, tf = small_scene()
     plan, L = launch_of(vol, cam, tf, brick, apron)
     order = np.asarray(plan.render_order)
     assert len(L.bricks) == len(order)
@@ -141,7 +136,7 @@ def test_launch_arrays_follow_the_plan(brick, apron):
 
 
 def test_pool_is_the_cpu_backends_working_set():
-    vol, cam, tf = scene(dtype=np.uint16)
+    vol, cam, tf = small_scene(dtype=np.uint16)
     for shading, apron in ((None, 0), (True, 1)):
         _, L = launch_of(vol, cam, tf, 4, apron)
         pool = pool_of(vol, cam, tf, 4, apron)
@@ -174,9 +169,7 @@ def test_empty_plan_gives_valid_launch_arrays():
 # -------------------------------------------------------------------- waves
 @pytest.mark.parametrize("step, brick", [(0, 4), (9, 3), (31, 6), (44, 16)])
 def test_waves_have_no_conflicts_and_keep_render_order(step, brick):
-    vol = scenes.supernova((20, 17, 15), t=0.5)
-    cam = lfdvr.LightFieldCamera.orbit(vol, step=step, views=(5, 3), view_size=(16, 12))
-    tf = lfdvr.TransferFunction.preset("fire")
+    vol, cam, tf = small_scene((20, 17, 15), t=0.5, step=step, views=(5, 3), view_size=(16, 12))
     _, L = launch_of(vol, cam, tf, brick)
     per_brick = cm.make_waves(L, "brick")
     waves = cm.make_waves(L, "overlap")
@@ -194,7 +187,7 @@ def test_waves_have_no_conflicts_and_keep_render_order(step, brick):
 
 
 def test_wave_checker_finds_overlaps():
-    vol, cam, tf = scene()
+    vol, cam, tf = small_scene()
     _, L = launch_of(vol, cam, tf, 4)
     everything = [(0, len(L.entries), L.pixels)]  # all bricks in one launch: they do overlap
     assert cm.wave_conflicts(L, everything) > 0
@@ -202,7 +195,7 @@ def test_wave_checker_finds_overlaps():
 
 # ------------------------------------------------------------ texture atlas
 def test_atlas_places_blocks_apart_with_a_guard_voxel():
-    vol, cam, tf = scene(dtype=np.uint8)
+    vol, cam, tf = small_scene(dtype=np.uint8)
     _, L = launch_of(vol, cam, tf, 4, apron=1)
     shape = cm.atlas_layout(L, max_dim=24)
     atlas = cm.pack_atlas(vol.data, L, shape, cm.texture_dtype(vol.data.dtype))
@@ -225,7 +218,7 @@ def test_atlas_places_blocks_apart_with_a_guard_voxel():
 
 # ------------------------------------------------------------ memory sizing
 def test_memory_needs_count_every_allocation():
-    vol, cam, tf = scene()
+    vol, cam, tf = small_scene()
     _, L = launch_of(vol, cam, tf, 4)
     nx, ny, nz = vol.dims
     n = cm.memory_needs("naive", vol.dims, np.uint16, 6, 9, 7, "software", tf_entries=5)
@@ -254,9 +247,8 @@ def test_check_fits_names_what_does_not_fit():
 
 
 def test_host_work_sizes_a_render_before_allocating():
-    vol = scenes.supernova(64)  # 1 MiB of float32
-    cam = lfdvr.LightFieldCamera.orbit(vol, step=3, views=(4, 4), view_size=(32, 32))
-    tf = lfdvr.TransferFunction.preset("fire")
+    # 1 MiB of float32
+    vol, cam, tf = small_scene(64, t=0.0, step=3, views=(4, 4), view_size=(32, 32))
     job = make_job(vol, cam, tf, method="bricked", brick_size=16)
     work = cuda.host_work(job)
     assert work.needs["images"] == 16 * 32 * 32 * 16
@@ -270,7 +262,7 @@ def test_host_work_sizes_a_render_before_allocating():
 # ---------------------------------------------------- planning and its stats
 @pytest.mark.parametrize("method", ["naive", "octree", "bricked"])
 def test_host_stats_have_the_cpu_backends_keys(method):
-    vol, cam, tf = scene()
+    vol, cam, tf = small_scene()
     job = make_job(vol, cam, tf, method=method, brick_size=4)
     work = cuda.host_work(job)
     cpu = lfdvr.render(vol, cam, tf, method=method, brick_size=4).stats
@@ -298,7 +290,7 @@ def test_host_stats_have_the_cpu_backends_keys(method):
 
 
 def test_host_work_uses_a_prepared_plan_and_rejects_a_foreign_one():
-    vol, cam, tf = scene()
+    vol, cam, tf = small_scene()
     job = make_job(vol, cam, tf, method="bricked", brick_size=4)
     prepared = cpu_backend.CPU.prepare(job)
     work = cuda.host_work(job, prepared)
@@ -308,7 +300,7 @@ def test_host_work_uses_a_prepared_plan_and_rejects_a_foreign_one():
 
 
 def test_host_work_errors():
-    vol, cam, tf = scene()
+    vol, cam, tf = small_scene()
     job = make_job(vol, cam, tf, method="naive")
     with pytest.raises(ValueError, match="texture limit"):
         cuda.host_work(dataclasses.replace(job, sampling="hardware"), max_tex3d=8)
@@ -404,7 +396,7 @@ def test_sampling_modes(monkeypatch):
 
 
 def test_cpu_backend_samples_in_software_only():
-    vol, cam, tf = scene()
+    vol, cam, tf = small_scene()
     lf = lfdvr.render(vol, cam, tf, method="naive", sampling="software")
     assert lf.stats["sampling"] == "software"
     with pytest.raises(ValueError, match="needs backend='cuda'"):
@@ -421,7 +413,7 @@ def test_cpu_backend_samples_in_software_only():
 
 @no_gpu
 def test_cuda_backend_is_a_clear_error_without_a_device():
-    vol, cam, tf = scene()
+    vol, cam, tf = small_scene()
     assert cuda.unavailable_reason()
     with pytest.raises(RuntimeError, match="backend='cuda' is not available: "):
         lfdvr.render(vol, cam, tf, backend="cuda")
@@ -431,7 +423,7 @@ def test_cuda_backend_is_a_clear_error_without_a_device():
 
 @no_gpu
 def test_auto_falls_back_to_the_cpu_and_says_so():
-    vol, cam, tf = scene()
+    vol, cam, tf = small_scene()
     lf = lfdvr.render(vol, cam, tf, method="octree", backend="auto")
     assert lf.stats["backend"] == "cpu"
     np.testing.assert_array_equal(lf.images, lfdvr.render(vol, cam, tf, method="octree").images)

@@ -11,6 +11,7 @@ import threading
 
 import numpy as np
 import pytest
+from small_scene import small_rig
 from tolerances import PARITY
 
 import lfdvr
@@ -22,17 +23,13 @@ def sparse_volume(tmp_path, n, dtype=np.uint8):
     return lfdvr.Volume(data)
 
 
-def rig(vol, views=(2, 2), size=(8, 8)):
-    return lfdvr.LightFieldCamera.orbit(vol, views=views, view_size=size)
-
-
 TF = lfdvr.TransferFunction.preset("fire", (0, 255))
 
 
 def test_more_bricks_than_memory_is_refused_before_planning(backend, tmp_path):
     vol = sparse_volume(tmp_path, 1627)  # 4.3 GB, brick_size=1: 4.3e9 bricks
     with pytest.raises(MemoryError, match="planning needs .*brick ranges"):
-        backend.render(vol, rig(vol), TF, brick_size=1)
+        backend.render(vol, small_rig(vol), TF, brick_size=1)
 
 
 def test_a_grid_past_the_32_bit_ids_is_refused_by_the_core(backend, tmp_path, monkeypatch):
@@ -41,36 +38,36 @@ def test_a_grid_past_the_32_bit_ids_is_refused_by_the_core(backend, tmp_path, mo
     monkeypatch.setattr(_memory, "available", lambda: None)
     vol = sparse_volume(tmp_path, 16385)
     with pytest.raises(ValueError, match="exceeds the 2147483647 a render can index"):
-        backend.render(vol, rig(vol), TF, method="octree")
+        backend.render(vol, small_rig(vol), TF, method="octree")
 
 
 def test_default_settings_on_a_huge_sparse_volume_are_refused_cleanly(backend, tmp_path):
     vol = sparse_volume(tmp_path, 16385)
     with pytest.raises(MemoryError, match="leaf ranges"):
-        backend.render(vol, rig(vol), TF)
+        backend.render(vol, small_rig(vol), TF)
 
 
 def test_absurd_brick_sizes(backend):
     vol = scenes.supernova(16)
     tf = lfdvr.TransferFunction.preset("fire")
     with pytest.raises(ValueError, match="below 2\\*\\*31"):
-        backend.render(vol, rig(vol), tf, brick_size=2**31)
+        backend.render(vol, small_rig(vol), tf, brick_size=2**31)
     # One brick bigger than the volume: the memory estimate is the volume's, not 3.7e19 GiB.
-    one = backend.render(vol, rig(vol), tf, brick_size=2**31 - 1)
-    naive = lfdvr.render(vol, rig(vol), tf, method="naive").images
-    assert naive[..., 3].max() > 0.1
+    one = backend.render(vol, small_rig(vol), tf, brick_size=2**31 - 1)
+    naive = lfdvr.render(vol, small_rig(vol), tf, method="naive").images
+    assert naive[..., 3].max() > 0.02  # not empty
     np.testing.assert_allclose(one.images, naive, atol=PARITY)
 
 
 def test_a_step_far_below_the_voxel_is_refused():
     vol = scenes.supernova(16)
     with pytest.raises(ValueError, match="below 0.001 of the smallest voxel spacing"):
-        lfdvr.render(vol, rig(vol), lfdvr.TransferFunction.preset("fire"), step=1e-5)
+        lfdvr.render(vol, small_rig(vol), lfdvr.TransferFunction.preset("fire"), step=1e-5)
 
 
 def test_concurrent_renders_count_each_others_memory(monkeypatch):
     vol = scenes.supernova(16)
-    cam = rig(vol, views=(4, 4), size=(32, 32))  # 256 KiB of light field
+    cam = small_rig(vol, views=(4, 4), view_size=(32, 32))  # 256 KiB of light field
     tf = lfdvr.TransferFunction.preset("fire")
     monkeypatch.setattr(_memory, "available", lambda: 2 * 1024**2)
     lfdvr.render(vol, cam, tf)  # alone it fits

@@ -10,6 +10,7 @@ import re
 import numpy as np
 import pytest
 from backends import skip_reason
+from small_scene import small_scene
 from tolerances import PARITY
 
 import lfdvr
@@ -58,10 +59,8 @@ def test_voxels_pack_into_little_endian_words(dtype):
 
 
 def saturating_scene():
-    vol = scenes.supernova(24, t=0.6)
     tf = lfdvr.TransferFunction.ramp(opacity=0.9, threshold=0.05)
-    cam = lfdvr.LightFieldCamera.orbit(vol, step=7, views=(3, 2), view_size=(20, 16))
-    return vol, cam, tf
+    return small_scene(24, t=0.6, view_size=(20, 16), tf=tf)
 
 
 @needs_adapter
