@@ -2,11 +2,11 @@
 replaced without --overwrite (refused before any voxel is read), several INPUT paths as
 a sequence, and a calibration's display as the rig."""
 
-import json
 import os
 
 import numpy as np
 import pytest
+from calibration import write_calibration
 
 import lfdvr.render_cli as rc
 from lfdvr import outputs
@@ -165,27 +165,6 @@ def test_demo_refuses_an_earlier_demo_unless_overwrite(tmp_path, capsys):
 # --- a calibration's display ------------------------------------------------------------------
 
 
-def _calibration(path, serial):
-    values = dict(
-        pitch=52.58,
-        slope=-7.2,
-        center=0.56,
-        DPI=324.0,
-        screenW=1536.0,
-        screenH=2048.0,
-        flipImageX=0.0,
-        flipImageY=0.0,
-        invView=1.0,
-        viewCone=40.0,
-        verticalAngle=0.0,
-    )
-    doc = {k: {"value": v} for k, v in values.items()}
-    if serial is not None:
-        doc["serial"] = serial
-    path.write_text(json.dumps(doc))
-    return str(path)
-
-
 @pytest.fixture
 def seen_rig(monkeypatch):
     seen = {}
@@ -209,7 +188,7 @@ def seen_rig(monkeypatch):
     ],
 )
 def test_render_calibration_implies_its_display(serial, device, layout, tmp_path, seen_rig):
-    cal = _calibration(tmp_path / "visual.json", serial)
+    cal = write_calibration(tmp_path / "visual.json", serial)
     argv = ["render", "--scene", "heart", "--calibration", cal, "--formats", "quilt", "--preview"]
     assert main(argv + ["--out", str(tmp_path)]) == 0
     assert seen_rig["device"] == device and seen_rig["rig"].layout == layout
@@ -218,14 +197,14 @@ def test_render_calibration_implies_its_display(serial, device, layout, tmp_path
 
 
 def test_render_calibration_and_the_same_display_agree(tmp_path, seen_rig):
-    cal = _calibration(tmp_path / "visual.json", "LKG-H0042")
+    cal = write_calibration(tmp_path / "visual.json", "LKG-H0042")
     argv = ["render", "--scene", "heart", "--calibration", cal, "--device", "16-spatial-portrait"]
     assert main(argv + ["--formats", "quilt", "--preview", "--out", str(tmp_path)]) == 0
     assert seen_rig["rig"].layout == (11, 6)
 
 
 def test_render_calibration_and_another_device_is_refused(tmp_path, capsys):
-    cal = _calibration(tmp_path / "visual.json", "LKG-P03996")
+    cal = write_calibration(tmp_path / "visual.json", "LKG-P03996")
     argv = ["render", "--scene", "heart", "--calibration", cal, "--device", "go"]
     assert main(argv + ["--formats", "quilt", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip()
@@ -237,15 +216,15 @@ def test_render_calibration_and_another_device_is_refused(tmp_path, capsys):
     assert not list(tmp_path.glob("*.png"))
 
 
-def test_render_explicit_quilt_wins_over_the_calibration(tmp_path, seen_rig):
-    cal = _calibration(tmp_path / "visual.json", "LKG-P03996")
+def test_render_explicit_quilt_wins_over_thewrite_calibration(tmp_path, seen_rig):
+    cal = write_calibration(tmp_path / "visual.json", "LKG-P03996")
     argv = ["render", "--scene", "heart", "--calibration", cal, "--quilt", "4x2"]
     assert main(argv + ["--formats", "quilt", "--preview", "--out", str(tmp_path)]) == 0
     assert seen_rig["device"] is None and seen_rig["rig"].layout == (4, 2)
 
 
 def test_render_calibration_of_an_unknown_display_says_so(tmp_path, capsys, seen_rig):
-    cal = _calibration(tmp_path / "visual.json", None)
+    cal = write_calibration(tmp_path / "visual.json", None)
     argv = ["render", "--scene", "heart", "--calibration", cal, "--quilt", "2x2"]
     assert main(argv + ["--formats", "quilt", "--preview", "--out", str(tmp_path)]) == 0
     assert f"lfdvr: {cal}: it has no serial; --device or --quilt" in capsys.readouterr().err

@@ -23,6 +23,7 @@ import sys
 
 import numpy as np
 import pytest
+from calibration import write_calibration
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DOCS = [ROOT / "README.md", ROOT / "CONTRIBUTING.md", *sorted((ROOT / "docs").glob("*.md"))]
@@ -122,24 +123,6 @@ def _example4d(path):
     shutil.copy(os.path.join(nib_testing.data_path, "example4d.nii.gz"), path)
 
 
-def _calibration(path):
-    # A Looking Glass Portrait-like calibration, each value wrapped as the display's own file.
-    values = dict(
-        pitch=52.58,
-        slope=-7.2,
-        center=0.56,
-        DPI=324.0,
-        screenW=1536.0,
-        screenH=2048.0,
-        flipImageX=0.0,
-        flipImageY=0.0,
-        invView=1.0,
-        viewCone=40.0,
-        verticalAngle=0.0,
-    )
-    path.write_text(json.dumps({k: {"value": v} for k, v in values.items()}))
-
-
 def _quilt_png(path, cols=8, rows=6, tile=(42, 56)):
     # A small quilt whose tiles are flat greys, tile 0 (bottom left) the darkest.
     from PIL import Image
@@ -192,7 +175,7 @@ FIXTURES = {
     "frames/*.nrrd": lambda d: _nrrd_frames(d / "frames", "f_%02d.nrrd"),
     "step_%03d.nrrd": lambda d: _nrrd_frames(d, "step_%03d.nrrd"),
     "tf.json": lambda d: _tf_json(d / "tf.json"),
-    "visual.json": lambda d: _calibration(d / "visual.json"),
+    "visual.json": lambda d: write_calibration(d / "visual.json"),
     "scan_qs8x6a0.75.png": lambda d: _quilt_png(d / "scan_qs8x6a0.75.png"),
     "adios2:gs.bp": lambda d: _example(d, "adios2", "gray_scott_adios2.py", *SST_WRITER),
     "adios2:run.bp": lambda d: _example(d, "adios2", "gray_scott_adios2.py", *BP5_WRITER),

@@ -13,6 +13,7 @@ import os
 
 import numpy as np
 import pytest
+from calibration import wrap
 
 from lfdvr import lenticular as L
 from lfdvr.cli import main
@@ -20,10 +21,6 @@ from lfdvr.io.devices import DISPLAYS, NAMES, display, display_for_serial
 
 W, H = 96, 64  # a small screen keeps the loop quick
 EDGE = 0.05  # the tests' edge fade (wider than the default, to reach more pixels)
-
-
-def wrap(values):
-    return {k: v if k in ("serial", "subpixelCells") else {"value": v} for k, v in values.items()}
 
 
 # Shaped like each display's visual.json (pitch, slope, center and DPI of the kind they
