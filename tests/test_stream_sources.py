@@ -15,7 +15,6 @@ from __future__ import annotations
 import importlib.util
 import os
 import pathlib
-import shutil
 import socket
 import subprocess
 import sys
@@ -23,6 +22,7 @@ import time
 
 import numpy as np
 import pytest
+from mpi_run import MPIRUN, mpi_env, needs_mpi
 from stream_peers import ORIGIN, SPACING, step_array
 
 import lfdvr
@@ -280,27 +280,13 @@ def test_the_command_line_says_it_in_one_line(tmp_path, capsys):
     assert "--var: not for igtl inputs" in capsys.readouterr().err
 
 
-MPIRUN = shutil.which(
-    "mpirun", path=str(pathlib.Path(sys.executable).parent) + os.pathsep + os.environ["PATH"]
-)
-
-
 @needs_adios2
-@pytest.mark.skipif(
-    MPIRUN is None or importlib.util.find_spec("mpi4py") is None,
-    reason="needs mpi4py and mpirun (pip install 'lfdvr[mpi]')",
-)
+@needs_mpi
 def test_a_bp5_file_under_mpirun_renders_as_one_process(tmp_path):
     path = _bp5(tmp_path / "sim.bp", U=step_array)
     args = ["render", f"adios2:{path}", "--var", "U", "--views", "4x3", "--view-size", "12x10"]
     args += ["--formats", "npy", "--tf", "fire", "--range", "0.2", "1.0"]
-    env = dict(
-        os.environ,
-        OMPI_ALLOW_RUN_AS_ROOT="1",
-        OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
-        OMP_NUM_THREADS="1",
-        OMPI_MCA_rmaps_base_oversubscribe="1",
-    )
+    env = mpi_env()
     cli = [sys.executable, "-m", "lfdvr.cli", *args]
     one = subprocess.run([*cli, "--out", "one"], cwd=tmp_path, capture_output=True, text=True)
     assert one.returncode == 0, one.stderr
@@ -322,19 +308,10 @@ def test_a_bp5_file_under_mpirun_renders_as_one_process(tmp_path):
 
 
 @needs_adios2
-@pytest.mark.skipif(
-    MPIRUN is None or importlib.util.find_spec("mpi4py") is None,
-    reason="needs mpi4py and mpirun (pip install 'lfdvr[mpi]')",
-)
+@needs_mpi
 def test_each_rank_reads_only_its_box_of_a_bp5_file(tmp_path):
     path = _bp5(tmp_path / "sim.bp", U=step_array)
-    env = dict(
-        os.environ,
-        OMPI_ALLOW_RUN_AS_ROOT="1",
-        OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
-        OMP_NUM_THREADS="1",
-        OMPI_MCA_rmaps_base_oversubscribe="1",
-    )
+    env = mpi_env()
     run = subprocess.run(
         [MPIRUN, "-n", "2", "--oversubscribe", sys.executable, PEERS, "mpi-boxes", path],
         cwd=tmp_path,

@@ -1,36 +1,20 @@
 """The distributed render under `mpirun -n 2` and `-n 3 --oversubscribe`: each case runs
 mpi_checks.py on every rank, with a timeout, and must print OK."""
 
-import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from mpi_run import MPIRUN, mpi_env, needs_mpi
 
 HERE = Path(__file__).parent
-MPIRUN = shutil.which(
-    "mpirun", path=str(Path(sys.executable).parent) + os.pathsep + os.environ.get("PATH", "")
-)
 
-pytestmark = [
-    pytest.mark.skipif(MPIRUN is None, reason="mpirun is not installed (pip install 'lfdvr[mpi]')"),
-]
-try:
-    import mpi4py  # noqa: F401
-except ImportError:
-    pytestmark.append(pytest.mark.skip(reason="mpi4py is not installed (pip install 'lfdvr[mpi]')"))
+pytestmark = needs_mpi
 
 
 def mpirun(n, case, timeout=120):
-    env = dict(
-        os.environ,
-        OMPI_ALLOW_RUN_AS_ROOT="1",
-        OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
-        OMP_NUM_THREADS="1",
-        OMPI_MCA_rmaps_base_oversubscribe="1",
-    )
+    env = mpi_env()
     cmd = [
         MPIRUN,
         "-n",
@@ -88,13 +72,7 @@ def test_the_command_line_writes_what_a_single_process_writes(tmp_path):
         timeout=120,
     )
     assert single.returncode == 0, single.stderr
-    env = dict(
-        os.environ,
-        OMPI_ALLOW_RUN_AS_ROOT="1",
-        OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
-        OMP_NUM_THREADS="1",
-        OMPI_MCA_rmaps_base_oversubscribe="1",
-    )
+    env = mpi_env()
     run = subprocess.run(
         [
             MPIRUN,

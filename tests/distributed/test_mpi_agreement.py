@@ -3,34 +3,16 @@
 difference is an error on every rank within seconds naming it, never a wrong picture or a
 hang; `--stall-timeout` bounds the wait for a rank that is slow to arrive."""
 
-import os
-import shutil
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
+from mpi_run import MPIRUN, mpi_env, needs_mpi
 
-MPIRUN = shutil.which(
-    "mpirun", path=str(Path(sys.executable).parent) + os.pathsep + os.environ.get("PATH", "")
-)
-pytestmark = [
-    pytest.mark.skipif(MPIRUN is None, reason="mpirun is not installed (pip install 'lfdvr[mpi]')"),
-]
-try:
-    import mpi4py  # noqa: F401
-except ImportError:
-    pytestmark.append(pytest.mark.skip(reason="mpi4py is not installed (pip install 'lfdvr[mpi]')"))
+pytestmark = needs_mpi
 
-ENV = dict(
-    os.environ,
-    OMPI_ALLOW_RUN_AS_ROOT="1",
-    OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
-    OMP_NUM_THREADS="1",
-    OMPI_MCA_rmaps_base_oversubscribe="1",
-)
 LFDVR = [sys.executable, "-m", "lfdvr.cli"]
 DISAGREE = "the ranks disagree on their input before rendering"
 #: Every run must end within this (the agreement itself takes well under a second).
@@ -81,7 +63,7 @@ def mpmd(a, b, timeout=LIMIT + 15):
     """`mpirun -n 1 lfdvr A : -n 1 lfdvr B`, bounded; (run, seconds)."""
     cmd = [MPIRUN, "--oversubscribe", "-n", "1", *LFDVR, *a, ":", "-n", "1", *LFDVR, *b]
     t0 = time.monotonic()
-    run = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=ENV)
+    run = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=mpi_env())
     return run, time.monotonic() - t0
 
 
