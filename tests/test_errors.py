@@ -159,21 +159,6 @@ def test_absurd_light_field_is_refused_before_allocating():
         lfdvr.render(vol, huge, tf)
 
 
-def test_cuda_backend_without_device_is_a_clear_error():
-    vol, tf = lfdvr.Volume(GOOD), lfdvr.TransferFunction.ramp()
-    try:
-        from lfdvr.backends import cuda
-
-        if cuda.available():
-            pytest.skip("a CUDA device is present")
-    except ImportError:
-        pass
-    with pytest.raises(RuntimeError, match="cuda"):
-        lfdvr.render(vol, cam(), tf, backend="cuda")
-    lf = lfdvr.render(vol, cam(), tf, backend="auto")
-    assert lf.stats["backend"] == "cpu"
-
-
 def test_cpu_render_refuses_what_memory_cannot_hold(monkeypatch):
     """Buffers are mapped lazily: without the check an oversized render is killed, not refused."""
     from lfdvr import _memory

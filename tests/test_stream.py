@@ -160,19 +160,6 @@ def test_bad_step_surfaces_with_its_index():
     assert info.value.index == 1
 
 
-@pytest.mark.timeout(60)  # a hang fails here, not a slow machine
-def test_leaving_a_stream_early_does_not_hang():
-    vol, cam, tf = setup(n=12)
-
-    def endless():
-        while True:
-            yield vol
-
-    for f in lfdvr.Renderer(cam, tf).stream(endless()):
-        if f.index == 2:
-            break
-
-
 def test_4d_array_and_file_sequence_sources(tmp_path):
     vols = sequence(n=12, steps=3)
     _, cam, tf = setup(n=12)

@@ -136,6 +136,12 @@ def test_a_base_exception_in_a_stage_thread_reaches_the_consumer(scene, monkeypa
     assert_threads_end(stream_threads() - before)
 
 
+def endless(vol):
+    """Yields `vol` for ever."""
+    while True:
+        yield vol
+
+
 def blocking_source(vol, released: threading.Event, pulled: list, first: int = 2):
     """Yields `first` steps, then blocks inside next() until released (at most BLOCK s)."""
     for k in range(first):
@@ -218,16 +224,12 @@ def test_close_and_with_end_an_endless_stream(scene):
     vol, r = scene
     before = stream_threads()
 
-    def endless():
-        while True:
-            yield vol
-
     def consume():
-        with r.stream(endless()) as frames:
+        with r.stream(endless(vol)) as frames:
             for f in frames:
                 if f.index == 3:
                     break
-        s = r.stream(endless(), mode="latest")
+        s = r.stream(endless(vol), mode="latest")
         n = len([f.index for f, _ in zip(s, range(3))])
         s.close()
         return n
@@ -250,12 +252,8 @@ def test_an_exception_in_the_loop_body_stops_the_stream(scene, mode):
     vol, r = scene
     before = stream_threads()
 
-    def endless():
-        while True:
-            yield vol
-
     def consume():
-        for f in r.stream(endless(), mode=mode):
+        for f in r.stream(endless(vol), mode=mode):
             if f.index >= 2:  # "latest" may drop step 2
                 raise ValueError("consumer failed")
 
