@@ -93,6 +93,25 @@ def test_the_transfer_function_frames_what_it_shows():
     )
 
 
+def test_a_head_mri_fills_a_portrait_quilts_centre_view():
+    nib = pytest.importorskip("nibabel")
+    import os
+
+    from lfdvr._transfer import percentile_range
+    from lfdvr.io import read_volume
+    from lfdvr.io.devices import display
+
+    path = os.path.join(os.path.dirname(nib.__file__), "tests", "data", "anatomical.nii")
+    vol = read_volume(path)
+    assert vol.oriented
+    tf = lfdvr.TransferFunction.preset("fire", percentile_range(vol.data))
+    portrait = display("portrait")
+    w, h = portrait.tile_size
+    size = (w // 8, h // 8)  # the display's view aspect, small
+    cam = lfdvr.LightFieldCamera.orbit(vol, views=(portrait.views, 1), view_size=size, tf=tf)
+    assert fill(vol, cam, tf, view=(0, portrait.views // 2)) >= 0.8
+
+
 def test_orbit_framing_keeps_one_distance_over_the_rotation():
     vol = cube((8, 20, 12), (1.0, 0.5, 2.0))
     per_step = [

@@ -116,6 +116,7 @@ SCHEMA = {
         "cone": (_number(0.0, 90.0), False),
         "interacting": (_boolean, False),
     },
+    "cast": {},  # show the current light field on a Looking Glass, through Bridge (cast.py)
     "tf": {
         "preset": (_text, False),
         "points": (_points, False),

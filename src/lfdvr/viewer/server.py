@@ -21,6 +21,7 @@ from aiohttp import WSMsgType, web
 from .._render import make_job
 from .._stream import Renderer, StepError
 from . import client_render, encode
+from .cast import Caster
 from .hub import Hub
 from .protocol import MessageError, load_json, pack_frame, parse_message
 from .rig import Orbit, TFEdit
@@ -90,6 +91,7 @@ class ViewerServer:
         self.player = Player(steps, playing=playing)
         self.hub = Hub(send_timeout=send_timeout, ack_timeout=ack_timeout)
         self.feed = client_render.ClientFeed(self, render)  # pages that render themselves
+        self.caster = Caster(self)  # the page's "show on Looking Glass" button
         self.frame_id = 0
         self.pipeline_dropped = 0
         self._dirty: dict = {}  # clients with pending changes, in order of arrival
@@ -252,6 +254,10 @@ class ViewerServer:
             if request_type == "render":  # which side renders this page's light field
                 self.feed.set_side(client, msg)
                 return
+            if request_type == "cast":
+                self.caster.check()
+                self._loop.create_task(self._cast(client))
+                return
             if request_type == "ack":
                 if not client.ack(msg["frame"]):
                     raise MessageError(f"frame {msg['frame']} is not awaiting acknowledgement")
@@ -265,6 +271,15 @@ class ViewerServer:
             if request_type is None and isinstance(data, str):
                 request_type = _type_of(data)
             client.say({"type": "error", "message": str(exc), "request": request_type})
+
+    async def _cast(self, client):
+        try:
+            said = await self._loop.run_in_executor(None, self.caster.cast)
+            client.say({"type": "cast", "message": said})
+        except MessageError as exc:
+            client.say({"type": "error", "message": str(exc), "request": "cast"})
+        except Exception as exc:  # a render or a write that failed: the page says why
+            client.say({"type": "error", "message": f"cast failed: {exc}", "request": "cast"})
 
     def apply(self, kind: str, change: dict) -> bool:
         """Apply one client's pending change of `kind` ("camera", "tf", "playback");
@@ -433,6 +448,7 @@ class ViewerServer:
         if self._runner is not None:
             await self._runner.cleanup()
         await asyncio.get_running_loop().run_in_executor(None, self._render_thread.join, 10)
+        self.caster.close()
 
     @property
     def url(self) -> str:

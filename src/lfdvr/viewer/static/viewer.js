@@ -1,6 +1,6 @@
 // The lfdvr viewer page: receives light-field frames (one JPEG atlas of all views),
 // shows one view chosen by the pointer (no round trip), steers playback, camera and TF.
-import { Lenticular, parseCalibration } from "./lenticular.js";
+import { Lenticular, defaultOptions, parseCalibration } from "./lenticular.js";
 import { TFEditor } from "./tfeditor.js";
 import { ClientRender, isVolumeMessage } from "./client_render.js";
 
@@ -11,7 +11,8 @@ const view = $("view"), ctx = view.getContext("2d");
 const S = window.lfv = {
   info: null, header: null, atlas: null, state: null,
   view: [0, 0], mode: "view", frames: 0, drawn: [], latencies: [], clientDropped: 0, stats: {},
-  switchMs: null, lastError: null, calibration: null, lenticular: null, fromSource: [], frameBytes: null,
+  switchMs: null, lastError: null, calibration: null, lenticular: null, lkgOptions: {}, fromSource: [],
+  frameBytes: null,
 };
 
 // --- connection -------------------------------------------------------------------
@@ -37,7 +38,11 @@ function onText(msg) {
   if (msg.type === "info") { S.info = msg; onInfo(msg); onState(msg); client.start(msg); }
   else if (msg.type === "state") onState(msg);
   else if (msg.type === "stats") S.stats = msg;
-  else if (msg.type === "error") { S.lastError = msg; $("error").textContent = msg.message; }
+  else if (msg.type === "cast") { $("caststatus").textContent = msg.message; $("cast").disabled = false; }
+  else if (msg.type === "error") {
+    S.lastError = msg; $("error").textContent = msg.message;
+    if (msg.request === "cast") { $("caststatus").textContent = ""; $("cast").disabled = false; }
+  }
 }
 
 let decoding = Promise.resolve();
@@ -100,7 +105,7 @@ function drawLenticular() {
   if (!S.lenticular) S.lenticular = new Lenticular(canvas);
   resize(canvas, S.calibration.screenW, S.calibration.screenH);
   const L = S.header.layout;
-  S.lenticular.setCalibration(S.calibration);
+  S.lenticular.setCalibration(S.calibration, S.lkgOptions);
   S.lenticular.setQuilt(S.atlas, L.cols, L.rows, S.header.views[0] * S.header.views[1]);
   S.lenticular.draw();
 }
@@ -143,7 +148,8 @@ function showStep(h) {
 
 function onInfo(info) {
   $("preset").replaceChildren(...info.presets.map((p) => new Option(p, p)));
-  if (info.calibration) S.calibration = info.calibration;
+  if (info.calibration) setCalibration(info.calibration);
+  $("cast").hidden = info.layout.order !== "quilt";  // Bridge shows quilts
   S.view = [Math.floor(info.views[0] / 2), Math.floor(info.views[1] / 2)];
 }
 
@@ -240,15 +246,44 @@ $("mode").onchange = () => {
   view.classList.toggle("quilt", S.mode === "quilt");
   $("lkg").hidden = S.mode !== "lkg";
   if (S.mode === "lkg" && document.fullscreenEnabled) $("lkg").requestFullscreen().catch(() => {});
+  if (S.mode !== "lkg" && document.fullscreenElement) document.exitFullscreen().catch(() => {});
   draw();
 };
 $("lkg").addEventListener("dblclick", () => { $("mode").value = "view"; $("mode").onchange(); });
 $("calfile").onchange = async () => {
   try {
-    S.calibration = parseCalibration(JSON.parse(await $("calfile").files[0].text()));
+    setCalibration(parseCalibration(JSON.parse(await $("calfile").files[0].text())));
     $("error").textContent = "";
     draw();
   } catch (err) { $("error").textContent = `calibration: ${err.message}`; }
+};
+
+// The interleave's options, starting from the display's defaults (lenticular.js).
+function setCalibration(cal) {
+  S.calibration = cal;
+  S.lkgOptions = {};
+  $("lkgfilter").value = "";
+  $("lkgfocus").value = 0;
+  $("lkgdimming").checked = defaultOptions(cal).dimming;
+  $("lkgopts").hidden = false;
+  if (S.lenticular) S.lenticular.setCalibration(cal, {});
+}
+function setLenticularOption(change) {
+  S.lkgOptions = { ...S.lkgOptions, ...change };
+  if (S.lenticular) S.lenticular.setCalibration(S.calibration, S.lkgOptions);
+  draw();
+}
+$("lkgfilter").onchange = () => {
+  const f = $("lkgfilter").value;
+  if (f) setLenticularOption({ filter: f });
+  else { const { filter, ...rest } = S.lkgOptions; S.lkgOptions = rest; setLenticularOption({}); }
+};
+$("lkgfocus").oninput = () => setLenticularOption({ focus: Number($("lkgfocus").value) });
+$("lkgdimming").onchange = () => setLenticularOption({ dimming: $("lkgdimming").checked });
+$("cast").onclick = () => {
+  $("cast").disabled = true;
+  $("caststatus").textContent = "rendering the quilt for the Looking Glass...";
+  send({ type: "cast" });
 };
 
 // --- transfer function ----------------------------------------------------------------
