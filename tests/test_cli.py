@@ -340,42 +340,11 @@ def test_every_kind_of_tf_name_renders(tf, tmp_path):
 def test_background_composites_grids(tmp_path):
     from PIL import Image
 
-    assert (
-        main(
-            SCENE
-            + [
-                "--views",
-                "2x2",
-                "--view-size",
-                "12x12",
-                "--background",
-                "white",
-                "--formats",
-                "grid",
-                "--out",
-                str(tmp_path),
-            ]
-        )
-        == 0
-    )
+    grid = SCENE + ["--views", "2x2", "--view-size", "12x12", "--formats", "grid"]
+    assert main(grid + ["--background", "white", "--out", str(tmp_path)]) == 0
     with Image.open(next(tmp_path.glob("*_grid.png"))) as img:
         assert img.mode == "RGB" and img.getpixel((0, 0)) == (255, 255, 255)
-    assert (
-        main(
-            SCENE
-            + [
-                "--views",
-                "2x2",
-                "--view-size",
-                "12x12",
-                "--formats",
-                "grid",
-                "--out",
-                str(tmp_path / "alpha"),
-            ]
-        )
-        == 0
-    )
+    assert main(grid + ["--out", str(tmp_path / "alpha")]) == 0
     with Image.open(next((tmp_path / "alpha").glob("*_grid.png"))) as img:
         assert img.mode == "RGBA" and img.getpixel((0, 0))[3] == 0  # transparent by default
 
