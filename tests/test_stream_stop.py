@@ -4,6 +4,9 @@ even while the source is blocked inside next().
 
 Each consumer runs under a watchdog (a thread joined with a timeout), and every source
 that blocks does so for a bounded time, so a regression fails instead of hanging CI.
+
+The threads and hand-offs are the stream's, whatever backend renders the steps, so these
+run on the CPU (tests/test_stream.py and test_stream_copy.py stream on every backend).
 """
 
 import _thread
