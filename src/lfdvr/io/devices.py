@@ -107,6 +107,19 @@ NAMES = tuple(d.name for d in _TABLE)  # the displays, each once, in the table's
 DISPLAYS = {name: d for d in _TABLE for name in (d.name, *d.aliases)}
 
 
+# The older 8x5 quilt of 40 views, which Looking Glass's tools still read.
+_LEGACY_LAYOUTS = {40: (8, 5)}
+
+
+def layout_for_views(views: int) -> tuple[int, int] | None:
+    """The (columns, rows) Looking Glass displays use for a quilt of `views` views (5x9 for
+    45, 8x6 for 48, 11x6 for 66, ...), or None where no display uses that many."""
+    for d in _TABLE:
+        if d.views == views:
+            return d.columns, d.rows
+    return _LEGACY_LAYOUTS.get(views)
+
+
 def display(name: str) -> Display:
     """The display called `name` (see NAMES; an alias works too), or a ValueError listing them."""
     key = str(name).lower()

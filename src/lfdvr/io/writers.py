@@ -36,6 +36,8 @@ from fractions import Fraction
 
 import numpy as np
 
+from .devices import layout_for_views
+
 __all__ = [
     "WriteError",
     "atomic_output",
@@ -54,9 +56,6 @@ __all__ = [
     "write_quilt_video",
     "write_views",
 ]
-
-# Looking Glass devices: views -> (columns, rows)
-KNOWN_QUILTS = {45: (5, 9), 48: (8, 6), 49: (7, 7), 66: (11, 6), 72: (8, 9), 40: (8, 5)}
 
 EXIF_IFD = 0x8769
 USER_COMMENT = 0x9286
@@ -252,8 +251,9 @@ def quilt_layout(nviews, columns=None, rows=None, aspect=None) -> tuple[int, int
         if columns < 1 or rows < 1 or columns * rows < n:
             raise ValueError(f"a {columns}x{rows} quilt cannot hold {n} views")
         return columns, rows
-    if n in KNOWN_QUILTS:
-        return KNOWN_QUILTS[n]
+    known = layout_for_views(n)  # a display's own layout
+    if known is not None:
+        return known
     asp = 1.0 if aspect is None else float(aspect)
     best = None
     for c in range(1, n + 1):
