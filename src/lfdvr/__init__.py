@@ -1,8 +1,5 @@
 """lfdvr: light-field direct volume rendering of streaming, time-varying volumes."""
 
-from importlib.metadata import PackageNotFoundError as _PackageNotFoundError
-from importlib.metadata import version as _version
-
 from . import io, sources
 from ._camera import LightFieldCamera
 from ._params import Shading
@@ -11,6 +8,7 @@ from ._simd import set_simd, simd_isa
 from ._sources import iter_volumes
 from ._stream import Frame, Renderer, StepError, Stream
 from ._transfer import TransferFunction, load_transfer_function, percentile_range, preset_names
+from ._version import __version__
 from ._volume import Volume
 
 __all__ = [
@@ -23,6 +21,7 @@ __all__ = [
     "Stream",
     "TransferFunction",
     "Volume",
+    "__version__",
     "io",
     "iter_volumes",
     "load_transfer_function",
@@ -34,11 +33,6 @@ __all__ = [
     "sources",
     "view",
 ]
-# The version is written once, in pyproject.toml; an installed package's metadata carries it.
-try:
-    __version__ = _version("lfdvr")
-except _PackageNotFoundError:  # the sources on sys.path without an install
-    __version__ = "0+unknown"
 
 
 def __getattr__(name):

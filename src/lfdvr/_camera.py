@@ -9,7 +9,8 @@ import numpy as np
 
 from . import _framing
 from ._framing import DEFAULT_FILL
-from ._validate import as_volume, finite_float, finite_vector, positive_float, positive_int_pair
+from ._validate import finite_float, finite_vector, positive_float, positive_int_pair
+from ._volume import as_volume
 
 # The kernels compute in float32: coordinates whose squares overflow it, pixels smaller than
 # a few float32 steps of the coordinates, and rays longer than about 2^20 sample steps (where

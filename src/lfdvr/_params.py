@@ -11,12 +11,12 @@ from __future__ import annotations
 import dataclasses
 import math
 import numbers
-import os
 
 import numpy as np
 
 from . import _core
 from ._camera import LightFieldCamera
+from ._machine import cache_bytes
 from ._validate import positive_float
 from ._volume import Volume
 
@@ -156,23 +156,3 @@ def default_brick_size(volume: Volume | None = None) -> int:
     while size < 128 and (2 * size + 2) ** 3 * itemsize <= 4 * l2 and 2 * size <= longest // 4:
         size *= 2
     return size
-
-
-def cache_bytes(level: int) -> int | None:
-    """The size of CPU 0's data (or unified) cache of `level`, from sysfs, or None."""
-    base = "/sys/devices/system/cpu/cpu0/cache"
-    try:
-        for entry in sorted(os.listdir(base)):
-            with open(os.path.join(base, entry, "level")) as f:
-                if int(f.read()) != level:
-                    continue
-            with open(os.path.join(base, entry, "type")) as f:
-                if f.read().strip() == "Instruction":
-                    continue
-            with open(os.path.join(base, entry, "size")) as f:
-                text = f.read().strip()
-            mult = {"K": 1024, "M": 1024**2, "G": 1024**3}.get(text[-1], 1)
-            return int(text.rstrip("KMG")) * mult
-    except (OSError, ValueError):
-        return None
-    return None

@@ -13,8 +13,7 @@ from . import _core
 from ._camera import LightFieldCamera
 from ._params import BRICK_LEAF, OCTREE_LEAF, camera_params, march_params
 from ._transfer import TransferFunction
-from ._validate import as_volume
-from ._volume import Volume
+from ._volume import Volume, as_volume
 from .backends import Backend, select
 
 Method = Literal["naive", "octree", "bricked"]

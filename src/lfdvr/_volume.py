@@ -233,3 +233,21 @@ class Volume:
 
 def _rebuild(data, spacing, origin, direction, oriented):
     return Volume(data, spacing, origin, direction, oriented=oriented)
+
+
+def as_volume(value, name: str = "volume"):
+    """`value` as an lfdvr.Volume: a Volume as it is, a 3D numpy array with spacing 1 and
+    origin 0; anything else is a TypeError that says what to pass."""
+    if isinstance(value, Volume):
+        return value
+    if isinstance(value, np.ndarray):
+        if value.ndim != 3:
+            raise ValueError(
+                f"{name} must be an lfdvr.Volume or a 3D array (nz, ny, nx), "
+                f"got a {value.ndim}D array of shape {value.shape}"
+            )
+        return Volume(value)
+    raise TypeError(
+        f"{name} must be an lfdvr.Volume (lfdvr.Volume(data, spacing=(sx, sy, sz))) "
+        f"or a 3D numpy array, got {type(value).__name__}"
+    )

@@ -8,10 +8,12 @@ import importlib
 import os
 import sys
 
-from . import __version__, _core
+from . import _core
 from . import cli_args as A
-from ._params import cache_bytes, default_brick_size
+from ._machine import cache_bytes
+from ._params import default_brick_size
 from ._simd import simd_isa
+from ._version import __version__
 from .backends import cuda, webgpu
 from .bench import run_bench
 from .demo import run_demo

@@ -17,8 +17,10 @@ import types
 
 import numpy as np
 
-from . import Frame, LightFieldCamera, Renderer, _memory, io, outputs, scenes
+from . import _memory, io, outputs, scenes
 from . import cli_args as A
+from ._camera import LightFieldCamera
+from ._stream import Frame, Renderer
 from ._transfer import TransferSpec, percentile_range, preset_names
 from .distributed import render as render_distributed
 from .io.devices import NAMES, display

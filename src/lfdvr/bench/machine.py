@@ -11,9 +11,10 @@ import time
 
 import numpy
 
-from .. import __version__, _core
-from .._params import cache_bytes as _cache_bytes
+from .. import _core
+from .._machine import cache_bytes as _cache_bytes
 from .._params import default_brick_size
+from .._version import __version__
 from ..backends import cuda
 
 #: The array that measures the machine's copy bandwidth: far larger than any cache.

@@ -302,8 +302,9 @@ def bench_quilt(
     termination threshold (VTK_ERT), so both stop rays at the same opacity.
     With `out`, both quilts are written there as Looking Glass PNGs.
     """
-    from .. import render, scenes
+    from .. import scenes
     from .._core import max_threads
+    from .._render import render
     from ..io.writers import write_quilt
 
     reason = available()

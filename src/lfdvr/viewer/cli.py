@@ -106,9 +106,8 @@ def _refuse(message):
 def run(args) -> int:
     import time
 
-    from .. import LightFieldCamera
-    from . import view
-    from .api import starting_edit
+    from .._camera import LightFieldCamera
+    from .api import starting_edit, view
     from .calibration import load_calibration
     from .timeline import Steps
 
