@@ -229,3 +229,57 @@ def test_changing_the_set_during_renders_changes_no_image():
         stop.set()
         t.join()
         lfdvr.set_simd("auto")
+
+
+# The shaded packets read a sample's gradient stencil once: the cell's four
+# rows from x - 1 to x + 2 (the centre and both x-shifted values) and the two
+# outer rows each y- or z-shifted value adds, wherever each shifted position
+# lies in the neighbouring cell. Lanes where one does not (the domain's faces,
+# where the positions are clamped, and rounding edges, where q + 1 rounds onto
+# the next integer) take the full trilinear value instead. These scenes take
+# random voxels, so that any voxel read from a wrong row or column shows.
+
+
+def _random_volume(shape, seed, **kw):
+    rng = np.random.default_rng(seed)
+    return lfdvr.Volume(rng.random(shape, dtype=np.float32), **kw)
+
+
+def _faint_tf():
+    # Every value visible and no ray saturated: each sample's gradient reaches the image.
+    table = np.array([[0.2, 0.5, 0.9, 0.02], [0.9, 0.6, 0.1, 0.06], [1.0, 1.0, 0.4, 0.03]])
+    return lfdvr.TransferFunction(table, value_range=(0.0, 1.0))
+
+
+@pytest.mark.parametrize("brick", [8, 16, 64])
+def test_simd_shaded_stencil_inside_and_at_the_faces(brick):
+    # Most samples' stencils lie inside the domain (the shared rows); the rays
+    # cross all six faces too, where a stencil is clamped (the fallback lanes).
+    vol = _random_volume((23, 21, 26), 3, spacing=(1.0, 1.0, 1.0))
+    cam = lfdvr.LightFieldCamera.orbit(vol, step=5, views=(3, 2), view_size=(33, 29))
+    scalar = assert_simd_is_scalar(vol, cam, _faint_tf(), shading=True, brick_size=brick)
+    assert scalar.stats["samples"] > 50_000
+    flat = render_with("none", vol, cam, _faint_tf(), brick_size=brick)
+    assert np.abs(scalar.images - flat.images).max() > 0.05  # the gradient shows
+
+
+@pytest.mark.parametrize("spacing", [(1.0, 1.0, 1.0), (0.7, 1.3, 1.1)])
+def test_simd_shaded_stencil_at_rounding_edges(spacing):
+    # Rays along -z whose x and y index coordinates lie just below 4 and 8:
+    # there q + 1 rounds up onto the next integer (5, 9), so the +x and +y
+    # shifted values' cells are two cells over, not the neighbours, in every
+    # sample. The central pixel's ray is exactly axis-parallel; its
+    # neighbours (a very narrow window) drift by less than a voxel.
+    sx, sy, sz = spacing
+    vol = _random_volume((30, 14, 12), 9, spacing=spacing)
+    qx, qy = np.nextafter(np.float32(4), np.float32(0)), np.nextafter(np.float32(8), np.float32(0))
+    for x, y in ((qx, qy), (qy, qx), (np.float32(5.25), qx)):
+        at = (float(x) * sx, float(y) * sy)
+        cam = lfdvr.LightFieldCamera(
+            (*at, 80.0 * sz), (*at, 10.0 * sz), views=(1, 1), view_size=(5, 3), fov_y=0.002
+        )
+        for renderer in ("bricked", "naive"):
+            scalar = assert_simd_is_scalar(
+                vol, cam, _faint_tf(), shading=True, brick_size=8, **RENDERERS[renderer]
+            )
+            assert scalar.stats["samples"] > 5 * 50

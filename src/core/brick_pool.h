@@ -42,23 +42,38 @@ void fill_pool(const T* data, const GridParams& g, const PoolLayout& layout, T* 
     }
 }
 
+// Voxels of zeros before and after the CPU's pool: the shaded packets read
+// a cell's rows from x - 1 to x + 2 in one load, which can reach one voxel
+// past a block's first or last row (values they do not use).
+constexpr i64 kPoolPad = 16;
+
 // The CPU's pool: taken from (and given back to) the buffer cache.
 template <typename T>
 struct BrickPool {
     PoolLayout layout;
-    BigBuffer<T> voxels;
+    BigBuffer<T> voxels;  // kPoolPad, the layout's voxels, kPoolPad
     std::vector<VoxelBlock<T>> blocks;  // by render position
     i64 bytes() const { return layout.size() * (i64)sizeof(T); }
+    T* data() const { return voxels.get() + kPoolPad; }
 };
+
+// The pool's buffer for its layout, its pads zeroed (every voxel is copied in).
+template <typename T>
+void take_pool(BrickPool<T>& pool) {
+    const i64 n = pool.layout.size();
+    pool.voxels = BufferCache<T>::shared(BufferUse::pool).take(n + 2 * kPoolPad, false);
+    std::memset(pool.voxels.get(), 0, sizeof(T) * kPoolPad);
+    std::memset(pool.voxels.get() + kPoolPad + n, 0, sizeof(T) * kPoolPad);
+}
 
 template <typename T>
 BrickPool<T> make_pool(const T* data, const GridParams& g, const Plan& plan, int apron) {
     BrickPool<T> pool;
     pool.layout = pool_layout(g, plan, apron);
-    pool.voxels = BufferCache<T>::shared(BufferUse::pool).take(pool.layout.size(), false);  // every voxel is copied in
-    fill_pool(data, g, pool.layout, pool.voxels.get());
+    take_pool(pool);
+    fill_pool(data, g, pool.layout, pool.data());
     for (size_t k = 0; k < pool.layout.ranges.size(); ++k)
-        pool.blocks.push_back(pool_block(pool.layout, k, pool.voxels.get()));
+        pool.blocks.push_back(pool_block(pool.layout, k, pool.data()));
     return pool;
 }
 
@@ -68,8 +83,8 @@ template <typename T>
 BrickPool<T> make_pool(const T* block, const LocalBlock& b, const GridParams& g, const Plan& plan, int apron) {
     BrickPool<T> pool;
     pool.layout = pool_layout(g, plan, apron);
-    pool.voxels = BufferCache<T>::shared(BufferUse::pool).take(pool.layout.size(), false);
-    T* dst = pool.voxels.get();
+    take_pool(pool);
+    T* dst = pool.data();
     const i64 n = (i64)pool.layout.ranges.size();
 #pragma omp parallel for schedule(dynamic, 1)
     for (i64 k = 0; k < n; ++k) {
@@ -89,7 +104,7 @@ BrickPool<T> make_pool(const T* block, const LocalBlock& b, const GridParams& g,
 
 template <typename T>
 void recycle(BrickPool<T>& pool) {
-    BufferCache<T>::shared(BufferUse::pool).give(std::move(pool.voxels), pool.layout.size());
+    BufferCache<T>::shared(BufferUse::pool).give(std::move(pool.voxels), pool.layout.size() + 2 * kPoolPad);
 }
 
 }  // namespace lfdvr

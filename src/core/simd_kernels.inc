@@ -9,6 +9,17 @@ typedef V::M M;
 constexpr int W = V::W;
 
 #define LFDVR_INLINE static __attribute__((always_inline)) inline
+#define LFDVR_RARELY(c) __builtin_expect(!!(c), 0)
+
+// Marks of the hot loops' bodies for llvm-mca (bench/mca.py compiles this
+// file with LFDVR_MCA to assembly and analyses what lies between them).
+#ifdef LFDVR_MCA
+#define LFDVR_MCA_BEGIN(name) __asm__ volatile("# LLVM-MCA-BEGIN " LFDVR_MCA_ISA "_" name)
+#define LFDVR_MCA_END(name) __asm__ volatile("# LLVM-MCA-END " LFDVR_MCA_ISA "_" name)
+#else
+#define LFDVR_MCA_BEGIN(name)
+#define LFDVR_MCA_END(name)
+#endif
 
 LFDVR_INLINE F lerp(F a, F b, F t) { return V::add(a, V::mul(t, V::sub(b, a))); }
 
@@ -56,6 +67,9 @@ struct Sampler {
     I hix, hiy, hiz, bx0, by0, bz0, vsy, vsz, tf_hi;
     F lo, inv_range, last;
     F hx, hy, hz, two_sx, two_sy, two_sz, ka, kd, ks;  // shading
+    // 1 / (2 spacing) where 2 spacing is a power of two (else 0): the
+    // gradient's division is then this exact multiplication, the same bits.
+    float inv_two_sx, inv_two_sy, inv_two_sz;
     float shininess;
     const float* p;
     const float* t;  // the TF as pairs of entries (SimdRun::tf_pairs)
@@ -78,6 +92,7 @@ struct Sampler {
         exponent = s.opacity_exponent;
         hx = V::f((float)(s.nx - 1)), hy = V::f((float)(s.ny - 1)), hz = V::f((float)(s.nz - 1));
         two_sx = V::f(s.two_sx), two_sy = V::f(s.two_sy), two_sz = V::f(s.two_sz);
+        inv_two_sx = s.inv_two_sx, inv_two_sy = s.inv_two_sy, inv_two_sz = s.inv_two_sz;
         ka = V::f(s.shading.ka), kd = V::f(s.shading.kd), ks = V::f(s.shading.ks);
         shininess = s.shading.shininess;
         packed = sy < 32768 && sz < 32768 && s.ny < 32768 && s.nz < 32768;
@@ -112,11 +127,44 @@ struct Sampler {
         return lerp(lerp(c00, c10, fy), lerp(c01, c11, fy), fz);
     }
 
-    // The row at `offset` from the cell blended along x, in the lanes of m.
-    __attribute__((always_inline)) F row(const Cell& c, I offset, M m) const {
-        F a, b;
-        V::gather_pair(m, p, V::add(c.cell, offset), a, b);
-        return lerp(a, b, c.fx);
+    // The gradient's values at q + (1, 0, 0) and q - (1, 0, 0) in the lanes
+    // of `ok`: those where both lie in the centre's x-neighbours. Anything
+    // elsewhere.
+    struct XShifts {
+        F xp, xm;
+        M ok;
+    };
+
+    // value() from the cell's rows read from x - 1 to x + 2
+    // (V::corner_quads), and from the same voxels the gradient's x-shifted
+    // values (XShifts): each is value()'s arithmetic on value()'s corners, so
+    // bitwise the same. Lanes outside m give 0 (and no shifted values). The
+    // y- and z-shifted values share two of these rows each (value_shifted).
+    __attribute__((always_inline)) F value_quads(F qx, F qy, F qz, M m, Cell& kept, XShifts& xs) const {
+        const I zero = V::i(0), one_i = V::i(1);
+        const I i = V::min(V::max(V::floor_i(qx), zero), hix);
+        const I j = V::min(V::max(V::floor_i(qy), zero), hiy);
+        const I l = V::min(V::max(V::floor_i(qz), zero), hiz);
+        const F fx = V::sub(qx, V::to_f(i)), fy = V::sub(qy, V::to_f(j)), fz = V::sub(qz, V::to_f(l));
+        const I cell =
+            packed ? V::add(V::madd16(V::bit_or(V::sub(j, by0), V::shl16(V::sub(l, bz0))), strides16), V::sub(i, bx0))
+                   : V::add(V::add(V::mul(V::sub(l, bz0), vsz), V::mul(V::sub(j, by0), vsy)), V::sub(i, bx0));
+        F r[16];  // rows (j, l), (j + 1, l), (j, l + 1), (j + 1, l + 1), each at x = i - 1 .. i + 2
+        V::corner_quads(m, p, cell, sy, sz, r);
+        const F c00 = lerp(r[1], r[2], fx), c10 = lerp(r[5], r[6], fx);
+        const F c01 = lerp(r[9], r[10], fx), c11 = lerp(r[13], r[14], fx);
+        kept = Cell{j, l, cell, fx, fy, fz, c00, c10, c01, c11};
+        // The shifted positions as shade() clamps them, their cells as value() finds them.
+        const F one = V::f(1.0f);
+        const F wp = clamp(V::add(qx, one), hx), wm = clamp(V::sub(qx, one), hx);
+        const I ip = V::min(V::max(V::floor_i(wp), zero), hix), im = V::min(V::max(V::floor_i(wm), zero), hix);
+        xs.ok = V::both(V::both(m, V::eq(ip, V::add(i, one_i))), V::eq(im, V::sub(i, one_i)));
+        const F fp = V::sub(wp, V::to_f(ip)), fm = V::sub(wm, V::to_f(im));
+        xs.xp = lerp(lerp(lerp(r[2], r[3], fp), lerp(r[6], r[7], fp), fy),
+                     lerp(lerp(r[10], r[11], fp), lerp(r[14], r[15], fp), fy), fz);
+        xs.xm = lerp(lerp(lerp(r[0], r[1], fm), lerp(r[4], r[5], fm), fy),
+                     lerp(lerp(r[8], r[9], fm), lerp(r[12], r[13], fm), fy), fz);
+        return lerp(lerp(c00, c10, fy), lerp(c01, c11, fy), fz);
     }
 
     // value() with the y coordinate (Z false) or the z coordinate (Z true)
@@ -126,26 +174,37 @@ struct Sampler {
     // another cell) take value() itself. Bitwise value()'s.
     template <bool Z>
     __attribute__((always_inline)) F value_shifted(F qx, F qy, F qz, F w, M m, const Cell& c, int d) const {
+        M ok;
+        const F v = in_cells<Z>(c, w, d, m, ok);
+        const M rest = V::but_not(m, ok);
+        if (!LFDVR_RARELY(V::any(rest))) return v;
+        return V::select(rest, v, Z ? value(qx, qy, w, rest) : value(qx, w, qz, rest));
+    }
+
+    // value_shifted in the lanes `ok` of m where w's cell is c's plus d (anything elsewhere).
+    template <bool Z>
+    __attribute__((always_inline)) F in_cells(const Cell& c, F w, int d, M m, M& ok) const {
         const I k = V::min(V::max(V::floor_i(w), V::i(0)), Z ? hiz : hiy);
         const F fw = V::sub(w, V::to_f(k));
-        const M ok = V::both(m, V::eq(k, V::add(Z ? c.l : c.j, V::i(d))));
-        const I along = Z ? vsz : vsy, across = Z ? vsy : vsz;
+        ok = V::both(m, V::eq(k, V::add(Z ? c.l : c.j, V::i(d))));
+        const int along = Z ? sz : sy, across = Z ? sy : sz;
         // The rows at the moved axis' lower and upper index (lo, hi) and at
-        // the other axis' lower and upper index (0, 1).
+        // the other axis' lower and upper index (0, 1); the two new ones at
+        // `along` twice (d > 0) or once back (d < 0) from the cell, and `across`.
+        F n[4];
+        V::row_pairs(ok, p, V::add(c.cell, V::i(d > 0 ? 2 * along : -along)), across, n);
+        const F n0 = lerp(n[0], n[1], c.fx), n1 = lerp(n[2], n[3], c.fx);
         F lo0, lo1, hi0, hi1;
         if (d > 0) {
             lo0 = Z ? c.c01 : c.c10, lo1 = c.c11;
-            hi0 = row(c, V::add(along, along), ok), hi1 = row(c, V::add(V::add(along, along), across), ok);
+            hi0 = n0, hi1 = n1;
         } else {
             hi0 = c.c00, hi1 = Z ? c.c10 : c.c01;
-            lo0 = row(c, V::sub(V::i(0), along), ok), lo1 = row(c, V::sub(across, along), ok);
+            lo0 = n0, lo1 = n1;
         }
         // value()'s order: along y first, then z.
-        const F v = Z ? lerp(lerp(lo0, lo1, c.fy), lerp(hi0, hi1, c.fy), fw)
-                      : lerp(lerp(lo0, hi0, fw), lerp(lo1, hi1, fw), c.fz);
-        const M rest = V::but_not(m, ok);
-        if (!V::any(rest)) return v;
-        return V::select(rest, v, Z ? value(qx, qy, w, rest) : value(qx, w, qz, rest));
+        return Z ? lerp(lerp(lo0, lo1, c.fy), lerp(hi0, hi1, c.fy), fw)
+                 : lerp(lerp(lo0, hi0, fw), lerp(lo1, hi1, fw), c.fz);
     }
 
     // not_finite(v) is false.
@@ -182,19 +241,42 @@ struct Sampler {
     // clampf(v, 0, hi): NaN gives 0.
     __attribute__((always_inline)) static F clamp(F v, F hi) { return V::min(V::max(v, V::f(0.0f)), hi); }
 
-    // shade(s, gradient(b, g, q), dir, c) of sample.h in the lanes of m: the
-    // central differences of six trilinear values, n.l and Blinn-Phong.
-    __attribute__((always_inline)) void shade(F qx, F qy, F qz, F dx, F dy, F dz, M m, const Cell& c, F& r, F& g,
-                                              F& b) const {
+    // d / two, as a multiplication by inv where that is exact (inv != 0).
+    __attribute__((always_inline)) static F over(F d, F two, float inv) {
+        return inv != 0.0f ? V::mul(d, V::f(inv)) : V::div(d, two);
+    }
+
+    // gradient(b, g, q) of sample.h in the lanes of m: the central
+    // differences of six trilinear values. With xs (value_quads'), the
+    // x-shifted values are its own where their cells were the neighbours and
+    // value()'s in the other lanes (at rounding edges and the domain's faces).
+    __attribute__((always_inline)) void gradient(F qx, F qy, F qz, M m, const Cell& c, F& gx, F& gy, F& gz,
+                                                 const XShifts* xs = nullptr) const {
+        const F one = V::f(1.0f);
+        const F px = clamp(V::add(qx, one), hx), mx = clamp(V::sub(qx, one), hx);
+        F xp, xm;
+        if (xs) {
+            xp = xs->xp, xm = xs->xm;
+            const M rest = V::but_not(m, xs->ok);
+            if (LFDVR_RARELY(V::any(rest))) {
+                xp = V::select(rest, xp, value(px, qy, qz, rest));
+                xm = V::select(rest, xm, value(mx, qy, qz, rest));
+            }
+        } else {
+            xp = value(px, qy, qz, m), xm = value(mx, qy, qz, m);
+        }
+        gx = over(V::sub(xp, xm), two_sx, inv_two_sx);
+        gy = over(V::sub(value_shifted<false>(qx, qy, qz, clamp(V::add(qy, one), hy), m, c, 1),
+                         value_shifted<false>(qx, qy, qz, clamp(V::sub(qy, one), hy), m, c, -1)),
+                  two_sy, inv_two_sy);
+        gz = over(V::sub(value_shifted<true>(qx, qy, qz, clamp(V::add(qz, one), hz), m, c, 1),
+                         value_shifted<true>(qx, qy, qz, clamp(V::sub(qz, one), hz), m, c, -1)),
+                  two_sz, inv_two_sz);
+    }
+
+    // shade(s, grad, dir, c) of sample.h: n.l and Blinn-Phong, in every lane.
+    __attribute__((always_inline)) void light(F gx, F gy, F gz, F dx, F dy, F dz, F& r, F& g, F& b) const {
         const F one = V::f(1.0f), zero = V::f(0.0f);
-        const F gx = V::div(
-            V::sub(value(clamp(V::add(qx, one), hx), qy, qz, m), value(clamp(V::sub(qx, one), hx), qy, qz, m)), two_sx);
-        const F gy = V::div(V::sub(value_shifted<false>(qx, qy, qz, clamp(V::add(qy, one), hy), m, c, 1),
-                                   value_shifted<false>(qx, qy, qz, clamp(V::sub(qy, one), hy), m, c, -1)),
-                            two_sy);
-        const F gz = V::div(V::sub(value_shifted<true>(qx, qy, qz, clamp(V::add(qz, one), hz), m, c, 1),
-                                   value_shifted<true>(qx, qy, qz, clamp(V::sub(qz, one), hz), m, c, -1)),
-                            two_sz);
         const F len = V::sqrt(V::add(V::add(V::mul(gx, gx), V::mul(gy, gy)), V::mul(gz, gz)));
         const F gd = V::add(V::add(V::mul(gx, dx), V::mul(gy, dy)), V::mul(gz, dz));
         const M lit = V::both(V::gt(len, zero), finite(len));
@@ -204,6 +286,14 @@ struct Sampler {
         r = clamp(V::add(V::mul(r, diff), spec), one);
         g = clamp(V::add(V::mul(g, diff), spec), one);
         b = clamp(V::add(V::mul(b, diff), spec), one);
+    }
+
+    // shade(s, gradient(b, g, q), dir, c) of sample.h in the lanes of m.
+    __attribute__((always_inline)) void shade(F qx, F qy, F qz, F dx, F dy, F dz, M m, const Cell& c, F& r, F& g,
+                                              F& b) const {
+        F gx, gy, gz;
+        gradient(qx, qy, qz, m, c, gx, gy, gz);
+        light(gx, gy, gz, dx, dy, dz, r, g, b);
     }
 
     // opacity_correct(a, exponent).
@@ -338,6 +428,7 @@ int list_samples(const ListParams& p, const IndexRay& r, int k0, int k1, int* ru
             llz = V::i(in_register ? p.leaves->lo[2] : 0);
     int n = 0, m_runs = 0;
     for (int k = k0; k < k1; k += W) {
+        LFDVR_MCA_BEGIN("listing");
         const F kf = V::to_f(V::add(V::i(k), V::iota()));
         const F qx = at(q0x, kf, dqx), qy = at(q0y, kf, dqy), qz = at(q0z, kf, dqz);
         // BrickOwner: in the domain and in this brick.
@@ -376,6 +467,7 @@ int list_samples(const ListParams& p, const IndexRay& r, int k0, int k1, int* ru
             }
             kept &= ~0u << (a + len);
         }
+        LFDVR_MCA_END("listing");
     }
     nruns = m_runs;
     return n;
@@ -420,6 +512,7 @@ i64 sample_packet_as(const SimdRun& s, const VoxelBlock<float>& b, RayBatch& bat
         M in_run;
         F qx, qy, qz, v;
         Sampler::Cell cell;
+        Sampler::XShifts xs;
     };
     auto fetch = [&](Ahead& a) __attribute__((always_inline)) {
         a.in_run = has;
@@ -428,7 +521,7 @@ i64 sample_packet_as(const SimdRun& s, const VoxelBlock<float>& b, RayBatch& bat
         // The next k: the run's next sample, or the next run's first.
         k = V::add(k, one_i);
         const M ended = V::both(has, V::eq(k, end));
-        if (V::any(ended)) {
+        if (LFDVR_RARELY(V::any(ended))) {
             run = V::select(ended, run, V::add(run, one_i));
             k = V::select(ended, k, next_k), end = V::select(ended, end, next_end);
             has = V::lt(run, nruns);
@@ -438,13 +531,40 @@ i64 sample_packet_as(const SimdRun& s, const VoxelBlock<float>& b, RayBatch& bat
             next_end = V::select(more, next_end, V::gather(more, runs, V::add(at, one_i)));
         }
         a.qx = at(q0x, kf, dqx), a.qy = at(q0y, kf, dqy), a.qz = at(q0z, kf, dqz);
-        a.v = smp.value(a.qx, a.qy, a.qz, a.in_run, shaded ? &a.cell : nullptr);
+        a.v =
+            shaded ? smp.value_quads(a.qx, a.qy, a.qz, a.in_run, a.cell, a.xs) : smp.value(a.qx, a.qy, a.qz, a.in_run);
     };
-    Ahead cur, next;
-    fetch(cur);
-    for (int n = 0; n < longest; ++n) {
+    // Shaded, a step's lighting (a square root, two divisions and unit_pow:
+    // a long chain of latencies, but none that the next step waits on, as
+    // the opacity does not depend on it) is left to `light_steps`, a few
+    // steps at a time: then the chains of several steps overlap instead of
+    // each one holding up its own step. Each lane's colours still add up in
+    // step order, so the sums are the same.
+    struct Lit {
+        F gx, gy, gz, r, g, b, w;
+        M visible;
+    };
+    constexpr int kLit = shaded ? 8 : 1;
+    Lit lit[kLit];
+    int pending = 0;
+    auto light_steps = [&]() __attribute__((always_inline)) {
+        for (int i = 0; i < pending; ++i) {
+            Lit& s = lit[i];
+            smp.light(s.gx, s.gy, s.gz, dx, dy, dz, s.r, s.g, s.b);
+            R = V::select(s.visible, R, V::add(R, V::mul(s.w, s.r)));
+            G = V::select(s.visible, G, V::add(G, V::mul(s.w, s.g)));
+            B = V::select(s.visible, B, V::add(B, V::mul(s.w, s.b)));
+        }
+        pending = 0;
+    };
+    // One step: cur's samples integrated, next's fetched. The loop
+    // alternates two Aheads in their roles rather than copying next into
+    // cur (a copy of some twenty vectors through the stack every step).
+    auto step = [&](Ahead& cur, Ahead& next) __attribute__((always_inline)) {
+        if constexpr (shaded) LFDVR_MCA_BEGIN("packet_step_shaded");
+        else LFDVR_MCA_BEGIN("packet_step_flat");
         const M live = V::both(cur.in_run, alive);
-        if (!V::any(live)) break;
+        if (!V::any(live)) return false;
         fetch(next);
         taken = V::count(taken, live);
         const F v = cur.v;
@@ -457,16 +577,29 @@ i64 sample_packet_as(const SimdRun& s, const VoxelBlock<float>& b, RayBatch& bat
             const F w = V::mul(V::sub(one, A), smp.opacity(ca));
             F cr, cg, cb;
             smp.colour(at_v, cr, cg, cb);
-            if (shaded) smp.shade(cur.qx, cur.qy, cur.qz, dx, dy, dz, visible, cur.cell, cr, cg, cb);
-            R = V::select(visible, R, V::add(R, V::mul(w, cr)));
-            G = V::select(visible, G, V::add(G, V::mul(w, cg)));
-            B = V::select(visible, B, V::add(B, V::mul(w, cb)));
+            if constexpr (shaded) {
+                Lit& s = lit[pending++];
+                smp.gradient(cur.qx, cur.qy, cur.qz, visible, cur.cell, s.gx, s.gy, s.gz, &cur.xs);
+                s.r = cr, s.g = cg, s.b = cb, s.w = w, s.visible = visible;
+                if (pending == kLit) light_steps();
+            } else {
+                R = V::select(visible, R, V::add(R, V::mul(w, cr)));
+                G = V::select(visible, G, V::add(G, V::mul(w, cg)));
+                B = V::select(visible, B, V::add(B, V::mul(w, cb)));
+            }
             A = V::select(visible, A, V::add(A, w));
             // A lane stops at the sample that takes it to the ERT threshold.
             alive = V::but_not(alive, V::both(visible, V::not_lt(A, ert)));
         }
-        cur = next;
-    }
+        if constexpr (shaded) LFDVR_MCA_END("packet_step_shaded");
+        else LFDVR_MCA_END("packet_step_flat");
+        return true;
+    };
+    Ahead even, odd;
+    fetch(even);
+    for (int n = 0; n < longest; n += 2)
+        if (!step(even, odd) || n + 1 == longest || !step(odd, even)) break;
+    light_steps();
     alignas(64) float r[W], g[W], bl[W], a[W];
     alignas(64) int counts[W];
     V::store(r, R), V::store(g, G), V::store(bl, B), V::store(a, A), V::store(counts, taken);
@@ -485,3 +618,6 @@ i64 sample_packet(const SimdRun& s, const VoxelBlock<float>& b, RayBatch& batch,
 }
 
 #undef LFDVR_INLINE
+#undef LFDVR_RARELY
+#undef LFDVR_MCA_BEGIN
+#undef LFDVR_MCA_END

@@ -93,6 +93,45 @@ struct Avx2Ops {
         pairs(base + sz, e, fm, c[4], c[5]);
         pairs(base + sy + sz, e, fm, c[6], c[7]);
     }
+    // The cell's rows as corners() reads them, each from x - 1 to x + 2
+    // (r[4 row + 0 .. 3]): the gradient's x-shifted values lie in the same
+    // rows, so a row takes one 16-byte load per lane and a 4 x 4 transpose
+    // where two pairs cost two. Lanes outside m read around the block's first
+    // cell and give 0. Reads a float either side of the block (the pool is
+    // padded: kPoolPad).
+    LFDVR_OPS void corner_quads(M m, const float* base, I cell, int sy, int sz, F* r) {
+        alignas(32) int e[8];
+        _mm256_store_si256((__m256i*)e, _mm256_and_si256(cell, m));
+        const F fm = _mm256_castsi256_ps(m);
+        quads(base - 1, e, fm, r);
+        quads(base - 1 + sy, e, fm, r + 4);
+        quads(base - 1 + sz, e, fm, r + 8);
+        quads(base - 1 + sy + sz, e, fm, r + 12);
+    }
+    // Lane l's 4 floats at base + e[l] as r[0 .. 3] of the 8 lanes, masked by fm.
+    LFDVR_OPS void quads(const float* base, const int* e, F fm, F* r) {
+        auto two = [&](int a, int b) {  // lane a's 4 floats, then lane b's
+            return _mm256_insertf128_ps(_mm256_castps128_ps256(_mm_loadu_ps(base + e[a])), _mm_loadu_ps(base + e[b]),
+                                        1);
+        };
+        const F a = two(0, 4), b = two(1, 5), c = two(2, 6), d = two(3, 7);
+        const F ab0 = _mm256_unpacklo_ps(a, b), ab1 = _mm256_unpackhi_ps(a, b);
+        const F cd0 = _mm256_unpacklo_ps(c, d), cd1 = _mm256_unpackhi_ps(c, d);
+        r[0] = _mm256_and_ps(_mm256_shuffle_ps(ab0, cd0, _MM_SHUFFLE(1, 0, 1, 0)), fm);
+        r[1] = _mm256_and_ps(_mm256_shuffle_ps(ab0, cd0, _MM_SHUFFLE(3, 2, 3, 2)), fm);
+        r[2] = _mm256_and_ps(_mm256_shuffle_ps(ab1, cd1, _MM_SHUFFLE(1, 0, 1, 0)), fm);
+        r[3] = _mm256_and_ps(_mm256_shuffle_ps(ab1, cd1, _MM_SHUFFLE(3, 2, 3, 2)), fm);
+    }
+    // The x-pairs of two rows at `at` and at + across (c[0], c[1] and c[2],
+    // c[3]) in the lanes of m, one store of the indices for both. Lanes
+    // outside m read the block's first cell.
+    LFDVR_OPS void row_pairs(M m, const float* base, I at, int across, F* c) {
+        alignas(32) int e[8];
+        _mm256_store_si256((__m256i*)e, _mm256_and_si256(at, m));
+        const F fm = _mm256_castsi256_ps(m);
+        pairs(base, e, fm, c[0], c[1]);
+        pairs(base + across, e, fm, c[2], c[3]);
+    }
     // Lane l's pair at base + e[l], split into lo and hi and masked by fm.
     LFDVR_OPS void pairs(const float* base, const int* e, F fm, F& lo, F& hi) {
         auto two = [&](int a, int b) {  // lanes a and b as [a a+1 b b+1]
@@ -241,6 +280,23 @@ struct Avx512Ops {
         gather_pair(m, base, add(cell, i(sy)), c[2], c[3]);
         gather_pair(m, base, add(cell, i(sz)), c[4], c[5]);
         gather_pair(m, base, add(cell, i(sy + sz)), c[6], c[7]);
+    }
+    // The cell's rows, each from x - 1 to x + 2 (r[4 row + 0 .. 3]), in the
+    // lanes of m (0 elsewhere): two pair gathers a row, where the centre and
+    // the two x-shifted values gather three. Reads a float either side of
+    // the block (the pool is padded: kPoolPad).
+    LFDVR_OPS void corner_quads(M m, const float* base, I cell, int sy, int sz, F* r) {
+        const int row[4] = {0, sy, sz, sy + sz};
+        for (int k = 0; k < 4; ++k) {
+            const I at = add(cell, i(row[k]));
+            gather_pair(m, base - 1, at, r[4 * k], r[4 * k + 1]);
+            gather_pair(m, base + 1, at, r[4 * k + 2], r[4 * k + 3]);
+        }
+    }
+    // The x-pairs of two rows at `at` and at + across, in the lanes of m.
+    LFDVR_OPS void row_pairs(M m, const float* base, I at, int across, F* c) {
+        gather_pair(m, base, at, c[0], c[1]);
+        gather_pair(m, base, add(at, i(across)), c[2], c[3]);
     }
     LFDVR_OPS I gather(M m, const int* base, I idx) {
         return _mm512_mask_i32gather_epi32(_mm512_setzero_si512(), m, idx, base, 4);

@@ -43,6 +43,15 @@ const char* isa_name(Isa isa) {
     }
 }
 
+// 1 / x where x is a power of two whose inverse is a normal float, else 0:
+// then d / x and d * (1 / x) round the same exact value, for every d.
+float exact_reciprocal(float x) {
+    int e;
+    if (!(x > 0.0f) || std::frexp(x, &e) != 0.5f) return 0.0f;
+    const float inv = 1.0f / x;
+    return std::isnormal(inv) ? inv : 0.0f;
+}
+
 // The bits of a listing without LeafBits (never tested).
 alignas(64) const unsigned kNoBits[16] = {};
 
@@ -84,6 +93,9 @@ const SimdRun* simd_params(SimdRun& s, const GridParams& g, const TFParams& tf, 
                 2.0f * g.spacing.x,
                 2.0f * g.spacing.y,
                 2.0f * g.spacing.z,
+                exact_reciprocal(2.0f * g.spacing.x),
+                exact_reciprocal(2.0f * g.spacing.y),
+                exact_reciprocal(2.0f * g.spacing.z),
                 wide,
                 wide ? 16 : 8,
                 {}};
@@ -140,7 +152,9 @@ bool brick_leaf_bits(const GridParams& g, const LeafMask& m, const BrickOwner& o
 #pragma GCC target("avx2")
 namespace avx2 {
 using V = Avx2Ops;
+#define LFDVR_MCA_ISA "avx2"
 #include "simd_kernels.inc"
+#undef LFDVR_MCA_ISA
 }  // namespace avx2
 #pragma GCC pop_options
 
@@ -148,7 +162,9 @@ using V = Avx2Ops;
 #pragma GCC target("avx512f,avx512bw")
 namespace avx512 {
 using V = Avx512Ops;
+#define LFDVR_MCA_ISA "avx512"
 #include "simd_kernels.inc"
+#undef LFDVR_MCA_ISA
 }  // namespace avx512
 #pragma GCC pop_options
 

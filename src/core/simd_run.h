@@ -23,6 +23,7 @@ struct SimdRun {
     float opacity_exponent, ert;
     ShadingParams shading;  // shading.enabled: the gradient and Blinn-Phong on the lanes
     float two_sx, two_sy, two_sz;  // 2 * spacing: the gradient's divisors
+    float inv_two_sx, inv_two_sy, inv_two_sz;  // their inverses where exact (powers of two), else 0
     bool avx512;  // the instruction set, chosen once per render
     int lanes;    // rays per packet: 16 with AVX-512, 8 with AVX2
     // The table as pairs of neighbouring entries per channel: entry e holds
