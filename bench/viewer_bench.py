@@ -196,7 +196,7 @@ EDIT_JS = """async ([preset, side]) => {
     const c = lfv.client;
     const first = await until(() => lfv.editToPixelsMs != null && lfv.lastRender
                                     && lfv.lastRender.at > t0);
-    const all = await until(() => !c.busy && !c.want && !c.refine && !c.thenFull
+    const all = await until(() => !c.busy && !c.want && !c.refine && c.then.length === 0
                                   && lfv.lastRender.only === null && lfv.lastRender.at > t0);
     return [first, all];
   }
@@ -314,7 +314,7 @@ def compare(args, argv) -> int:
             # (switched once the page's last render is done: a device destroyed in the middle
             # of a long dispatch holds a software adapter's GPU process up)
             idle = (
-                "!lfv.client.busy && !lfv.client.want && !lfv.client.refine && !lfv.client.thenFull"
+                "!lfv.client.busy && !lfv.client.want && !lfv.client.refine && lfv.client.then.length === 0"
             )
             page.wait_for_function(idle, timeout=600_000, polling=250)
             page.evaluate("lfv.client.fallback('benchmark: server frames now')")

@@ -107,7 +107,7 @@ def settled(page, renders):
     """Waits for a full render after `renders`, nothing owed."""
     page.wait_for_function(
         f"lfv.renders > {renders} && !lfv.client.busy && !lfv.client.want "
-        "&& !lfv.client.refine && !lfv.client.thenFull && lfv.lastRender.only === null",
+        "&& !lfv.client.refine && lfv.client.then.length === 0 && lfv.lastRender.only === null",
         timeout=WAIT,
     )
 
@@ -474,7 +474,7 @@ def test_dragging_draws_the_view_shown_first_then_every_view(gpu_page, viewer):
     page.mouse.move(x, y)
     page.evaluate(
         "window.lfvOnly = []; window.lfvCheck = setInterval(() => "
-        "{ if (lfv.lastRender) lfvOnly.push(lfv.lastRender.only); }, 5)"
+        "{ if (lfv.lastRender) lfvOnly.push([lfv.lastRender.only, lfv.lastRender.viewSize]); }, 5)"
     )
     page.mouse.down()
     for k in range(1, 5):
@@ -484,7 +484,9 @@ def test_dragging_draws_the_view_shown_first_then_every_view(gpu_page, viewer):
     settled(page, 0)
     only = page.evaluate("clearInterval(lfvCheck), lfvOnly")
     shown = page.evaluate("lfv.view[1] * 4 + lfv.view[0]")
-    assert shown in only, "no render of the view shown alone while dragging"
+    W, H = viewer.server.orbit.view_size
+    assert [shown, [W // 2, H // 2]] in only, "no half-size render of the view shown alone"
+    assert only[-1] == [None, [W, H]], "the whole light field at full size after the drag"
     np.testing.assert_allclose(light_field(page), server_render(viewer, page), atol=PARITY, rtol=0)
     page.evaluate(
         """() => { const s = document.getElementById('azimuth');

@@ -13,6 +13,7 @@ import { GpuUnavailable, openGpu } from "./gpu_render.js";
 const MAGIC = "LFVV";
 const HOLD_MS = 800;  // a local edit wins over the server's echo of older values this long
 const REFINE_MS = 300;  // while the user drags only the view shown is drawn; all of them after this
+const PREVIEW_SCALE = 0.5;  // of the view size, while the user drags (the server's REDUCED_SCALE)
 const SLOW_MS = 150;  // an edit is drawn in the view shown first where every view takes longer
 
 export function isVolumeMessage(buf) {
@@ -61,8 +62,8 @@ export class ClientRender {
     this.touched = { camera: -1e9, tf: -1e9 };
     this.pending = [];        // volume messages received, not yet rendered
     this.busy = false;
-    this.want = null;         // the render owed: "full", "view" (the view shown only) or null
-    this.thenFull = false;    // after the view shown, every view
+    this.want = null;         // the render owed: "full", "view" (the view shown only), "preview" (it, reduced) or null
+    this.then = [];           // the renders owed after this one: finer ones of the same edit
     this.fullMs = 0;          // the last whole light field's time
     this.refine = null;
     this.drawnAt = [];
@@ -129,7 +130,7 @@ export class ClientRender {
     this.S.volumeBytes = buf.byteLength;
     this.S.rawBytes = header.bytes;
     this.pending.push({ header, payload: new Uint8Array(buf, 8 + n) });
-    if (!this.want) this.want = this.refine ? "view" : "full";
+    if (!this.want) this.want = this.refine ? "preview" : "full";
     this.pump();
   }
 
@@ -167,21 +168,22 @@ export class ClientRender {
     if (changed) this.changed(false);
   }
 
-  // While the user drags (in the one-view display), only the view shown is drawn; the whole
-  // light field once the input has paused for REFINE_MS. Where the whole light field takes
-  // longer than SLOW_MS, any other edit too draws the view shown first, then every view.
+  // While the user drags (in the one-view display), only the view shown is drawn, at
+  // PREVIEW_SCALE of its size as the server does; the whole light field once the input has
+  // paused for REFINE_MS. Where the whole light field takes longer than SLOW_MS, any other
+  // edit too draws the view shown first (reduced, then at full size), then every view.
   changed(interacting) {
     if (!this.active || !this.gpu || !this.gpu.volume) return;
     const oneView = this.S.mode === "view" && this.views[0] * this.views[1] > 1;
     clearTimeout(this.refine);
     this.refine = null;
-    this.thenFull = false;
+    this.then = [];
     if (oneView && interacting) {
-      this.want = "view";
+      this.want = "preview";
       this.refine = setTimeout(() => { this.refine = null; this.want = "full"; this.pump(); }, REFINE_MS);
     } else if (oneView && this.fullMs > SLOW_MS) {
-      this.want = "view";
-      this.thenFull = true;
+      this.want = "preview";
+      this.then = ["view", "full"];
     } else this.want = "full";
     this.pump();
   }
@@ -203,7 +205,7 @@ export class ClientRender {
         const mode = this.want || "full";
         this.want = null;
         await this.renderOnce(volume, mode);
-        if (mode === "view" && this.thenFull && !this.want) { this.thenFull = false; this.want = "full"; }
+        if (!this.want && this.then.length) this.want = this.then.shift();
       }
     } catch (err) {
       this.fallback(err instanceof GpuUnavailable ? err.message : `the page's render failed: ${err.message}`);
@@ -225,23 +227,28 @@ export class ClientRender {
     }
     const h = this.gpu.volume.header, L = this.local;
     const edit = this.editAt;
+    const preview = mode === "preview";
+    const viewSize = preview
+      ? this.viewSize.map((n) => Math.max(8, Math.round(n * PREVIEW_SCALE))) : this.viewSize;
+    const only = mode === "full" ? null : S.view[1] * this.views[0] + S.view[0];
     const out = await this.gpu.render({
       url: (dtype, shading) => this.url(dtype, shading), method: this.info.method, info: this.info,
       orbit: L.camera, tf: L.tf, base: this.base[L.tf.preset] || this.base.fire,
-      views: this.views, viewSize: this.viewSize, layout: this.layout,
-      only: mode === "view" ? S.view[1] * this.views[0] + S.view[0] : null,
+      views: this.views, viewSize, layout: this.layout, only, preview,
     });
     const [aw, ah] = out.atlas, [px, py, pw, ph] = out.part;
-    if (!this.canvas || this.canvas.width !== aw || this.canvas.height !== ah) {
-      this.canvas = new OffscreenCanvas(aw, ah);
-      this.canvasCtx = this.canvas.getContext("2d");
+    // A preview goes to an atlas of its own size, in the tile of the view shown.
+    const key = preview ? "previewCanvas" : "canvas";
+    if (!this[key] || this[key].width !== aw || this[key].height !== ah) {
+      this[key] = new OffscreenCanvas(aw, ah);
+      this[key + "Ctx"] = this[key].getContext("2d");
     }
-    this.canvasCtx.putImageData(new ImageData(out.pixels, pw, ph), px, py);
-    if (S.atlas && S.atlas !== this.canvas && S.atlas.close) S.atlas.close();
-    S.atlas = this.canvas;  // the page's atlas: drawn from as a server frame's would be
+    this[key + "Ctx"].putImageData(new ImageData(out.pixels, pw, ph), px, py);
+    if (S.atlas && S.atlas !== this.canvas && S.atlas !== this.previewCanvas && S.atlas.close) S.atlas.close();
+    S.atlas = this[key];  // the page's atlas: drawn from as a server frame's would be
     S.header = {
       frame: h.volume, step: h.step, steps: h.steps, first: h.first, time: h.time, stamp: h.stamp,
-      done: h.done, views: this.views, view_size: this.viewSize, layout: this.layout, full: true,
+      done: h.done, views: this.views, view_size: viewSize, layout: this.layout, full: !preview,
       playing: h.playing, dropped: h.dropped || 0, histogram: h.histogram, timings: {}, quality: null,
     };
     this.hooks.draw();
@@ -253,7 +260,7 @@ export class ClientRender {
       if (edit !== this.shownEdit) { S.editToPixelsMs = ms; this.shownEdit = edit; }
       if (out.only == null) { S.editToFullMs = ms; this.editAt = null; }
     }
-    S.lastRender = { only: out.only, at: performance.now() };
+    S.lastRender = { only: out.only, at: performance.now(), viewSize };
     if (out.only == null) this.fullMs = performance.now() - t0;
     this.drawnAt.push(performance.now());
     if (this.drawnAt.length > 30) this.drawnAt.shift();

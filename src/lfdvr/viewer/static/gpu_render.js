@@ -190,21 +190,24 @@ export class GpuRenderer {
 
   // Renders the light field of the current volume. `s`: {url, method, info (the server's
   // render info), orbit, tf {preset, range, points, edited}, base (the preset's table),
-  // views, viewSize, layout, only}. `only` (a view's index, or null) renders that view alone
-  // (the dispatch's view0; the other views keep what they held): what the page shows while
-  // the user drags. Returns {pixels (RGBA8), part [x, y, w, h] of the atlas they cover,
-  // atlas [width, height], only, timings}.
+  // views, viewSize, layout, only, preview}. `only` (a view's index, or null) renders that
+  // view alone (the dispatch's view0; the other views keep what they held): what the page
+  // shows while the user drags. `preview` (with `only`): that view alone in a buffer of its
+  // own, at `viewSize` (a reduced one), the full light field's buffer untouched. Returns
+  // {pixels (RGBA8), part [x, y, w, h] of the atlas they cover, atlas [width, height],
+  // only, timings}.
   async render(s) {
     if (!this.volume) throw new Error("no volume to render");
     const t0 = performance.now();
     const device = this.device, u = GPUBufferUsage;
     const h = this.volume.header, [W, H] = s.viewSize, [nu, nv] = s.views, views = nu * nv;
     if (views > MAX_VIEWS) throw new GpuUnavailable(`${views} views exceed the dispatch's ${MAX_VIEWS}`);
-    const imageBytes = views * W * H * 16, slot = W * H * 16;
+    const preview = s.preview && s.only != null;
+    const imageBytes = (preview ? 1 : views) * W * H * 16, slot = W * H * 16;
     this.checkSize(imageBytes, "light field");
     let only = s.only;
-    if (only != null && ((only * slot) % this.limits.minStorageBufferOffsetAlignment || !this.buffers.image
-      || this.buffers.image.size !== imageBytes)) only = null;  // not bindable alone: all views
+    if (only != null && !preview && ((only * slot) % this.limits.minStorageBufferOffsetAlignment
+      || !this.buffers.image || this.buffers.image.size !== imageBytes)) only = null;  // not bindable alone: all views
     const shading = s.info.march.shading ? "shaded" : "plain";
     const pipe = await this.pipeline(s.url(h.dtype, shading), h.dtype, shading, s.method);
     const packPipe = await this.packPipeline();
@@ -218,11 +221,11 @@ export class GpuRenderer {
     device.queue.writeBuffer(this.P, 0, params);
     const tfBuf = this.buffer("tf", table.byteLength, u.STORAGE | u.COPY_DST);
     device.queue.writeBuffer(tfBuf, 0, table);
-    const image = this.buffer("image", imageBytes, u.STORAGE | u.COPY_SRC);
+    const image = this.buffer(preview ? "preview" : "image", imageBytes, u.STORAGE | u.COPY_SRC);
     device.queue.writeBuffer(this.counters, 0, new Uint32Array(256));
     const binds = {
       0: this.P, 1: tfBuf, 2: this.buffers.voxels, 4: this.counters,
-      3: only == null ? image : { buffer: image, offset: only * slot, size: slot },
+      3: only == null || preview ? image : { buffer: image, offset: only * slot, size: slot },
     };
     const wave = new ArrayBuffer(Math.max(this.wave.size, 16));
     new DataView(wave).setUint32(this.wave.offset.view0, only == null ? 0 : only, true);
@@ -252,7 +255,10 @@ export class GpuRenderer {
       part = quilt ? [(only % L.cols) * W, (L.rows - 1 - Math.floor(only / L.cols)) * H, W, H]
         : [(only % nu) * W, Math.floor(only / nu) * H, W, H];
     }
-    device.queue.writeBuffer(this.A, 0, new Uint32Array([W, H, nu, views, L.cols, L.rows, quilt ? 1 : 0, aw, ah, ...part]));
+    // The pack reads the image as an atlas: a preview's one view is an atlas of one tile.
+    const packed = preview ? [W, H, 1, 1, 1, 1, 0, W, H, 0, 0, W, H]
+      : [W, H, nu, views, L.cols, L.rows, quilt ? 1 : 0, aw, ah, ...part];
+    device.queue.writeBuffer(this.A, 0, new Uint32Array(packed));
     const partBytes = part[2] * part[3] * 4;
     const atlas = this.buffer(only == null ? "atlas" : "tile", partBytes, u.STORAGE | u.COPY_SRC);
     const readback = this.buffer(only == null ? "readback" : "tileback", partBytes, u.MAP_READ | u.COPY_DST);
