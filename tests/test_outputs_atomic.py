@@ -142,6 +142,21 @@ def test_a_failed_first_write_leaves_no_file(tmp_path, disk_fills, writer):
     assert list(tmp_path.iterdir()) == []
 
 
+def test_benchmark_results_are_complete_or_the_previous_ones(tmp_path, disk_fills):
+    from lfdvr.bench import report
+
+    doc = {"runs": [{"renderer": "bricked", "seconds": 1.5}], "summary": [{"ratio": 3.0}]}
+    paths = report.write(str(tmp_path), doc)
+    before = {k: open(p, "rb").read() for k, p in paths.items()}
+    bigger = {"runs": doc["runs"] * 50, "summary": doc["summary"] * 50, "note": "x" * 4000}
+    disk_fills(after_files=1, room=100)  # results.json is written, runs.csv fills the disk
+    with pytest.raises(WriteError, match=NO_SPACE):
+        report.write(str(tmp_path), bigger)
+    assert open(paths["runs"], "rb").read() == before["runs"]
+    assert open(paths["summary"], "rb").read() == before["summary"]
+    assert leftovers(tmp_path) == []
+
+
 def test_a_symlink_at_the_final_name_is_replaced_not_written_through(tmp_path):
     victim = tmp_path / "victim.txt"
     victim.write_text("keep me")

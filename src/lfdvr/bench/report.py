@@ -5,10 +5,12 @@ from __future__ import annotations
 import argparse
 import csv
 import dataclasses
+import io
 import json
 import os
 import statistics
 
+from ..io.writers import atomic_output
 from .presets import BRICKED
 from .runner import COSTS, COUNTS, DEVICE_COUNTS, DEVICE_STAGES, STAGES
 
@@ -271,16 +273,19 @@ def write(out_dir: str, doc: dict) -> dict[str, str]:
         "runs": os.path.join(out_dir, "runs.csv"),
         "summary": os.path.join(out_dir, "summary.csv"),
     }
-    with open(paths["json"], "w") as f:
-        json.dump(doc, f, indent=1, default=str)
+    # Each file complete under its name or not there (a full disk, Ctrl-C): atomic_output.
+    with atomic_output(paths["json"]) as out:
+        out.file.write(json.dumps(doc, indent=1, default=str).encode())
     for name, data in (("runs", doc["runs"]), ("summary", doc["summary"])):
         fields = []
         for r in data:
             fields += [k for k in r if k not in fields]
-        with open(paths[name], "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=fields)
-            w.writeheader()
-            w.writerows(data)
+        text = io.StringIO(newline="")
+        w = csv.DictWriter(text, fieldnames=fields)
+        w.writeheader()
+        w.writerows(data)
+        with atomic_output(paths[name]) as out:
+            out.file.write(text.getvalue().encode())
     return paths
 
 
