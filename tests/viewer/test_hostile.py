@@ -297,6 +297,125 @@ def test_a_burst_of_10000_messages_costs_another_client_nothing(playing):
     )
 
 
+CROWD = r"""
+import asyncio, json, sys, time
+import aiohttp
+
+async def member(session, url, k, seconds, counts):
+    async with session.ws_connect(url) as ws:
+        end, nxt = time.monotonic() + seconds, time.monotonic() + (k % 10) / 20
+        while time.monotonic() < end:
+            if time.monotonic() >= nxt:  # steering twice a second, each its own azimuth
+                await ws.send_str(json.dumps({"type": "camera", "azimuth": k, "interacting": True}))
+                nxt += 0.5
+            try:
+                msg = await ws.receive(timeout=0.1)
+            except asyncio.TimeoutError:
+                continue
+            if msg.type == aiohttp.WSMsgType.BINARY:
+                size = int.from_bytes(msg.data[4:8], "little")
+                head = json.loads(msg.data[8 : 8 + size])
+                await ws.send_str(json.dumps({"type": "ack", "frame": head["frame"]}))
+                counts[k] += 1
+            elif msg.type != aiohttp.WSMsgType.TEXT:
+                return
+
+async def main(url, n, seconds):
+    counts = [0] * n
+    conn = aiohttp.TCPConnector(limit=0)
+    async with aiohttp.ClientSession(connector=conn) as session:
+        await asyncio.gather(*(member(session, url, k, seconds, counts) for k in range(n)))
+    print(json.dumps({"frames": counts}))
+
+asyncio.run(main(sys.argv[1], int(sys.argv[2]), float(sys.argv[3])))
+"""
+
+
+def test_200_steering_clients_cost_another_client_little(playing):
+    """200 clients (their own process) connected, each steering twice a second and
+    acknowledging its frames: another client still gets a frame at least every 3 s, and
+    the crowd's own clients get frames too."""
+    server = playing.server
+    url = ws_url(playing)
+    n, seconds = 200, 8.0
+
+    async def run():
+        async with aiohttp.ClientSession() as session:
+            clock = FrameClock(session, url)
+            watcher = asyncio.create_task(clock.run())
+            await wait_for(lambda: clock.times, 30, "a first frame")
+            crowd = await asyncio.create_subprocess_exec(
+                sys.executable,
+                "-c",
+                CROWD,
+                url,
+                str(n),
+                str(seconds),
+                stdout=asyncio.subprocess.PIPE,
+            )
+            try:
+                await wait_for(lambda: len(server.hub.clients) > n // 2, 60, "the crowd to join")
+                t0 = time.monotonic()
+                out, _ = await asyncio.wait_for(crowd.communicate(), 120)
+                t1 = time.monotonic()
+            finally:
+                if crowd.returncode is None:
+                    crowd.kill()
+                    await crowd.wait()
+            clock.stop.set()
+            await watcher
+            assert crowd.returncode == 0, out
+            return clock.max_gap(t0, t1), json.loads(out)["frames"], clock.closed
+
+    gap, frames, closed = run_async(run())
+    assert closed is None
+    assert gap < 3.0, f"another client waited {gap:.2f} s for a frame among {n} clients"
+    assert sum(f > 0 for f in frames) >= 0.9 * n, f"crowd clients without a frame: {frames}"
+    print(f"{n} clients: another client's longest wait for a frame {gap:.3f} s")
+
+
+def test_merged_camera_changes_apply_as_in_turn_and_a_refusal_reaches_its_sender(
+    playing, monkeypatch
+):
+    """Camera changes of several clients in one cycle are one commit whose fields are the
+    later ones'; where it is refused, each is tried in turn and only the sender of the
+    refused one hears of it."""
+    server = playing.server
+    real = server.apply
+
+    def apply(kind, change):  # a refusal the parser cannot see: the render would fail
+        if kind == "camera" and change.get("zoom") == 9.5:
+            raise MessageError("refused, the view would be invalid")
+        return real(kind, change)
+
+    monkeypatch.setattr(server, "apply", apply)
+
+    class Client:
+        def __init__(self):
+            self.said = []
+
+        def say(self, msg):
+            self.said.append(msg)
+
+    a, b, c = Client(), Client(), Client()
+
+    async def on_loop(cameras):
+        return server._apply_cameras(cameras)
+
+    def run(cameras):
+        return asyncio.run_coroutine_threadsafe(on_loop(cameras), server._loop).result(30)
+
+    assert run([(a, "camera", {"azimuth": 10.0, "zoom": 2.0}), (c, "camera", {"zoom": 3.0})])
+    assert (server.orbit.azimuth, server.orbit.zoom) == (10.0, 3.0)
+    assert a.said == c.said == []
+    cameras = [(a, "camera", {"azimuth": 20.0}), (b, "camera", {"zoom": 9.5})]
+    cameras.append((c, "camera", {"elevation": 5.0}))
+    assert run(cameras)
+    assert (server.orbit.azimuth, server.orbit.zoom, server.orbit.elevation) == (20.0, 3.0, 5.0)
+    assert a.said == c.said == []
+    assert [m["request"] for m in b.said] == ["camera"] and "invalid" in b.said[0]["message"]
+
+
 def test_a_stalled_half_frame_stalls_nobody(playing):
     """A connection that sends half a WebSocket frame and stops holds nothing up."""
     port = playing.server.port

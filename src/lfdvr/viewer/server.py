@@ -327,35 +327,58 @@ class ViewerServer:
                 player.set_fps(change["fps"])
         return True
 
+    def _apply_one(self, client, kind: str, change: dict) -> bool:
+        """One client's change; a refusal is said to that client alone."""
+        request = change.pop("request", None) or kind
+        try:
+            changed = self.apply(kind, change)
+            self.applied += 1
+            return changed
+        except MessageError as exc:
+            self.refused += 1
+            client.say({"type": "error", "message": str(exc), "request": request})
+        except Exception as exc:  # noqa: BLE001 - one change, not the viewer
+            self.refused += 1
+            log.warning("viewer: %s change failed: %r", kind, exc)
+            client.say(
+                {"type": "error", "message": f"{type(exc).__name__}: {exc}", "request": request}
+            )
+        return False
+
+    def _apply_cameras(self, cameras: list) -> bool:
+        """Every client's camera change in one commit; where the merged change is
+        refused, each is applied in turn so that the refusal reaches its sender."""
+        merged: dict = {}
+        for _, _, change in cameras:
+            merged.update({k: v for k, v in change.items() if k != "request"})
+        merged["interacting"] = cameras[-1][2].get("interacting", False)  # the last commit's
+        try:
+            changed = self.apply("camera", merged)
+        except Exception:  # noqa: BLE001 - found again, and said, one by one below
+            return any([self._apply_one(*item) for item in cameras])
+        self.applied += len(cameras)
+        return changed
+
     async def _apply_loop(self):
-        """Applies the clients' pending changes, one client at a time with the event loop
-        free in between, at most every APPLY_INTERVAL; then one state to everyone."""
+        """Applies the clients' pending changes at most every APPLY_INTERVAL, then sends
+        one state to everyone. The camera changes of every client are merged into one
+        commit (later fields override earlier ones, as applying them in turn would), so
+        a crowd steering at once costs one re-plan, not one each; TF and playback
+        changes are applied in turn, with the event loop free in between."""
         while not self._closing.is_set():
             await self._apply_wake.wait()
             self._apply_wake.clear()
-            changed = False
+            pending = []
             while self._dirty:
                 client = next(iter(self._dirty))
                 del self._dirty[client]
-                for kind, change in client.inbox.take().items():
-                    request = change.pop("request", None) or kind
-                    try:
-                        changed |= self.apply(kind, change)
-                        self.applied += 1
-                    except MessageError as exc:
-                        self.refused += 1
-                        client.say({"type": "error", "message": str(exc), "request": request})
-                    except Exception as exc:  # noqa: BLE001 - one change, not the viewer
-                        self.refused += 1
-                        log.warning("viewer: %s change failed: %r", kind, exc)
-                        client.say(
-                            {
-                                "type": "error",
-                                "message": f"{type(exc).__name__}: {exc}",
-                                "request": request,
-                            }
-                        )
-                await asyncio.sleep(0)
+                pending += [(client, kind, change) for kind, change in client.inbox.take().items()]
+            cameras = [item for item in pending if item[1] == "camera"]
+            changed = self._apply_cameras(cameras) if cameras else False
+            for client, kind, change in pending:
+                if kind != "camera":
+                    changed |= self._apply_one(client, kind, change)
+                    await asyncio.sleep(0)
             if changed:
                 try:
                     self.hub.say_all(self.state())
