@@ -314,7 +314,8 @@ def compare(args, argv) -> int:
             # (switched once the page's last render is done: a device destroyed in the middle
             # of a long dispatch holds a software adapter's GPU process up)
             idle = (
-                "!lfv.client.busy && !lfv.client.want && !lfv.client.refine && lfv.client.then.length === 0"
+                "!lfv.client.busy && !lfv.client.want && !lfv.client.refine"
+                " && lfv.client.then.length === 0"
             )
             page.wait_for_function(idle, timeout=600_000, polling=250)
             page.evaluate("lfv.client.fallback('benchmark: server frames now')")

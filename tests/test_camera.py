@@ -247,3 +247,47 @@ def test_check_reach_refuses_a_camera_too_far_for_float32_samples():
     with pytest.raises(ValueError, match="sample steps"):
         cam.check_reach(cube())
     cam.check_reach(lfdvr.Volume(np.ones((4, 4, 4), np.float32), spacing=(1e4, 1e4, 1e4)))
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_block_ranges_of_parts_combine_into_the_wholes(seed):
+    """Any boxes that cover a volume (offsets off the block grid, overlapping, NaN and inf
+    voxels) give per-block ranges whose min and max are the whole volume's, and the
+    camera framed from the combined blocks (content=) is the whole volume's camera."""
+    from lfdvr import _framing
+    from lfdvr.distributed import GlobalGrid
+    from lfdvr.distributed.slabs import Slab, _Shape, outline
+
+    rng = np.random.default_rng(seed)
+    shape = tuple(int(n) for n in rng.integers(5, 40, 3))
+    data = rng.normal(size=shape).astype(np.float32)
+    data[tuple(rng.integers(0, n, 20) for n in shape)] = rng.choice([np.nan, np.inf, -np.inf])
+    vol = lfdvr.Volume(data, (0.5, 1.0, 2.0), (1.0, -2.0, 3.0))
+    tf = lfdvr.TransferFunction.preset("fire", (1.0, 3.0))
+    block = int(rng.integers(1, 6))
+    dims = vol.dims
+    blocks = tuple(-(-n // block) for n in dims)
+    whole = _framing.block_ranges(data, block)
+    lo_all = np.full(whole[0].shape, np.inf, np.float32)
+    hi_all = np.full(whole[0].shape, -np.inf, np.float32)
+    cuts = [sorted({0, n, *rng.integers(1, n, 2).tolist()}) for n in shape]  # z, y, x
+    for z0, z1 in zip(cuts[0], cuts[0][1:]):
+        for y0, y1 in zip(cuts[1], cuts[1][1:]):
+            for x0, x1 in zip(cuts[2], cuts[2][1:]):
+                z1o = min(z1 + 1, shape[0])  # overlap by a layer, as ranks' blocks do
+                part = data[z0:z1o, y0:y1, x0:x1]
+                bmin, bmax = _framing.block_ranges(part, block, (x0, y0, z0), blocks)
+                np.minimum(lo_all, bmin, out=lo_all)
+                np.maximum(hi_all, bmax, out=hi_all)
+    np.testing.assert_array_equal(lo_all, whole[0])
+    np.testing.assert_array_equal(hi_all, whole[1])
+    assert _Shape(dims).dims == dims
+    edge = _framing.block_size(vol)
+    parts = _framing.block_ranges(data, edge)
+    points = _framing.corner_points(
+        _framing.opaque_blocks(*parts, tf), edge, dims, vol.index_to_world
+    )
+    assert (points is None) == (_framing.visible_points(vol, tf) is None)
+    box = outline(Slab(vol, (0, 0, 0), None, GlobalGrid.of(vol)))  # the box, no voxels
+    ours = lfdvr.LightFieldCamera.orbit(box, tf=tf, content=points)
+    assert repr(ours) == repr(lfdvr.LightFieldCamera.orbit(vol, tf=tf))

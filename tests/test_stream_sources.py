@@ -15,6 +15,7 @@ from __future__ import annotations
 import importlib.util
 import os
 import pathlib
+import re
 import socket
 import subprocess
 import sys
@@ -282,28 +283,38 @@ def test_the_command_line_says_it_in_one_line(tmp_path, capsys):
 
 @needs_adios2
 @needs_mpi
-def test_a_bp5_file_under_mpirun_renders_as_one_process(tmp_path):
+@pytest.mark.parametrize(
+    "options",
+    [["--range", "0.2", "1.0", "--brick-size", "4"], ["--shading", "--brick-size", "4"]],
+    ids=["given-range", "data-range-shaded"],
+)
+def test_a_bp5_file_under_mpirun_renders_as_one_process(tmp_path, options):
+    """Each of 3 ranks reads its slab of every step (a third of it, and its ghost
+    layers); the value range and the framing that the ranks find together are one
+    process's, so the light fields are one process's."""
     path = _bp5(tmp_path / "sim.bp", U=step_array)
     args = ["render", f"adios2:{path}", "--var", "U", "--views", "4x3", "--view-size", "12x10"]
-    args += ["--formats", "npy", "--tf", "fire", "--range", "0.2", "1.0"]
+    args += ["--formats", "npy", "--tf", "fire", *options]
     env = mpi_env()
     cli = [sys.executable, "-m", "lfdvr.cli", *args]
     one = subprocess.run([*cli, "--out", "one"], cwd=tmp_path, capture_output=True, text=True)
     assert one.returncode == 0, one.stderr
-    two = subprocess.run(
-        [MPIRUN, "-n", "2", "--oversubscribe", *cli, "--out", "two", "--distributed"],
+    three = subprocess.run(
+        [MPIRUN, "-n", "3", "--oversubscribe", *cli, "--out", "three", "--distributed"],
         cwd=tmp_path,
         capture_output=True,
         text=True,
         timeout=120,
         env=env,
     )
-    assert two.returncode == 0, two.stdout[-3000:] + two.stderr[-3000:]
+    assert three.returncode == 0, three.stdout[-3000:] + three.stderr[-3000:]
+    held = re.search(r"3 ranks, each holding at most (\d+)% of a step", three.stdout)
+    assert held and int(held.group(1)) < 80, three.stdout
     names = sorted(p.name for p in (tmp_path / "one").iterdir())
-    assert len(names) == 3 and names == sorted(p.name for p in (tmp_path / "two").iterdir())
+    assert len(names) == 3 and names == sorted(p.name for p in (tmp_path / "three").iterdir())
     for name in names:
         np.testing.assert_allclose(
-            np.load(tmp_path / "two" / name), np.load(tmp_path / "one" / name), atol=1e-5
+            np.load(tmp_path / "three" / name), np.load(tmp_path / "one" / name), atol=1e-5
         )
 
 

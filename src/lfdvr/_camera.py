@@ -210,6 +210,7 @@ class LightFieldCamera:
         tf=None,
         fill=DEFAULT_FILL,
         framing="step",
+        content=None,
     ):
         """The rig on a circle about the framed content's centre, turning about `up`: step
         `step` of `steps`.
@@ -225,7 +226,8 @@ class LightFieldCamera:
         30 degrees. `framing="step"` fits this step's view of the content; "orbit" fits
         the widest of all `steps` positions, so that a rotation keeps one distance (the
         benchmark's orbit, a video). `zoom` then magnifies the images about the centre
-        (2: twice as large).
+        (2: twice as large). `content`, world positions (n, 3), replaces the content's
+        points (a distributed render's visible part, which no one process holds).
 
         `up` defaults to the data's superior axis (+z of RAS world space) when the volume
         is oriented, else +y; step 0 then looks at the front (anterior) of oriented data.
@@ -288,7 +290,13 @@ class LightFieldCamera:
         direction = direction_at(step)
         fitted = [direction] if framing == "step" else [direction_at(k) for k in range(steps)]
 
-        points = None if tf is None else _framing.visible_points(volume, tf)
+        if content is not None:
+            points = np.asarray(content, np.float64).reshape(-1, 3)
+            if not np.all(np.isfinite(points)):
+                raise ValueError("content must be finite world positions (n, 3)")
+            points = points if len(points) else None
+        else:
+            points = None if tf is None else _framing.visible_points(volume, tf)
         if points is None:  # no transfer function, or one that shows nothing: the domain
             points = _framing.box_corners(volume)
         target = 0.5 * (points.min(axis=0) + points.max(axis=0))

@@ -24,39 +24,65 @@ def block_size(volume) -> int:
     return max(1, -(-max(volume.dims) // MAX_BLOCKS))
 
 
-def visible_blocks(volume, tf, block: int):
-    """Flags (bz, by, bx) of the blocks of `block`^3 voxels whose value range the transfer
-    function gives some opacity: conservative (a block counts if any value between its
-    min and max could be opaque), non-finite voxels ignored, one slab of blocks at a
-    time."""
-    data = volume.data
+def block_ranges(data, block: int, lo=(0, 0, 0), blocks=None):
+    """(bmin, bmax) per block of `block`^3 voxels, shape (bz, by, bx): the finite values'
+    min and max. `data` are the voxels at global index `lo` (x, y, z) of a larger volume
+    whose block grid has `blocks` (bx, by, bz) blocks (default: `data`'s own, lo = 0);
+    blocks `data` does not reach hold (+inf, -inf), so ranges from parts of one volume
+    combine by min and max into the whole volume's. One slab of blocks at a time."""
     nz, ny, nx = data.shape
-    by, bx = -(-ny // block), -(-nx // block)
-    flags = np.zeros((-(-nz // block), by, bx), bool)
-    table = np.asarray(tf.table, np.float64)
-    opaque = table[:, 3] > 0
-    if not opaque.any():
-        return flags
-    n = len(table)
-    lo_v, hi_v = (float(v) for v in tf.value_range)
-    scale = (n - 1) / (hi_v - lo_v)
-    # A range [a, b] of table positions is visible where an opaque entry lies in it.
-    opaque_upto = np.concatenate([[0], np.cumsum(opaque)])
-    pad = ((0, 0), (0, by * block - ny), (0, bx * block - nx))
-    for z in range(flags.shape[0]):
-        slab = np.asarray(data[z * block : (z + 1) * block], np.float32)
+    x0, y0, z0 = (int(v) for v in lo)
+    if blocks is None:
+        blocks = (-(-nx // block), -(-ny // block), -(-nz // block))
+    bx, by, bz = (int(v) for v in blocks)
+    bmin = np.full((bz, by, bx), np.inf, np.float32)
+    bmax = np.full((bz, by, bx), -np.inf, np.float32)
+    # Edge padding aligns the part with the global blocks without changing a min or max.
+    fx, fy = x0 % block, y0 % block
+    cx, cy = -(-(fx + nx) // block), -(-(fy + ny) // block)
+    pad = ((0, 0), (fy, cy * block - fy - ny), (fx, cx * block - fx - nx))
+    kx, ky = x0 // block, y0 // block
+    for kz in range(z0 // block, -(-(z0 + nz) // block)):
+        a, b = max(kz * block - z0, 0), min((kz + 1) * block - z0, nz)
+        slab = np.asarray(data[a:b], np.float32)
         if data.dtype.kind == "f":
             finite = np.isfinite(slab)
             mins, maxs = np.where(finite, slab, np.inf), np.where(finite, slab, -np.inf)
         else:
             mins = maxs = slab
-        bmin = np.pad(mins, pad, mode="edge").reshape(-1, by, block, bx, block).min(axis=(0, 2, 4))
-        bmax = np.pad(maxs, pad, mode="edge").reshape(-1, by, block, bx, block).max(axis=(0, 2, 4))
-        ok = bmin <= bmax  # a block of non-finite voxels only has min > max
-        i0 = np.floor(np.clip((np.where(ok, bmin, lo_v) - lo_v) * scale, 0, n - 1)).astype(int)
-        i1 = np.ceil(np.clip((np.where(ok, bmax, lo_v) - lo_v) * scale, 0, n - 1)).astype(int)
-        flags[z] = ok & (opaque_upto[i1 + 1] - opaque_upto[i0] > 0)
-    return flags
+        rows = (-1, cy, block, cx, block)
+        bmin[kz, ky : ky + cy, kx : kx + cx] = (
+            np.pad(mins, pad, mode="edge").reshape(rows).min(axis=(0, 2, 4))
+        )
+        bmax[kz, ky : ky + cy, kx : kx + cx] = (
+            np.pad(maxs, pad, mode="edge").reshape(rows).max(axis=(0, 2, 4))
+        )
+    return bmin, bmax
+
+
+def opaque_blocks(bmin, bmax, tf):
+    """Flags of the blocks whose value range [bmin, bmax] the transfer function gives some
+    opacity: conservative (a block counts if any value between its min and max could be
+    opaque); a block without a finite voxel (min > max) counts as transparent."""
+    table = np.asarray(tf.table, np.float64)
+    opaque = table[:, 3] > 0
+    if not opaque.any():
+        return np.zeros(bmin.shape, bool)
+    n = len(table)
+    lo_v, hi_v = (float(v) for v in tf.value_range)
+    scale = (n - 1) / (hi_v - lo_v)
+    # A range [a, b] of table positions is visible where an opaque entry lies in it.
+    opaque_upto = np.concatenate([[0], np.cumsum(opaque)])
+    ok = bmin <= bmax
+    i0 = np.floor(np.clip((np.where(ok, bmin, lo_v) - lo_v) * scale, 0, n - 1)).astype(int)
+    i1 = np.ceil(np.clip((np.where(ok, bmax, lo_v) - lo_v) * scale, 0, n - 1)).astype(int)
+    return ok & (opaque_upto[i1 + 1] - opaque_upto[i0] > 0)
+
+
+def visible_blocks(volume, tf, block: int):
+    """Flags (bz, by, bx) of the blocks of `block`^3 voxels the transfer function gives
+    some opacity (opaque_blocks of block_ranges); non-finite voxels are ignored."""
+    return opaque_blocks(*block_ranges(volume.data, block), tf)
 
 
 def visible_points(volume, tf) -> np.ndarray | None:
@@ -64,6 +90,13 @@ def visible_points(volume, tf) -> np.ndarray | None:
     the transfer function shows), or None where it shows nothing."""
     block = block_size(volume)
     flags = visible_blocks(volume, tf, block)
+    return corner_points(flags, block, volume.dims, volume.index_to_world)
+
+
+def corner_points(flags, block: int, dims, index_to_world) -> np.ndarray | None:
+    """World positions of the corners of the flagged blocks of `block`^3 voxels of a
+    volume of `dims` voxels (x, y, z) placed by `index_to_world` (4 x 4), or None where
+    none is flagged."""
     if not flags.any():
         return None
     # A lattice corner is used where any of the (up to) 8 blocks around it is visible.
@@ -76,9 +109,9 @@ def visible_points(volume, tf) -> np.ndarray | None:
                     dz : dz + corner.shape[0], dy : dy + corner.shape[1], dx : dx + corner.shape[2]
                 ]
     k, j, i = np.nonzero(corner)
-    dims = np.array(volume.dims, np.float64) - 1.0
-    q = np.minimum(np.stack([i, j, k], axis=1) * float(block), dims)
-    m = volume.index_to_world
+    last = np.array(dims, np.float64) - 1.0
+    q = np.minimum(np.stack([i, j, k], axis=1) * float(block), last)
+    m = index_to_world
     return q @ m[:3, :3].T + m[:3, 3]
 
 

@@ -23,6 +23,7 @@ from ._camera import LightFieldCamera
 from ._stream import Frame, Renderer
 from ._transfer import TransferSpec, percentile_range, preset_names
 from .distributed import render as render_distributed
+from .distributed import slabs
 from .io.devices import NAMES, display
 from .io.readers import detect_format, expand_pattern
 from .io.writers import QuiltVideoWriter, quilt_filename, quilt_layout
@@ -451,7 +452,7 @@ def _output_stem(args, formats, rig, count, comm) -> str:
     return stem
 
 
-def _camera(args, rig, volume, tf=None):
+def _camera(args, rig, volume, tf=None, content=None):
     baseline = None
     if args.baseline is not None:
         baseline = (args.baseline, args.baseline if rig.views[1] > 1 else 0.0)
@@ -469,6 +470,7 @@ def _camera(args, rig, volume, tf=None):
         focus=args.focus,
         up=args.up,
         tf=tf,  # frames what the transfer function shows
+        content=content,
     )
 
 
@@ -490,6 +492,44 @@ def _distributed_frames(args, volumes, cam, tf, comm, count):
             cam,
             tf,
             volume=volume,
+            comm=comm,
+            brick_size=args.brick_size,
+            timeout=args.stall_timeout,
+            agree_on={"steps": count},
+            **opts,
+        )
+        if lf is not None:
+            yield Frame(index=index, timestamp=time.time(), light_field=lf, timings={})
+
+
+def _slab_steps(args, files, comm):
+    """Under --distributed, an ADIOS2 stream read as each rank's slab of every step
+    (distributed/slabs.py: no rank holds a whole step); None for any other input."""
+    if comm is None or files is not None or args.scene is not None:
+        return None
+    if stream_cli.split_uri(args.input)[0] != "adios2":
+        return None
+
+    def open_source(box):
+        return stream_cli.open_stream(args, mode="lossless", box=box)
+
+    steps = slabs.SlabStream(open_source, comm, args.brick_size, ghost=1 if args.shading else 0)
+    return itertools.islice(steps, PREVIEW_STEPS) if args.preview else iter(steps)
+
+
+def _slab_frames(args, steps, cam, tf, comm, count):
+    """As _distributed_frames, for the ranks' slabs of each step."""
+    opts = dict(
+        step=args.step, ert=args.ert, shading=True if args.shading else None, jitter=args.jitter
+    )
+    for index, slab in enumerate(steps):
+        lf = render_distributed(
+            cam,
+            tf,
+            block=slab.block.data,
+            block_lo=slab.lo,
+            cells=slab.cells,
+            grid=slab.grid,
             comm=comm,
             brick_size=args.brick_size,
             timeout=args.stall_timeout,
@@ -534,10 +574,18 @@ def run(args) -> int:
     t0 = time.perf_counter()
     count, frame_time = _step_count(args, files)
     name = _output_stem(args, formats, rig, count, comm)
-    first, volumes = _first_step(args, files)
     value_range = tuple(args.range) if args.range else None
-    tf = tf_spec.build(value_range, lambda: percentile_range(first.data))
-    cam = _camera(args, rig, first, tf)
+    slab_steps = _slab_steps(args, files, comm)
+    if slab_steps is not None:  # each rank holds its slab: the ranks frame the step together
+        first_slab = next(iter(slab_steps))
+        slab_steps = itertools.chain([first_slab], slab_steps)
+        tf = tf_spec.build(value_range, lambda: slabs.value_range(first_slab, comm))
+        content = slabs.visible_points(first_slab, tf, comm)
+        cam = _camera(args, rig, slabs.outline(first_slab), tf, content=content)
+    else:
+        first, volumes = _first_step(args, files)
+        tf = tf_spec.build(value_range, lambda: percentile_range(first.data))
+        cam = _camera(args, rig, first, tf)
     renderer = Renderer(cam, tf, **_render_options(args))
 
     # Not given: grids and views keep their alpha; quilts and videos go on black, as the
@@ -566,7 +614,9 @@ def run(args) -> int:
     cast = video.path if video is not None else None  # the file --cast shows
     desc = "render+encode" if video is not None else "render"
     try:
-        if comm is not None:
+        if slab_steps is not None:
+            frame_source = _slab_frames(args, slab_steps, cam, tf, comm, count)
+        elif comm is not None:
             frame_source = _distributed_frames(args, volumes, cam, tf, comm, count)
         elif count == 1 and video is None:
             # One long render: the core counts its rows or bricks, so the bar moves within it.
@@ -616,10 +666,14 @@ def run(args) -> int:
             video.__exit__(RuntimeError, None, None)  # stop the encoder, keep the error
     if not writer:
         return 0
+    where = f"{stats.get('method')} on {stats.get('backend')}"
+    if "distributed" in stats:
+        held = max(r["block_voxels"] for r in stats["ranks"]) / stats["distributed"]["voxels"]
+        where += f", {len(stats['ranks'])} ranks, each holding at most {held:.0%} of a step"
     print(
         f"rendered {frames} step(s) of {cam.views[0]}x{cam.views[1]} views of "
         f"{cam.view_size[0]}x{cam.view_size[1]} px in {time.perf_counter() - t0:.1f} s "
-        f"({stats.get('method')} on {stats.get('backend')}) to {args.out}/ as {name}*"
+        f"({where}) to {args.out}/ as {name}*"
     )
     if bridge is not None and cast is not None:
         bridge.cast(cast, cols, rows, rig.aspect, cols * rows)

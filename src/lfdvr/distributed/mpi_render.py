@@ -214,6 +214,7 @@ def render(
     mine = {
         "rank": rank,
         "box": (box.lo, box.hi),
+        "block_voxels": int((volume.data if volume is not None else block).size),  # held
         "t_split": t_split - t_start,
         "t_render": t_render - t_split,
         "cpu_render": cpu_render,
@@ -239,7 +240,7 @@ def render(
         t_total=time.perf_counter() - t_start,
         method="bricked",
         backend="cpu",
-        distributed={"ranks": size, "tile": tile},
+        distributed={"ranks": size, "tile": tile, "voxels": math.prod(grid.shape)},
         brick_size=settings.brick_size,
         leaf_skip=settings.leaf_size > 0,
         leaf_size=settings.leaf_size,

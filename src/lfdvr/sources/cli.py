@@ -92,8 +92,9 @@ def check(args, error) -> bool:
     return True
 
 
-def open_stream(args, mode: str):
-    """The source INPUT names, in `mode` ("lossless" or "latest")."""
+def open_stream(args, mode: str, box=None):
+    """The source INPUT names, in `mode` ("lossless" or "latest"); `box` (ADIOS2 only) is
+    the selection each step is read through."""
     from ..progress import log
 
     kind, target = split_uri(args.input)
@@ -109,6 +110,7 @@ def open_stream(args, mode: str):
             params=args.params,
             timeout=args.timeout,
             mode=mode,
+            box=box,
         )
     log(f"connecting to {args.input}")
     return open_uri(args.input, device=args.igtl_device, timeout=args.timeout, mode=mode)
