@@ -3,7 +3,7 @@ as a process of their own on loopback, bounded in time; lfdvr reads in this proc
 
 - a lossless SST stream renders as the same arrays rendered from memory, step by step;
 - "latest" never holds back a writer that runs faster than the renders;
-- bad input (no such variable, 2D, complex, truncated BP5 files, a dead SST contact file,
+- bad input (no such variable, 2D, complex, truncated BP5 and BP4 files, a dead SST contact file,
   no writer at all) is one SourceError naming the path and the problem, and one line of
   `lfdvr render`;
 - OpenIGTLink images are placed by their IJK-to-world matrix (LPS) exactly as a Volume
@@ -166,21 +166,22 @@ def test_latest_mode_never_blocks_a_writer_faster_than_the_render(tmp_path, peer
 
 
 @needs_adios2
-def test_bp5_file_is_read_while_it_is_written(tmp_path, peers):
-    peers(PEERS, "adios2", "sim.bp", "--engine", "BP5", "--steps", "5", "--sleep", "0.2")
-    source = lfdvr.sources.adios2(tmp_path / "sim.bp", "U", engine="BP5", timeout=30)
+@pytest.mark.parametrize("engine", ["BP5", "BP4"])
+def test_a_bp_file_is_read_while_it_is_written(tmp_path, peers, engine):
+    peers(PEERS, "adios2", "sim.bp", "--engine", engine, "--steps", "5", "--sleep", "0.2")
+    source = lfdvr.sources.adios2(tmp_path / "sim.bp", "U", engine=engine, timeout=30)
     got = [v.data.copy() for v in source]
     assert len(got) == 5 and source.end_reason == "end of stream"
     for k, data in enumerate(got):
         np.testing.assert_array_equal(data, step_array(k))
 
 
-def _bp5(path, **variables):
+def _bp5(path, engine="BP5", **variables):
     import adios2
 
     ad = adios2.Adios()
     io = ad.declare_io(f"w{time.monotonic_ns()}")
-    io.set_engine("BP5")
+    io.set_engine(engine)
     with adios2.Stream(io, str(path), "w") as out:
         for k in range(3):
             out.begin_step()
@@ -243,6 +244,15 @@ def _bad_inputs(tmp):
     ):
         path = _bp5(tmp / f"t-{name}-{size}.bp", U=good)
         yield f"truncated {name}", _truncate(path, name, size), problem
+    for name, size, problem in (  # BP4, the default engine of ADIOS2 before 2.9
+        ("data.0", 100, "data.0 is truncated: step 0's data reach byte"),
+        ("data.0", 8000, "data.0 is truncated: step 1's data reach byte"),
+        ("data.0", 40, "the data files are truncated: step 0's group at byte 64 is in none"),
+        ("md.0", 100, "md.0 is truncated: step 0's metadata end at byte"),
+        ("md.idx", 80, "its index md.idx ends inside a record"),
+    ):
+        path = _bp5(tmp / f"t4-{name}-{size}.bp", engine="BP4", U=good)
+        yield f"truncated BP4 {name}", _truncate(path, name, size), problem
     dead = tmp / "dead.bp"
     (tmp / "dead.bp.sst").write_text(
         "#ADIOS2-SST v0\n0x5589d2c1a9a0:AAMAAJTJ8o3rugAAATkCmAICAMDe\n"

@@ -3,7 +3,7 @@
 The wheel's Python bindings hold the interpreter inside every call, so nothing here
 waits inside ADIOS2: steps are polled (`begin_step` with no timeout) with sleeps between
 the polls, the SST contact file is awaited before the engine opens, and each BP5 step is
-checked against its files before it is read (see _bp5.py).
+checked against its files before it is read (see _bp5.py, _bp4.py).
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ import numpy as np
 from .. import _memory
 from .._volume import Volume
 from ..io.readers._common import nbytes_of
+from ._bp4 import BP4Index, is_bp4
 from ._bp5 import BP5Index, is_bp5
 from ._common import POLL, SourceError, StreamSource, as_samples, check_timeout, require
 
@@ -129,7 +130,7 @@ class ADIOS2Source(StreamSource):
         self.grid: dict | None = None  # the whole variable's shape, spacing, origin (last step)
         self._stream = None
         self._io = None
-        self._index: BP5Index | None = None
+        self._index: BP5Index | BP4Index | None = None
         self._opened = False
         self._lock = threading.RLock()
         self.format = "ADIOS2 SST stream" if self.engine == "SST" else "ADIOS2 BP file"
@@ -167,13 +168,14 @@ class ADIOS2Source(StreamSource):
             if not self._await(lambda: os.path.exists(self.path), "no such file appeared"):
                 return False
             params.setdefault("OpenTimeoutSecs", "5")
-            if os.path.isdir(self.path) and is_bp5(self.path) and "SelectSteps" not in params:
+            bp5 = os.path.isdir(self.path) and is_bp5(self.path)
+            if (bp5 or is_bp4(self.path)) and "SelectSteps" not in params:
                 index = os.path.join(self.path, "md.idx")
                 t0 = time.monotonic()  # a writer that has just begun writes the header soon
                 while os.path.getsize(index) < 64 and time.monotonic() - t0 < 2.0:
                     if not self._wait(0.05):
                         return False
-                self._index = BP5Index(self.path)
+                self._index = BP5Index(self.path) if bp5 else BP4Index(self.path)
             elif not os.path.isdir(self.path) and self.engine in ("BP5", "BPFile"):
                 self._fail("not a BP4/BP5 folder (a BP file is a folder holding md.idx)")
         try:
