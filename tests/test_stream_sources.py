@@ -416,3 +416,44 @@ def test_igtl_latest_mode_and_a_quiet_sender(tmp_path, peers):
         time.sleep(0.2)
     assert 1 <= len(volumes) < 15 and source.dropped > 0
     assert source.end_reason == "timeout"
+
+
+def _serve_once(payloads):
+    """A one-connection OpenIGTLink server on loopback sending `payloads`; its port."""
+    import threading
+
+    server = socket.create_server(("127.0.0.1", 0))
+    port = server.getsockname()[1]
+
+    def run():
+        conn, _ = server.accept()
+        with conn:
+            for p in payloads:
+                conn.sendall(p)
+            time.sleep(2)  # keep the connection while the client reads
+        server.close()
+
+    threading.Thread(target=run, daemon=True).start()
+    return port
+
+
+@needs_pyigtl
+def test_an_igtl_image_that_fails_its_crc_is_an_error_not_a_picture():
+    import pyigtl
+
+    image = np.arange(4 * 5 * 6, dtype=np.uint8).reshape(4, 5, 6)
+    good = bytearray(pyigtl.ImageMessage(image, device_name="US").pack())
+    bad = bytearray(good)
+    bad[-1] ^= 0x01  # one voxel bit flipped on the way
+    port = _serve_once([bytes(good), bytes(bad)])
+    source = lfdvr.sources.igtl("127.0.0.1", port, timeout=10, mode="lossless")
+    np.testing.assert_array_equal(next(source).data, image)
+    with pytest.raises(SourceError, match="fails its CRC-64 check"):
+        next(source)
+    source.close()
+    unchecked = bytearray(bad)
+    unchecked[50:58] = bytes(8)  # a sender that computes no CRC sends 0
+    port = _serve_once([bytes(unchecked)])
+    source = lfdvr.sources.igtl("127.0.0.1", port, timeout=10, mode="lossless")
+    assert next(source).data.reshape(-1)[-1] == image.reshape(-1)[-1] ^ 1
+    source.close()

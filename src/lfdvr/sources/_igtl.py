@@ -2,12 +2,16 @@
 
 lfdvr is the client: it connects to the sender's server socket, reads messages (pyigtl
 decodes them) and keeps the IMAGE messages of one device. A sender that stops is waited
-for and reconnected to; a message that is not an image of that device is skipped.
+for and reconnected to; a message that is not an image of that device is skipped. An
+image's body is checked against the header's CRC-64 (pyigtl does not check it): a
+mismatch means the sender and lfdvr no longer agree on the bytes, and is an error rather
+than a picture of the wrong voxels. A CRC of 0 is a sender that computes none.
 """
 
 from __future__ import annotations
 
 import socket
+import struct
 import time
 
 import numpy as np
@@ -110,6 +114,7 @@ class IGTLSource(StreamSource):
         if not self._recv_into(memoryview(header), started=False):
             return None
         fields = self._pyigtl.MessageBase.parse_header(bytes(header))
+        fields["crc"] = struct.unpack_from(">Q", header, HEADER_SIZE - 8)[0]
         if fields["header_version"] not in (1, 2):
             self._fail(
                 f"the sender speaks no OpenIGTLink (header version {fields['header_version']})"
@@ -149,10 +154,24 @@ class IGTLSource(StreamSource):
                 continue
             if self.device is None:
                 self.device = name  # the first image's device, from now on
+            self._check_crc(fields, body)
             volume = self._volume(fields, body)
             self.received += 1
             return volume, float(fields["timestamp"]), self.received - 1
         return None
+
+    def _check_crc(self, fields, body):
+        if fields["crc"] == 0:
+            return
+        from pyigtl.messages import CRC64
+
+        computed = CRC64(body)
+        if computed != fields["crc"]:
+            self._fail(
+                f"an IMAGE message of {fields['device_name']!r} fails its CRC-64 check (sent "
+                f"{fields['crc']:#018x}, its {len(body)} bytes give {computed:#018x}): the "
+                "stream is corrupt or out of step"
+            )
 
     def _volume(self, fields, body) -> Volume:
         name = fields["device_name"]
