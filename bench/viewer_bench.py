@@ -219,25 +219,38 @@ DRAG_WAIT_JS = """([side, f0]) => {
 }"""
 
 
-def _drags(page, side, n):
-    """An opacity point of the TF editor dragged in `n` moves, each timed from its pointer
-    event to the first pixels drawn with it (the page: the view shown; the server: a frame
-    at the reduced size it renders while a drag lasts)."""
+#: The page's renderer has nothing left to draw.
+IDLE_JS = (
+    "!lfv.client.busy && !lfv.client.want && !lfv.client.refine && lfv.client.then.length === 0"
+)
+
+
+def _drags(page, side, n, what):
+    """A drag in `n` moves, each timed from its pointer event to the first pixels drawn
+    with it (the page: the view shown; the server: a frame at the reduced size it renders
+    while a drag lasts). `what`: "tf" drags an opacity point of the TF editor up, "orbit"
+    drags across the view (the rig turns)."""
+    target = "#tf" if what == "tf" else "#view"
     page.evaluate(
-        "window.benchT0 = null; document.getElementById('tf').addEventListener('pointermove', "
-        "() => { window.benchT0 = performance.now(); }, {capture: true})"
+        f"window.benchT0 = null; document.querySelector('{target}').addEventListener("
+        "'pointermove', () => { window.benchT0 = performance.now(); }, {capture: true})"
     )
-    box = page.locator("#tf").bounding_box()
-    x, a = page.evaluate("lfv.state.tf.points[3]")
-    px, py = box["x"] + x * box["width"], box["y"] + (1 - a) * box["height"]
+    box = page.locator(target).bounding_box()
+    if what == "tf":
+        x, a = page.evaluate("lfv.state.tf.points[3]")
+        px, py = box["x"] + x * box["width"], box["y"] + (1 - a) * box["height"]
+        step = (0, -4)
+    else:
+        px, py = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+        step = (4, 0)
     page.mouse.move(px, py)
     page.mouse.down()
     times = []
     for k in range(1, n + 1):
-        print(f"  {side}: TF drag {k} of {n}", file=sys.stderr, flush=True)
+        print(f"  {side}: {what} drag {k} of {n}", file=sys.stderr, flush=True)
         f0 = page.evaluate("lfv.frames")
         page.evaluate("window.benchT0 = null")
-        page.mouse.move(px, py - 4 * k)
+        page.mouse.move(px + step[0] * k, py + step[1] * k)
         handle = page.wait_for_function(DRAG_WAIT_JS, arg=[side, f0], timeout=120_000)
         times.append(handle.json_value())
     page.mouse.up()
@@ -270,7 +283,9 @@ def _side(page, side, seconds, edits, presets):
         a, b = page.evaluate(EDIT_JS, [presets[k % len(presets)], side])
         first.append(a)
         full.append(b)
-    drags = _drags(page, side, edits)
+    drags = _drags(page, side, edits, "tf")
+    page.wait_for_function(IDLE_JS if side == "client" else "true", timeout=600_000, polling=250)
+    orbits = _drags(page, side, edits, "orbit")
     sizes = [v for v in sizes if v]
 
     def med(vals):
@@ -284,6 +299,7 @@ def _side(page, side, seconds, edits, presets):
         "preset_to_pixels_ms_median": med(first),
         "preset_to_all_views_ms_median": med(full),
         "tf_drag_to_pixels_ms_median": med(drags),
+        "orbit_drag_to_pixels_ms_median": med(orbits),
     }
 
 
@@ -313,11 +329,7 @@ def compare(args, argv) -> int:
             client = _side(page, "client", args.seconds, args.edits, presets)
             # (switched once the page's last render is done: a device destroyed in the middle
             # of a long dispatch holds a software adapter's GPU process up)
-            idle = (
-                "!lfv.client.busy && !lfv.client.want && !lfv.client.refine"
-                " && lfv.client.then.length === 0"
-            )
-            page.wait_for_function(idle, timeout=600_000, polling=250)
+            page.wait_for_function(IDLE_JS, timeout=600_000, polling=250)
             page.evaluate("lfv.client.fallback('benchmark: server frames now')")
             page.wait_for_function("lfv.frames > 0", timeout=120_000)
             server = _side(page, "server", args.seconds, args.edits, presets)
@@ -345,6 +357,7 @@ def compare(args, argv) -> int:
         ("TF preset to pixels (ms)", "preset_to_pixels_ms_median"),
         ("TF preset to every view (ms)", "preset_to_all_views_ms_median"),
         ("TF drag to pixels (ms)", "tf_drag_to_pixels_ms_median"),
+        ("orbit drag to pixels (ms)", "orbit_drag_to_pixels_ms_median"),
     ]
     print(f"\n{'':34}{'client (' + adapter + ')':>40}{'server (' + args.backend + ')':>20}")
     for name, key in rows:
