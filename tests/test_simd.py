@@ -236,8 +236,12 @@ def test_changing_the_set_during_renders_changes_no_image():
 # outer rows each y- or z-shifted value adds, wherever each shifted position
 # lies in the neighbouring cell. Lanes where one does not (the domain's faces,
 # where the positions are clamped, and rounding edges, where q + 1 rounds onto
-# the next integer) take the full trilinear value instead. These scenes take
-# random voxels, so that any voxel read from a wrong row or column shows.
+# the next integer) take the full trilinear value instead. A packet whose
+# lanes all have their y- and z-shifted cells as neighbours reads those eight
+# rows from one copy of the cells' indices; a packet with a lane at a face or
+# a rounding edge reads them per shifted value. These scenes take random
+# voxels, so that any voxel read from a wrong row or column shows, on either
+# path.
 
 
 def _random_volume(shape, seed, **kw):

@@ -181,19 +181,21 @@ struct Sampler {
         return V::select(rest, v, Z ? value(qx, qy, w, rest) : value(qx, w, qz, rest));
     }
 
-    // value_shifted in the lanes `ok` of m where w's cell is c's plus d (anything elsewhere).
+    // w's cell along the moved axis (value_shifted's), its blend fw, and
+    // the lanes of m where that cell is c's plus d.
     template <bool Z>
-    __attribute__((always_inline)) F in_cells(const Cell& c, F w, int d, M m, M& ok) const {
+    __attribute__((always_inline)) M shifted_cell(const Cell& c, F w, int d, M m, F& fw) const {
         const I k = V::min(V::max(V::floor_i(w), V::i(0)), Z ? hiz : hiy);
-        const F fw = V::sub(w, V::to_f(k));
-        ok = V::both(m, V::eq(k, V::add(Z ? c.l : c.j, V::i(d))));
-        const int along = Z ? sz : sy, across = Z ? sy : sz;
+        fw = V::sub(w, V::to_f(k));
+        return V::both(m, V::eq(k, V::add(Z ? c.l : c.j, V::i(d))));
+    }
+
+    // value_shifted's value from c's rows and the two new rows n0, n1 (at
+    // the other axis' lower and upper index) blended along x.
+    template <bool Z>
+    __attribute__((always_inline)) static F shifted_value(const Cell& c, F fw, int d, F n0, F n1) {
         // The rows at the moved axis' lower and upper index (lo, hi) and at
-        // the other axis' lower and upper index (0, 1); the two new ones at
-        // `along` twice (d > 0) or once back (d < 0) from the cell, and `across`.
-        F n[4];
-        V::row_pairs(ok, p, V::add(c.cell, V::i(d > 0 ? 2 * along : -along)), across, n);
-        const F n0 = lerp(n[0], n[1], c.fx), n1 = lerp(n[2], n[3], c.fx);
+        // the other axis' lower and upper index (0, 1).
         F lo0, lo1, hi0, hi1;
         if (d > 0) {
             lo0 = Z ? c.c01 : c.c10, lo1 = c.c11;
@@ -205,6 +207,50 @@ struct Sampler {
         // value()'s order: along y first, then z.
         return Z ? lerp(lerp(lo0, lo1, c.fy), lerp(hi0, hi1, c.fy), fw)
                  : lerp(lerp(lo0, hi0, fw), lerp(lo1, hi1, fw), c.fz);
+    }
+
+    // The first of value_shifted's new rows: `along` twice (d > 0) or once
+    // back (d < 0) from the cell; the second is `across` from it.
+    template <bool Z>
+    __attribute__((always_inline)) int shifted_row(int d) const {
+        return d > 0 ? 2 * (Z ? sz : sy) : -(Z ? sz : sy);
+    }
+
+    // value_shifted in the lanes `ok` of m where w's cell is c's plus d (anything elsewhere).
+    template <bool Z>
+    __attribute__((always_inline)) F in_cells(const Cell& c, F w, int d, M m, M& ok) const {
+        F fw;
+        ok = shifted_cell<Z>(c, w, d, m, fw);
+        F n[4];
+        V::row_pairs(ok, p, V::add(c.cell, V::i(shifted_row<Z>(d))), Z ? sy : sz, n);
+        return shifted_value<Z>(c, fw, d, lerp(n[0], n[1], c.fx), lerp(n[2], n[3], c.fx));
+    }
+
+    // The y- and z-shifted values' central differences (gradient's gy, gz)
+    // where, in every lane of m, all four shifted cells are c's neighbours
+    // (false, and gy, gz unset, where not): then their eight new rows are
+    // read from one copy of the cells' indices (V::rows_at), not four.
+    __attribute__((always_inline)) bool yz_in_cells(F qy, F qz, M m, const Cell& c, F& gy, F& gz) const {
+        const F one = V::f(1.0f);
+        F fyp, fym, fzp, fzm;
+        const M ok = V::both(V::both(shifted_cell<false>(c, clamp(V::add(qy, one), hy), 1, m, fyp),
+                                     shifted_cell<false>(c, clamp(V::sub(qy, one), hy), -1, m, fym)),
+                             V::both(shifted_cell<true>(c, clamp(V::add(qz, one), hz), 1, m, fzp),
+                                     shifted_cell<true>(c, clamp(V::sub(qz, one), hz), -1, m, fzm)));
+        const unsigned in = V::bits(m);
+        if (LFDVR_RARELY(in == 0 || V::bits(ok) != in)) return false;  // rows_at needs a lane of m
+        const int yp = shifted_row<false>(1), ym = shifted_row<false>(-1);
+        const int zp = shifted_row<true>(1), zm = shifted_row<true>(-1);
+        const int rows[8] = {yp, yp + sz, ym, ym + sz, zp, zp + sy, zm, zm + sy};
+        F n[16];
+        V::rows_at(m, p, c.cell, rows, n);
+        F r[8];
+        for (int i = 0; i < 8; ++i) r[i] = lerp(n[2 * i], n[2 * i + 1], c.fx);
+        gy = over(V::sub(shifted_value<false>(c, fyp, 1, r[0], r[1]), shifted_value<false>(c, fym, -1, r[2], r[3])),
+                  two_sy, inv_two_sy);
+        gz = over(V::sub(shifted_value<true>(c, fzp, 1, r[4], r[5]), shifted_value<true>(c, fzm, -1, r[6], r[7])),
+                  two_sz, inv_two_sz);
+        return true;
     }
 
     // not_finite(v) is false.
@@ -266,6 +312,7 @@ struct Sampler {
             xp = value(px, qy, qz, m), xm = value(mx, qy, qz, m);
         }
         gx = over(V::sub(xp, xm), two_sx, inv_two_sx);
+        if (xs && yz_in_cells(qy, qz, m, c, gy, gz)) return;
         gy = over(V::sub(value_shifted<false>(qx, qy, qz, clamp(V::add(qy, one), hy), m, c, 1),
                          value_shifted<false>(qx, qy, qz, clamp(V::sub(qy, one), hy), m, c, -1)),
                   two_sy, inv_two_sy);

@@ -122,6 +122,17 @@ struct Avx2Ops {
         r[2] = _mm256_and_ps(_mm256_shuffle_ps(ab1, cd1, _MM_SHUFFLE(1, 0, 1, 0)), fm);
         r[3] = _mm256_and_ps(_mm256_shuffle_ps(ab1, cd1, _MM_SHUFFLE(3, 2, 3, 2)), fm);
     }
+    // The x-pairs of the 8 rows at cell + rows[r] (c[2r], c[2r + 1]), one
+    // copy of the indices for all: lanes outside m (not empty) read the
+    // first lane of m's rows instead (values they do not use).
+    LFDVR_OPS void rows_at(M m, const float* base, I cell, const int* rows, F* c) {
+        const int first = __builtin_ctz(bits(m));
+        const I own = _mm256_permutevar8x32_epi32(cell, _mm256_set1_epi32(first));
+        alignas(32) int e[8];
+        _mm256_store_si256((__m256i*)e, _mm256_blendv_epi8(own, cell, m));
+        const F all = _mm256_castsi256_ps(_mm256_set1_epi32(-1));
+        for (int r = 0; r < 8; ++r) pairs(base + rows[r], e, all, c[2 * r], c[2 * r + 1]);
+    }
     // The x-pairs of two rows at `at` and at + across (c[0], c[1] and c[2],
     // c[3]) in the lanes of m, one store of the indices for both. Lanes
     // outside m read the block's first cell.
@@ -292,6 +303,10 @@ struct Avx512Ops {
             gather_pair(m, base - 1, at, r[4 * k], r[4 * k + 1]);
             gather_pair(m, base + 1, at, r[4 * k + 2], r[4 * k + 3]);
         }
+    }
+    // The x-pairs of the 8 rows at cell + rows[r] (c[2r], c[2r + 1]) in the lanes of m.
+    LFDVR_OPS void rows_at(M m, const float* base, I cell, const int* rows, F* c) {
+        for (int r = 0; r < 8; ++r) gather_pair(m, base + rows[r], cell, c[2 * r], c[2 * r + 1]);
     }
     // The x-pairs of two rows at `at` and at + across, in the lanes of m.
     LFDVR_OPS void row_pairs(M m, const float* base, I at, int across, F* c) {
