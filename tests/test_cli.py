@@ -138,12 +138,12 @@ SCENE = ["render", "--scene", "heart", "--size", "16"]
     ],
 )
 def test_cli_mistakes_are_refused_before_any_work(argv, words, tmp_path, capsys, monkeypatch):
-    import lfdvr.render_cli
+    import lfdvr.cli.render
 
     def no_work(*a, **k):
         raise AssertionError("read or rendered before refusing")
 
-    monkeypatch.setattr(lfdvr.render_cli, "_first_step", no_work)
+    monkeypatch.setattr(lfdvr.cli.render, "_first_step", no_work)
     monkeypatch.chdir(tmp_path)
     assert main(argv + ["--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip()
@@ -190,7 +190,7 @@ def test_quilt_stills_from_quilt_and_device(argv, name, views, tmp_path):
 
 
 def test_device_sets_tile_size_and_view_cone(monkeypatch, tmp_path):
-    import lfdvr.render_cli as rc
+    import lfdvr.cli.render as rc
 
     seen = {}
     real = rc._camera
@@ -353,7 +353,7 @@ def test_a_module_can_register_a_subcommand(monkeypatch, capsys):
     import sys
     import types
 
-    import lfdvr.cli
+    from lfdvr.cli import commands
 
     mod = types.ModuleType("lfdvr_test_subcommand")
 
@@ -364,8 +364,8 @@ def test_a_module_can_register_a_subcommand(monkeypatch, capsys):
     mod.add_parser = add_parser
     monkeypatch.setitem(sys.modules, mod.__name__, mod)
     monkeypatch.setattr(
-        lfdvr.cli,
+        commands,
         "SUBCOMMAND_MODULES",
-        lfdvr.cli.SUBCOMMAND_MODULES + (mod.__name__, "lfdvr_no_such_module"),
+        commands.SUBCOMMAND_MODULES + (mod.__name__, "lfdvr_no_such_module"),
     )
     assert main(["hello"]) == 0 and capsys.readouterr().out.strip() == "hello"

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from calibration import write_calibration
 
-import lfdvr.render_cli as rc
+import lfdvr.cli.render as rc
 from lfdvr import outputs
 from lfdvr.cli import main
 
@@ -151,7 +151,7 @@ def test_a_missing_one_of_several_inputs_is_refused(tmp_path, capsys):
 
 def test_demo_refuses_an_earlier_demo_unless_overwrite(tmp_path, capsys):
     pytest.importorskip("imageio_ffmpeg")
-    from lfdvr.demo import demo_outputs
+    from lfdvr.cli.demo import demo_outputs
 
     (tmp_path / "supernova_grid_5x5.png").write_bytes(b"earlier")
     argv = ["demo", "--size", "12", "--steps", "1", "--out", str(tmp_path)]

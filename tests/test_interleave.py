@@ -552,7 +552,7 @@ def test_the_docs_list_the_display_table():
 def test_an_interrupted_write_leaves_nothing(tmp_path, monkeypatch):
     from PIL import Image
 
-    from lfdvr.interleave_cli import write_png
+    from lfdvr.cli.interleave import write_png
 
     def interrupted(self, *a, **kw):
         raise KeyboardInterrupt

@@ -1,5 +1,6 @@
 """The package's own imports: no module imports the package's face (`lfdvr/__init__.py`)
-from inside the package, and the modules' top-level imports hold no circle."""
+from inside the package, nothing outside the command line (`lfdvr/cli/`) imports it, and
+the modules' top-level imports hold no circle."""
 
 from __future__ import annotations
 
@@ -89,3 +90,17 @@ def test_the_top_level_imports_hold_no_circle():
         if m not in state:
             visit(m)
     assert not circles, "\n".join(circles)
+
+
+def test_only_the_command_line_imports_the_command_line():
+    """`lfdvr.cli` is the command line's own: the library under it never imports it."""
+    mods = modules()
+    offenders = []
+    for module, path in mods.items():
+        if module == "lfdvr.cli" or module.startswith("lfdvr.cli."):
+            continue
+        for target, names in imports(module, path, top_level_only=False):
+            subs = [f"{target}.{n}" for n in names] if names else [target]
+            if any(t == "lfdvr.cli" or t.startswith("lfdvr.cli.") for t in [target, *subs]):
+                offenders.append(f"{module} imports {target}")
+    assert not offenders, "\n".join(offenders)

@@ -554,7 +554,7 @@ def test_a_lost_device_falls_back(gpu_page, viewer):
 
 
 def test_the_render_option_on_the_command_line_and_in_python():
-    from lfdvr.cli import build_parser
+    from lfdvr.cli.commands import build_parser
 
     parser = build_parser()
     args = parser.parse_args(["view", "--scene", "supernova", "--render", "client"])

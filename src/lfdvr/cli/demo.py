@@ -10,10 +10,10 @@ from __future__ import annotations
 import os
 import time
 
-from . import io, outputs, scenes
-from ._camera import LightFieldCamera
-from ._stream import Renderer
-from ._transfer import TransferFunction
+from .. import io, outputs, scenes
+from .._camera import LightFieldCamera
+from .._stream import Renderer
+from .._transfer import TransferFunction
 from .progress import Progress
 
 QUILT_VIEWS = (48, 1)  # Looking Glass Portrait: 8 x 6 tiles, horizontal parallax only

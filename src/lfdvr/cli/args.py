@@ -119,7 +119,7 @@ def up_vector(text) -> tuple[float, float, float]:
 
 def colour(text):
     """An (r, g, b) in 0..1, or "none" (transparent)."""
-    from .io.writers import parse_color
+    from ..io.writers import parse_color
 
     try:
         rgb = parse_color(text)
@@ -133,8 +133,8 @@ def calibration_display(path, device=None):
     the rig takes when no other is named. An explicit `device` that is another display
     is a ValueError naming both; a serial of no known display gives None (and one line on
     stderr, unless `device` names the display)."""
-    from .io.devices import display
-    from .lenticular import Calibration
+    from ..io.devices import display
+    from ..lenticular import Calibration
 
     cal = Calibration.load(path)
     found = cal.display

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import argparse
 
-from ..cli_args import calibration_display, number, pair
 from ..io.devices import DISPLAYS
-from ..sources import cli as stream_cli
-from .rig import PRESETS
+from ..viewer.rig import PRESETS
+from . import sources as stream_cli
+from .args import calibration_display, number, pair
 
 VIEW_HEIGHT = 128  # default pixels per view: interactive on a CPU
 
@@ -106,10 +106,11 @@ def _refuse(message):
 def run(args) -> int:
     import time
 
+    from .. import viewer
     from .._camera import LightFieldCamera
-    from .api import starting_edit, view
-    from .calibration import load_calibration
-    from .timeline import Steps
+    from ..viewer.api import starting_edit
+    from ..viewer.calibration import load_calibration
+    from ..viewer.timeline import Steps
 
     if isinstance(args.input, list):  # INPUT...: none, one path or pattern, or a sequence
         args.input = args.input[0] if len(args.input) == 1 else args.input or None
@@ -138,7 +139,7 @@ def run(args) -> int:
     # lfdvr render's rig: the same view of the same data from both commands.
     cone = DISPLAYS[args.device].view_cone if args.device else None
     camera = LightFieldCamera.orbit(first, views=views, view_size=size, tf=tf, view_cone=cone)
-    handle = view(
+    handle = viewer.view(
         steps,
         camera,
         args.tf,

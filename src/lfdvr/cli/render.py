@@ -17,18 +17,18 @@ import types
 
 import numpy as np
 
-from . import _memory, io, outputs, scenes
-from . import cli_args as A
-from ._camera import LightFieldCamera
-from ._stream import Frame, Renderer
-from ._transfer import TransferSpec, percentile_range, preset_names
-from .distributed import render as render_distributed
-from .distributed import slabs
-from .io.devices import NAMES, display
-from .io.readers import detect_format, expand_pattern
-from .io.writers import QuiltVideoWriter, quilt_filename, quilt_layout
+from .. import _memory, io, outputs, scenes
+from .._camera import LightFieldCamera
+from .._stream import Frame, Renderer
+from .._transfer import TransferSpec, percentile_range, preset_names
+from ..distributed import render as render_distributed
+from ..distributed import slabs
+from ..io.devices import NAMES, display
+from ..io.readers import detect_format, expand_pattern
+from ..io.writers import QuiltVideoWriter, quilt_filename, quilt_layout
+from . import args as A
+from . import sources as stream_cli
 from .progress import Progress, log
-from .sources import cli as stream_cli
 
 FORMATS = ("grid", "views", "quilt", "exr", "npy", "mp4")
 QUILT_FORMATS = {"quilt", "mp4"}  # these need a horizontal-only rig
@@ -567,7 +567,7 @@ def run(args) -> int:
     writer = comm is None or comm.Get_rank() == 0  # the one process that writes and reports
     bridge = None
     if args.cast and writer:
-        from .bridge import Bridge
+        from ..bridge import Bridge
 
         bridge = Bridge()
         bridge.orchestration  # noqa: B018 - no Bridge: one line now, not after the render

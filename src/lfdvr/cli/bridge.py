@@ -7,8 +7,8 @@ import json
 import os
 import re
 
-from . import cli_args as A
-from .bridge import Bridge
+from ..bridge import Bridge
+from . import args as A
 
 QUILT_ASPECT = re.compile(r"_qs\d+x\d+a(\d+(?:\.\d+)?)", re.I)
 
@@ -40,7 +40,7 @@ def add_parser(subparsers):
 def quilt_of(path, columns=None, rows=None, aspect=None) -> tuple[int, int, float, int | None]:
     """(columns, rows, aspect, views) of a quilt file: the arguments, else its `_qsCxRaA`
     name or (for images) its metadata; a ValueError saying what is missing."""
-    from .interleave_cli import quilt_layout_of
+    from .interleave import quilt_layout_of
 
     views = None
     if columns is None or rows is None:
@@ -80,7 +80,7 @@ def run(args) -> int:
     elif args.bridge_command == "calibration":
         text = json.dumps(bridge.calibration(args.display), indent=1) + "\n"
         if args.output:
-            from .io.writers import atomic_output
+            from ..io.writers import atomic_output
 
             with atomic_output(args.output) as out:
                 out.file.write(text.encode())

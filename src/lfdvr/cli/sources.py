@@ -6,15 +6,15 @@ from __future__ import annotations
 import argparse
 import os
 
-from .. import cli_args as A
-from . import is_uri, open_uri, parse_igtl, split_uri
-from ._common import require
+from ..sources import is_uri, open_uri, parse_igtl, split_uri
+from ..sources._common import require
+from . import args as A
 
 OPTIONS = ("var", "engine", "params", "timeout", "igtl_device")
 
 
 def _engine(text) -> str:
-    from ._adios2 import ENGINES
+    from ..sources._adios2 import ENGINES
 
     name = ENGINES.get(str(text).upper())
     if name is None:
@@ -95,7 +95,7 @@ def check(args, error) -> bool:
 def open_stream(args, mode: str, box=None):
     """The source INPUT names, in `mode` ("lossless" or "latest"); `box` (ADIOS2 only) is
     the selection each step is read through."""
-    from ..progress import log
+    from .progress import log
 
     kind, target = split_uri(args.input)
     if kind == "adios2":

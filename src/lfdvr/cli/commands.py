@@ -8,14 +8,14 @@ import importlib
 import os
 import sys
 
-from . import _core
-from . import cli_args as A
-from ._machine import cache_bytes
-from ._params import default_brick_size
-from ._simd import simd_isa
-from ._version import __version__
-from .backends import cuda, webgpu
-from .bench import run_bench
+from .. import _core
+from .._machine import cache_bytes
+from .._params import default_brick_size
+from .._simd import simd_isa
+from .._version import __version__
+from ..backends import cuda, webgpu
+from ..bench import run_bench
+from . import args as A
 from .demo import run_demo
 
 USER_ERRORS = (
@@ -32,10 +32,10 @@ USER_ERRORS = (
 # Modules that add a subcommand with `add_parser(subparsers)` (each sets `func` on its parser);
 # a module that is not there (an optional part) is skipped.
 SUBCOMMAND_MODULES = (
-    "lfdvr.render_cli",
-    "lfdvr.viewer.cli",
-    "lfdvr.interleave_cli",
-    "lfdvr.bridge_cli",
+    "lfdvr.cli.render",
+    "lfdvr.cli.view",
+    "lfdvr.cli.interleave",
+    "lfdvr.cli.bridge",
 )
 
 
@@ -48,7 +48,7 @@ def cmd_demo(args) -> int:
 
 def cmd_info(args) -> int:
     if args.file:
-        from .file_info import describe, lines
+        from ..file_info import describe, lines
 
         inputs = args.file[0] if len(args.file) == 1 else list(args.file)
         for line in lines(describe(inputs, dataset=args.dataset), " ".join(args.file)):
@@ -94,7 +94,7 @@ def cmd_bench(args) -> int:
 
 
 def argv_is_cli() -> bool:
-    return os.path.basename(sys.argv[0]) in ("lfdvr", "__main__.py", "cli.py")
+    return os.path.basename(sys.argv[0]) in ("lfdvr", "__main__.py", "commands.py")
 
 
 def _add_demo(sub):

@@ -12,8 +12,8 @@ import tempfile
 
 import numpy as np
 
-from . import cli_args as A
-from . import lenticular
+from .. import lenticular
+from . import args as A
 
 QUILT_NAME = re.compile(r"_qs(\d+)x(\d+)", re.I)
 
@@ -70,7 +70,7 @@ def quilt_layout_of(path) -> tuple[int, int, int | None] | None:
     m = QUILT_NAME.search(os.path.basename(os.fspath(path)))
     meta = {}
     try:
-        from .io.writers import read_quilt_metadata
+        from ..io.writers import read_quilt_metadata
 
         meta = read_quilt_metadata(path)
     except (ValueError, OSError):
