@@ -56,6 +56,8 @@ from typing import Literal
 
 import numpy as np
 
+from .io.quilts import tile_origin
+
 Filter = Literal["nearest", "linear", "gaussian"]
 Sampling = Literal["linear", "nearest"]
 FILTERS = ("nearest", "linear", "gaussian")
@@ -499,7 +501,8 @@ def interleave(
         raise ValueError(f"a {Wq}x{Hq} quilt is too small for {columns}x{rows} tiles")
     planes = np.ascontiguousarray(np.moveaxis(q, 2, 0), dtype=np.float32).reshape(C, -1)
     k = np.arange(n)
-    origin = ((Hq - (k // columns + 1) * th) * Wq + (k % columns) * tw).astype(np.int64)
+    top, left = tile_origin(k, int(columns), int(rows), tw, th, quilt_height=Hq)
+    origin = (top * Wq + left).astype(np.int64)
     shift = float(focus) * (2.0 * (k + 0.5) / n - 1.0)  # per view, in tile widths
     dim_on = _dimming(cal, dimming)
 

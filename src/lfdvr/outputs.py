@@ -14,8 +14,8 @@ from __future__ import annotations
 import os
 import re
 
+from .io.quilts import quilt_filename
 from .io.readers import SUPPORTED
-from .io.writers import quilt_filename
 
 DEFAULT_STEM = "volume"  # an input whose name leaves nothing
 PREVIEW_SUFFIX = "_preview"  # `--preview` runs write beside the real outputs, not over them

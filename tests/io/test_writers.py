@@ -185,3 +185,27 @@ def test_write_exr_roundtrip(tmp_path):
 def test_write_npy(tmp_path):
     a = coded_views(2, 2)
     np.testing.assert_array_equal(np.load(write_npy(a, tmp_path / "lf.npy")), a)
+
+
+@pytest.mark.parametrize("cols, rows, aspect", [(8, 6, 0.75), (11, 6, 0.5625), (7, 7, 1.0)])
+def test_a_quilts_name_gives_back_its_layout_and_aspect(cols, rows, aspect):
+    from lfdvr.io.quilts import parse_quilt_name, quilt_filename
+
+    for ext in (".png", ".mp4"):
+        name = quilt_filename("/tmp/scan", cols, rows, aspect, ext)
+        assert parse_quilt_name(name) == (cols, rows, aspect)
+    assert parse_quilt_name("scan_qs8x6.png") == (8, 6, None)
+    assert parse_quilt_name("scan.png") is None
+
+
+def test_every_tile_of_a_quilt_is_where_its_view_is():
+    from lfdvr.io.quilts import tile_origin
+
+    views = np.random.default_rng(0).random((1, 7, 3, 4, 4)).astype(np.float32)
+    q = quilt(views, 3, 3)  # 7 views in 3x3 tiles: the top row is part empty
+    tops, lefts = tile_origin(np.arange(7), 3, 3, 4, 3)
+    for k in range(7):
+        np.testing.assert_array_equal(
+            q[tops[k] : tops[k] + 3, lefts[k] : lefts[k] + 4], views[0, k]
+        )
+    assert tile_origin(0, 3, 3, 4, 3) == (6, 0) and tile_origin(0, 3, 3, 4, 3, 10) == (7, 0)

@@ -5,12 +5,10 @@ from __future__ import annotations
 
 import json
 import os
-import re
 
 from ..bridge import Bridge
+from ..io.quilts import parse_quilt_name
 from . import args as A
-
-QUILT_ASPECT = re.compile(r"_qs\d+x\d+a(\d+(?:\.\d+)?)", re.I)
 
 
 def add_parser(subparsers):
@@ -52,10 +50,10 @@ def quilt_of(path, columns=None, rows=None, aspect=None) -> tuple[int, int, floa
             )
         columns, rows, views = layout
     if aspect is None:
-        m = QUILT_ASPECT.search(os.path.basename(path))
-        if not m:
+        named = parse_quilt_name(path)
+        if not named or named[2] is None:
             raise ValueError(f"{path}: no aspect in its name (_qsCxRaA); give --aspect")
-        aspect = float(m.group(1))
+        aspect = named[2]
     return int(columns), int(rows), float(aspect), views
 
 

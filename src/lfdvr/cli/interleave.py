@@ -7,15 +7,13 @@ from __future__ import annotations
 import argparse
 import contextlib
 import os
-import re
 import tempfile
 
 import numpy as np
 
 from .. import lenticular
+from ..io.quilts import parse_quilt_name
 from . import args as A
-
-QUILT_NAME = re.compile(r"_qs(\d+)x(\d+)", re.I)
 
 
 def add_parser(subparsers):
@@ -67,7 +65,7 @@ def add_parser(subparsers):
 
 def quilt_layout_of(path) -> tuple[int, int, int | None] | None:
     """(columns, rows, views or None) from a quilt's `_qsCxR` name or its LKG metadata."""
-    m = QUILT_NAME.search(os.path.basename(os.fspath(path)))
+    named = parse_quilt_name(path)
     meta = {}
     try:
         from ..io.writers import read_quilt_metadata
@@ -77,8 +75,8 @@ def quilt_layout_of(path) -> tuple[int, int, int | None] | None:
         pass
     views = meta.get("LKGNumViews") if isinstance(meta, dict) else None
     views = int(views) if isinstance(views, (int, float)) and views >= 1 else None
-    if m:
-        return int(m.group(1)), int(m.group(2)), views
+    if named:
+        return named[0], named[1], views
     try:
         return int(meta["LKGColumns"]), int(meta["LKGRows"]), views
     except (KeyError, TypeError, ValueError):

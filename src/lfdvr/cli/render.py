@@ -24,8 +24,9 @@ from .._transfer import TransferSpec, percentile_range, preset_names
 from ..distributed import render as render_distributed
 from ..distributed import slabs
 from ..io.devices import NAMES, display
+from ..io.quilts import quilt_filename, quilt_layout
 from ..io.readers import detect_format, expand_pattern
-from ..io.writers import QuiltVideoWriter, quilt_filename, quilt_layout
+from ..io.writers import QuiltVideoWriter
 from . import args as A
 from . import sources as stream_cli
 from .progress import Progress, log

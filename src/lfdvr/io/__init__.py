@@ -8,6 +8,7 @@ cannot be written raises :class:`WriteError`, an ``OSError`` naming the file and
 every writer leaves either the complete file or what was there before.
 """
 
+from .quilts import quilt_filename, quilt_layout
 from .readers import (
     SUPPORTED,
     ReadError,
@@ -22,8 +23,6 @@ from .writers import (
     WriteError,
     grid,
     quilt,
-    quilt_filename,
-    quilt_layout,
     read_quilt_metadata,
     to_uint8,
     write_exr,

@@ -36,7 +36,7 @@ from fractions import Fraction
 
 import numpy as np
 
-from .devices import layout_for_views
+from .quilts import quilt_filename, quilt_layout, tile_origin
 
 __all__ = [
     "WriteError",
@@ -231,41 +231,6 @@ def write_grid(images, path, *, background=None) -> str:
     return os.fspath(path)
 
 
-def quilt_layout(nviews, columns=None, rows=None, aspect=None) -> tuple[int, int]:
-    """(columns, rows) of a quilt for ``nviews`` views.
-
-    Explicit values win (one may be derived from the other). Otherwise the Looking
-    Glass grids (48 -> 8x6, 66 -> 11x6, 45 -> 5x9, 49 -> 7x7, 72 -> 8x9, 40 -> 8x5), else
-    the exact factorisation whose quilt is closest to square for view aspect
-    ``aspect`` (W/H, default 1).
-    """
-    n = int(nviews)
-    if n < 1:
-        raise ValueError("a quilt needs at least one view")
-    if columns is not None or rows is not None:
-        if columns is None:
-            columns = -(-n // int(rows))
-        if rows is None:
-            rows = -(-n // int(columns))
-        columns, rows = int(columns), int(rows)
-        if columns < 1 or rows < 1 or columns * rows < n:
-            raise ValueError(f"a {columns}x{rows} quilt cannot hold {n} views")
-        return columns, rows
-    known = layout_for_views(n)  # a display's own layout
-    if known is not None:
-        return known
-    asp = 1.0 if aspect is None else float(aspect)
-    best = None
-    for c in range(1, n + 1):
-        if n % c:
-            continue
-        r = n // c
-        score = abs(np.log(c * asp / r))
-        if best is None or score < best[0] - 1e-12:
-            best = (score, c, r)
-    return best[1], best[2]
-
-
 def quilt(images, columns=None, rows=None) -> np.ndarray:
     """A Looking Glass quilt (rows*H, columns*W, 4) from a horizontal-only rig.
 
@@ -284,20 +249,9 @@ def quilt(images, columns=None, rows=None) -> np.ndarray:
     cols, rws = quilt_layout(nu, columns, rows, aspect=W / H)
     out = np.zeros((rws * H, cols * W, C), dtype=np.float32)
     for k in range(nu):
-        c, r_up = k % cols, k // cols
-        top = (rws - 1 - r_up) * H
-        out[top : top + H, c * W : (c + 1) * W] = a[0, k]
+        top, left = tile_origin(k, cols, rws, W, H)
+        out[top : top + H, left : left + W] = a[0, k]
     return out
-
-
-def _fmt_aspect(aspect) -> str:
-    s = f"{float(aspect):.4f}".rstrip("0").rstrip(".")
-    return s or "0"
-
-
-def quilt_filename(stem, columns, rows, aspect, ext=".png") -> str:
-    """``{stem}_qs{columns}x{rows}a{aspect}{ext}``, aspect compact (0.75, 1, 1.7778)."""
-    return f"{os.fspath(stem)}_qs{int(columns)}x{int(rows)}a{_fmt_aspect(aspect)}{ext}"
 
 
 def _lkg_metadata(nviews, columns, rows, aspect) -> dict:

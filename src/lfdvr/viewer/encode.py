@@ -6,6 +6,8 @@ import io
 
 import numpy as np
 
+from ..io.quilts import tile_origin
+
 
 def layout(views, quilt: tuple[int, int] | None) -> dict:
     """Where each view sits in the atlas.
@@ -43,9 +45,9 @@ def atlas(images: np.ndarray, lay: dict) -> np.ndarray:
         return np.ascontiguousarray(views.transpose(0, 2, 1, 3, 4).reshape(nv * H, nu * W, 3))
     cols, rows = lay["cols"], lay["rows"]
     out = np.zeros((rows * H, cols * W, 3), np.uint8)
-    for k in range(nu):  # tile 0 bottom-left, left to right, then upward
-        top = (rows - 1 - k // cols) * H
-        out[top : top + H, (k % cols) * W : (k % cols + 1) * W] = views[0, k]
+    for k in range(nu):
+        top, left = tile_origin(k, cols, rows, W, H)
+        out[top : top + H, left : left + W] = views[0, k]
     return out
 
 
