@@ -21,13 +21,12 @@ from .. import _memory, io, outputs, scenes
 from .._camera import LightFieldCamera
 from .._stream import Frame, Renderer
 from .._transfer import TransferSpec, percentile_range, preset_names
-from ..distributed import render as render_distributed
-from ..distributed import slabs
 from ..io.devices import NAMES, display
 from ..io.quilts import quilt_filename, quilt_layout
 from ..io.readers import detect_format, expand_pattern
 from ..io.writers import QuiltVideoWriter
 from . import args as A
+from . import render_mpi as mpi
 from . import sources as stream_cli
 from .progress import Progress, log
 
@@ -480,91 +479,10 @@ def _single_frame(light_field):
     yield Frame(index=0, timestamp=time.time(), light_field=light_field, timings={})
 
 
-def _distributed_frames(args, volumes, cam, tf, comm, count):
-    """Each step rendered by all the ranks of `comm` (a collective per step, which first
-    checks that the ranks agree on the input, the options and the `count` of steps); the
-    frames come out on rank 0 only, the other ranks yield nothing."""
-
-    opts = dict(
-        step=args.step, ert=args.ert, shading=True if args.shading else None, jitter=args.jitter
-    )
-    for index, volume in enumerate(volumes):
-        lf = render_distributed(
-            cam,
-            tf,
-            volume=volume,
-            comm=comm,
-            brick_size=args.brick_size,
-            timeout=args.stall_timeout,
-            agree_on={"steps": count},
-            **opts,
-        )
-        if lf is not None:
-            yield Frame(index=index, timestamp=time.time(), light_field=lf, timings={})
-
-
-def _slab_steps(args, files, comm):
-    """Under --distributed, an ADIOS2 stream read as each rank's slab of every step
-    (distributed/slabs.py: no rank holds a whole step); None for any other input."""
-    if comm is None or files is not None or args.scene is not None:
-        return None
-    if stream_cli.split_uri(args.input)[0] != "adios2":
-        return None
-
-    def open_source(box):
-        return stream_cli.open_stream(args, mode="lossless", box=box)
-
-    steps = slabs.SlabStream(open_source, comm, args.brick_size, ghost=1 if args.shading else 0)
-    return itertools.islice(steps, PREVIEW_STEPS) if args.preview else iter(steps)
-
-
-def _slab_frames(args, steps, cam, tf, comm, count):
-    """As _distributed_frames, for the ranks' slabs of each step."""
-    opts = dict(
-        step=args.step, ert=args.ert, shading=True if args.shading else None, jitter=args.jitter
-    )
-    for index, slab in enumerate(steps):
-        lf = render_distributed(
-            cam,
-            tf,
-            block=slab.block.data,
-            block_lo=slab.lo,
-            cells=slab.cells,
-            grid=slab.grid,
-            comm=comm,
-            brick_size=args.brick_size,
-            timeout=args.stall_timeout,
-            agree_on={"steps": count},
-            **opts,
-        )
-        if lf is not None:
-            yield Frame(index=index, timestamp=time.time(), light_field=lf, timings={})
-
-
-def _world(args):
-    """MPI.COMM_WORLD for --distributed (None without it); a missing mpi4py is a usage error."""
-    if not args.distributed:
-        return None
-    if (
-        args.method != "bricked"
-        or args.backend in ("cuda", "webgpu")
-        or args.sampling == "hardware"
-    ):
-        args.parser.error("--distributed renders with the bricked renderer on the CPU")
-    try:
-        from mpi4py import MPI
-    except ImportError:
-        args.parser.error(
-            "--distributed needs mpi4py and an MPI: pip install 'lfdvr[mpi]', then "
-            "mpirun -n N lfdvr render ... --distributed"
-        )
-    return MPI.COMM_WORLD
-
-
 def run(args) -> int:
 
     formats, rig, tf_spec, files = _check(args)
-    comm = _world(args)
+    comm = mpi.world(args)
     writer = comm is None or comm.Get_rank() == 0  # the one process that writes and reports
     bridge = None
     if args.cast and writer:
@@ -576,13 +494,13 @@ def run(args) -> int:
     count, frame_time = _step_count(args, files)
     name = _output_stem(args, formats, rig, count, comm)
     value_range = tuple(args.range) if args.range else None
-    slab_steps = _slab_steps(args, files, comm)
+    slab_steps = mpi.slab_steps(args, files, comm, PREVIEW_STEPS if args.preview else None)
     if slab_steps is not None:  # each rank holds its slab: the ranks frame the step together
         first_slab = next(iter(slab_steps))
         slab_steps = itertools.chain([first_slab], slab_steps)
-        tf = tf_spec.build(value_range, lambda: slabs.value_range(first_slab, comm))
-        content = slabs.visible_points(first_slab, tf, comm)
-        cam = _camera(args, rig, slabs.outline(first_slab), tf, content=content)
+        tf = tf_spec.build(value_range, lambda: mpi.slabs.value_range(first_slab, comm))
+        content = mpi.slabs.visible_points(first_slab, tf, comm)
+        cam = _camera(args, rig, mpi.slabs.outline(first_slab), tf, content=content)
     else:
         first, volumes = _first_step(args, files)
         tf = tf_spec.build(value_range, lambda: percentile_range(first.data))
@@ -616,9 +534,9 @@ def run(args) -> int:
     desc = "render+encode" if video is not None else "render"
     try:
         if slab_steps is not None:
-            frame_source = _slab_frames(args, slab_steps, cam, tf, comm, count)
+            frame_source = mpi.slab_frames(args, slab_steps, cam, tf, comm, count)
         elif comm is not None:
-            frame_source = _distributed_frames(args, volumes, cam, tf, comm, count)
+            frame_source = mpi.distributed_frames(args, volumes, cam, tf, comm, count)
         elif count == 1 and video is None:
             # One long render: the core counts its rows or bricks, so the bar moves within it.
             with Progress(100, "render", unit="%") as bar:
