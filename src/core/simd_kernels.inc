@@ -585,13 +585,14 @@ i64 sample_packet_as(const SimdRun& s, const VoxelBlock<float>& b, RayBatch& bat
     // a long chain of latencies, but none that the next step waits on, as
     // the opacity does not depend on it) is left to `light_steps`, a few
     // steps at a time: then the chains of several steps overlap instead of
-    // each one holding up its own step. Each lane's colours still add up in
-    // step order, so the sums are the same.
+    // each one holding up its own step (4 steps at a time: faster than 2,
+    // 8 or 16 on a Zen 3). Each lane's colours still add up in step order,
+    // so the sums are the same.
     struct Lit {
         F gx, gy, gz, r, g, b, w;
         M visible;
     };
-    constexpr int kLit = shaded ? 8 : 1;
+    constexpr int kLit = shaded ? 4 : 1;
     Lit lit[kLit];
     int pending = 0;
     auto light_steps = [&]() __attribute__((always_inline)) {
