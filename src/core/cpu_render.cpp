@@ -204,16 +204,11 @@ public:
     }
 
 private:
-    // Where a ray's piece in a brick goes: its pixel of a sub-buffer, and the
-    // view pixel's entry of the early-termination map (or null).
-    struct RayOut {
-        float* px;
-        unsigned* ended;
-        unsigned buffer;
-    };
+    // The rays listed for the packets, and each one's piece (its sub-buffer pixel
+    // and ended-map word).
     struct Batch {
         RayBatch rays;
-        RayOut out[RayBatch::kRays];
+        PiecePixel out[RayBatch::kRays];
     };
     // One brick of the render order, as its entries see it.
     struct Brick {
@@ -236,27 +231,16 @@ private:
         return b;
     }
 
-    float* pixel(const EntryWork& pe, int x, int y) const {
-        return subbuffers_ + (pe.origin + y * pe.row + 4 * (i64)x);
-    }
-    unsigned* ended_at(const EntryWork& pe, int x, int y) const {
-        return ended_ ? ended_ + ((i64)pe.view * c_.height + y) * c_.width + x : nullptr;
-    }
-    // A pixel whose ray saturated here, or in a sub-buffer in front of this one, is done.
-    bool done(const float* px, const unsigned* first, unsigned buffer) const {
-        return px[3] >= ert_ || (first && *first < buffer);
-    }
-    void finish(const RayOut& o, const Rgba& acc) const {
-        o.px[0] = acc.r, o.px[1] = acc.g, o.px[2] = acc.b, o.px[3] = acc.a;
-        if (o.ended && acc.a >= ert_ && o.buffer < *o.ended) *o.ended = o.buffer;
+    // A ray's piece in the brick (pixel.h): its sub-buffer pixel and its ended-map word.
+    PiecePixel piece(const EntryWork& pe, int x, int y) const {
+        return PiecePixel{subbuffers_ + (pe.origin + y * pe.row + 4 * (i64)x),
+                          ended_ ? ended_ + ended_index(c_, pe.view, x, y) : nullptr, pe.buffer};
     }
 
-    // One ray's piece in the brick, marched on its own.
-    i64 march_alone(const Brick& b, const EntryWork& pe, const IndexRay& r, float* px, unsigned* first) const {
-        auto body = cpu_body(b.block, &g_, &in_.tf, &in_.march, r.dir, {px[0], px[1], px[2], px[3]}, simd_);
-        const int taken = march_brick(r, b.bounds, g_, mask_, body);
-        finish(RayOut{px, first, pe.buffer}, body.acc);  // unchanged where it missed the brick
-        return taken;
+    // One ray's piece in the brick, marched on its own (march_piece, pixel.h).
+    i64 march_alone(const Brick& b, const IndexRay& r, const PiecePixel& p) const {
+        auto make_body = [&](V3 dir, Rgba acc) { return cpu_body(b.block, &g_, &in_.tf, &in_.march, dir, acc, simd_); };
+        return march_piece(r, b.bounds, g_, mask_, p, ert_, make_body);
     }
 
     // The entry's rectangle, one ray at a time.
@@ -264,10 +248,9 @@ private:
         i64 samples = 0;
         for (int y = pe.rect.y0; y < pe.rect.y1; ++y)
             for (int x = pe.rect.x0; x < pe.rect.x1; ++x) {
-                float* px = pixel(pe, x, y);
-                unsigned* first = ended_at(pe, x, y);
-                if (done(px, first, pe.buffer)) continue;
-                samples += march_alone(b, pe, pixel_ray(c_, g_, in_.march, pe.view, x, y), px, first);
+                const PiecePixel p = piece(pe, x, y);
+                if (piece_done(p, ert_)) continue;
+                samples += march_alone(b, pixel_ray(c_, g_, in_.march, pe.view, x, y), p);
             }
         return samples;
     }
@@ -304,8 +287,7 @@ private:
                                        kmax, dq, inv_dq, dir);
             for (; hits; hits &= hits - 1) {
                 const int l = __builtin_ctz((unsigned)hits), x = xs[l], y = ys[l];
-                float* px = pixel(pe, x, y);
-                unsigned* first = ended_at(pe, x, y);
+                const PiecePixel p = piece(pe, x, y);
                 IndexRay r;
                 r.q0 = q0, r.dq = v3(dq[0][l], dq[1][l], dq[2][l]);
                 r.inv_dq = v3(inv_dq[0][l], inv_dq[1][l], inv_dq[2][l]);
@@ -317,7 +299,7 @@ private:
                 const int k0 = (int)maxf(floorf(kmin[l]) - 2.0f, 0.0f);
                 const int k1 = (int)minf(floorf(kmax[l]) + 3.0f, 2.0e9f);
                 if (k1 - k0 > kMaxListed) {  // a tiny step
-                    if (!done(px, first, pe.buffer)) samples += march_alone(b, pe, r, px, first);
+                    if (!piece_done(p, ert_)) samples += march_alone(b, r, p);
                     continue;
                 }
                 const int i = rays.rays;
@@ -327,9 +309,9 @@ private:
                 rays.q0x[i] = r.q0.x, rays.q0y[i] = r.q0.y, rays.q0z[i] = r.q0.z;
                 rays.dqx[i] = r.dq.x, rays.dqy[i] = r.dq.y, rays.dqz[i] = r.dq.z;
                 rays.dirx[i] = r.dir.x, rays.diry[i] = r.dir.y, rays.dirz[i] = r.dir.z;
-                batch.out[i] = RayOut{px, first, pe.buffer};
-                __builtin_prefetch(px, 1);  // read when the batch is marched
-                if (first) __builtin_prefetch(first, 1);
+                batch.out[i] = p;
+                __builtin_prefetch(p.px, 1);  // read when the batch is marched
+                if (p.ended) __builtin_prefetch(p.ended, 1);
                 if (++rays.rays == RayBatch::kRays) samples += flush(b, batch);
             }
         }
@@ -343,8 +325,8 @@ private:
         RayBatch& rays = batch.rays;
         bool skipped[RayBatch::kRays];
         for (int i = 0; i < rays.rays; ++i) {
-            const RayOut& o = batch.out[i];
-            skipped[i] = done(o.px, o.ended, o.buffer);
+            const PiecePixel& o = batch.out[i];
+            skipped[i] = piece_done(o, ert_);
             if (skipped[i]) rays.len[i] = 0, rays.nruns[i] = 0;
             rays.r[i] = o.px[0], rays.g[i] = o.px[1], rays.b[i] = o.px[2], rays.a[i] = o.px[3];
         }
@@ -355,7 +337,7 @@ private:
                 samples += sample_packet_simd(*simd_, *b.block, rays, order + p, std::min(simd_->lanes, rays.rays - p));
         }
         for (int i = 0; i < rays.rays; ++i)
-            if (!skipped[i]) finish(batch.out[i], Rgba{rays.r[i], rays.g[i], rays.b[i], rays.a[i]});
+            if (!skipped[i]) piece_finish(batch.out[i], Rgba{rays.r[i], rays.g[i], rays.b[i], rays.a[i]}, ert_);
         rays.rays = 0;
         return samples;
     }

@@ -123,12 +123,12 @@ LFDVR_DEV VoxelBlock<Sampler> block_of(const Voxel* voxels, unsigned long long t
     return b;
 }
 
-// The integrating body of a ray through `vol`, over a transparent accumulator.
+// The integrating body of a ray through `vol`, over a transparent accumulator or `acc`.
 struct BodyMaker {
     const Context* c;
     const VoxelBlock<Sampler>* vol;
-    LFDVR_DEV IntegrateBody<Sampler> operator()(V3 dir) const {
-        return IntegrateBody<Sampler>{vol, &c->g, &c->tf, &c->m, dir, {0.0f, 0.0f, 0.0f, 0.0f}};
+    LFDVR_DEV IntegrateBody<Sampler> operator()(V3 dir, Rgba acc = {0.0f, 0.0f, 0.0f, 0.0f}) const {
+        return IntegrateBody<Sampler>{vol, &c->g, &c->tf, &c->m, dir, acc};
     }
 };
 LFDVR_DEV BodyMaker body_maker(const Context& c, const VoxelBlock<Sampler>& vol) { return BodyMaker{&c, &vol}; }
@@ -150,41 +150,21 @@ LFDVR_DEV void add_samples(unsigned long long* counter, int taken) {
 #endif
 }
 
-// Early ray termination across sub-buffers: ended[pixel of a view] is the
-// frontmost sub-buffer whose piece of that ray saturated (all ones: none).
-// Only ever lowered (atomicMin); a thread that reads it before another brick
-// of its wave lowers it marches in vain, never wrongly: skipping behind
-// A >= ert is the ERT bound of one march, as on the CPU (cpu_render.cpp).
-LFDVR_DEV bool ended_before(const unsigned* ended, i64 pixel, int buffer) {
-    return ended && ended[pixel] < (unsigned)buffer;
-}
-LFDVR_DEV void mark_ended(unsigned* ended, i64 pixel, int buffer) {
-#if defined(LFDVR_GPU)
-    atomicMin(ended + pixel, (unsigned)buffer);
-#else
-    if ((unsigned)buffer < ended[pixel]) ended[pixel] = (unsigned)buffer;
-#endif
-}
-
-// One brick's samples of pixel (x, y) of an entry, composited under what its
-// sub-buffer pixel holds (the bricks before it in render order). With a leaf
-// mask, the TF-empty leaves inside the brick are skipped (march_leaves takes
-// the same non-empty samples as march_owned, as on the CPU). With an ERT map
-// (`ended`, or null), pieces behind a saturated sub-buffer are skipped.
+// One brick's piece of the ray of pixel (x, y) of an entry (march_piece, pixel.h),
+// composited under what its sub-buffer pixel holds (the bricks before it in render
+// order). With a leaf mask, the TF-empty leaves inside the brick are skipped; with an
+// ERT map (`ended`, or null), pieces behind a saturated sub-buffer are skipped.
 LFDVR_DEV int brick_pixel(const Context& c, const BrickLaunch& b, const EntryLaunch& e, const SubBuffer& sb,
                           const Voxel* pool, unsigned long long tex, const LeafMask& leaves, float* subbuffers,
                           unsigned* ended, int x, int y) {
-    float* px = subbuffers + sb.offset + 4 * ((i64)(y - sb.rect.y0) * (sb.rect.x1 - sb.rect.x0) + (x - sb.rect.x0));
-    const i64 pixel = ((i64)e.view * c.cam.height + y) * c.cam.width + x;
-    if (px[3] >= c.m.ert || ended_before(ended, pixel, e.buffer)) return 0;
+    const PiecePixel piece{subbuffers + sb.offset +
+                               4 * ((i64)(y - sb.rect.y0) * (sb.rect.x1 - sb.rect.x0) + (x - sb.rect.x0)),
+                           ended ? ended + ended_index(c.cam, e.view, x, y) : nullptr, (unsigned)e.buffer};
+    if (piece_done(piece, c.m.ert)) return 0;
     const BrickBounds bb = brick_bounds(c.g, b.size, b.nbx, b.nby, b.nbz, b.bx, b.by, b.bz);
     const IndexRay r = pixel_ray(c.cam, c.g, c.m, e.view, x, y);
     VoxelBlock<Sampler> block = block_of(pool, tex, b.pool_offset, b.x0, b.y0, b.z0, b.sx, b.sy, b.ax, b.ay, b.az);
-    IntegrateBody<Sampler> body{&block, &c.g, &c.tf, &c.m, r.dir, {px[0], px[1], px[2], px[3]}};
-    int taken = march_brick(r, bb, c.g, leaves, body);
-    px[0] = body.acc.r, px[1] = body.acc.g, px[2] = body.acc.b, px[3] = body.acc.a;
-    if (ended && body.acc.a >= c.m.ert) mark_ended(ended, pixel, e.buffer);
-    return taken;
+    return march_piece(r, bb, c.g, leaves, piece, c.m.ert, body_maker(c, block));
 }
 
 }  // namespace lfdvr

@@ -89,4 +89,51 @@ LFDVR_HD int march_brick(const IndexRay& r, const BrickBounds& b, const GridPara
                         : march_owned(r, kmin, kmax, b.owner, body);
 }
 
+// A brick's piece of one ray, on every backend alike: the ray's pixel in the piece's
+// sub-buffer (`px`: what the bricks before this one in render order left there), the
+// ray's word in the ended map (`ended`, or null without one: the frontmost sub-buffer
+// whose piece of that ray saturated, all ones for none) and the piece's sub-buffer.
+struct PiecePixel {
+    float* px;
+    unsigned* ended;
+    unsigned buffer;
+};
+
+// A view pixel's word in the ended map (one word per pixel of every view).
+LFDVR_HD i64 ended_index(const CameraParams& c, int view, int x, int y) {
+    return ((i64)view * c.height + y) * c.width + x;
+}
+
+// Early ray termination across sub-buffers: a piece takes no sample where its own
+// sub-buffer pixel saturated or a sub-buffer in front of it did. The map is only ever
+// lowered: a piece that reads it before another piece of the same ray lowers it marches
+// in vain, never wrongly (skipping behind A >= ert is the bound of one march).
+LFDVR_HD bool piece_done(const PiecePixel& p, float ert) { return p.px[3] >= ert || (p.ended && *p.ended < p.buffer); }
+
+// The piece's colour written back (unchanged where its ray missed the brick), and the
+// ended map lowered where it saturated: atomically on the GPU, where the bricks of one
+// wave run at once and may share a ray; plainly on the CPU, whose threads render one
+// brick at a time (a brick has one piece of a ray, so one thread writes its word).
+LFDVR_HD void piece_finish(const PiecePixel& p, const Rgba& acc, float ert) {
+    p.px[0] = acc.r, p.px[1] = acc.g, p.px[2] = acc.b, p.px[3] = acc.a;
+    if (!p.ended || acc.a < ert) return;
+#if defined(LFDVR_GPU)
+    atomicMin(p.ended, p.buffer);
+#else
+    if (p.buffer < *p.ended) *p.ended = p.buffer;
+#endif
+}
+
+// One brick's piece of a ray: marched over what its sub-buffer pixel holds (make_body
+// (dir, acc) gives the backend's integrating body) and written back. The caller has
+// checked piece_done. Returns the samples taken.
+template <class MakeBody>
+LFDVR_HD int march_piece(const IndexRay& r, const BrickBounds& b, const GridParams& g, const LeafMask& leaves,
+                         const PiecePixel& p, float ert, const MakeBody& make_body) {
+    auto body = make_body(r.dir, Rgba{p.px[0], p.px[1], p.px[2], p.px[3]});
+    const int taken = march_brick(r, b, g, leaves, body);
+    piece_finish(p, body.acc, ert);
+    return taken;
+}
+
 }  // namespace lfdvr
