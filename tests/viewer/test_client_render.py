@@ -485,7 +485,9 @@ def test_dragging_draws_the_view_shown_first_then_every_view(gpu_page, viewer):
     only = page.evaluate("clearInterval(lfvCheck), lfvOnly")
     shown = page.evaluate("lfv.view[1] * 4 + lfv.view[0]")
     W, H = viewer.server.orbit.view_size
-    assert [shown, [W // 2, H // 2]] in only, "no half-size render of the view shown alone"
+    reduced = [size for view, size in only if view == shown and size[0] < W and size[1] < H]
+    assert reduced, "no reduced render of the view shown alone"
+    assert reduced[0] == [W // 2, H // 2], "the first preview is at half size"
     assert only[-1] == [None, [W, H]], "the whole light field at full size after the drag"
     np.testing.assert_allclose(light_field(page), server_render(viewer, page), atol=PARITY, rtol=0)
     page.evaluate(

@@ -13,7 +13,9 @@ import { GpuUnavailable, openGpu } from "./gpu_render.js";
 const MAGIC = "LFVV";
 const HOLD_MS = 800;  // a local edit wins over the server's echo of older values this long
 const REFINE_MS = 300;  // while the user drags only the view shown is drawn; all of them after this
-const PREVIEW_SCALE = 0.5;  // of the view size, while the user drags (the server's REDUCED_SCALE)
+const PREVIEW_SCALE = 0.5;  // of the view size, while the user drags (the server's REDUCED_SCALE), at first
+const PREVIEW_MS = 50;  // what a preview's render may take: its size follows the device's speed
+const PREVIEW_MIN = 0.125;  // the smallest preview, of the view size
 const SLOW_MS = 150;  // an edit is drawn in the view shown first where every view takes longer
 
 export function isVolumeMessage(buf) {
@@ -65,6 +67,7 @@ export class ClientRender {
     this.want = null;         // the render owed: "full", "view" (the view shown only), "preview" (it, reduced) or null
     this.then = [];           // the renders owed after this one: finer ones of the same edit
     this.fullMs = 0;          // the last whole light field's time
+    this.previewScale = PREVIEW_SCALE;  // of the view size: the next preview's
     this.refine = null;
     this.drawnAt = [];
     Object.assign(S, {
@@ -188,6 +191,16 @@ export class ClientRender {
     this.pump();
   }
 
+  // Dynamic resolution while the user drags: the next preview's size is the one whose
+  // render would take PREVIEW_MS at this one's cost per pixel (a fast GPU previews at full
+  // size, a software one smaller), so that a drag is drawn at the pace of the input.
+  fitPreview(renderMs, [w, h]) {
+    if (!(renderMs > 0)) return;
+    const [W, H] = this.viewSize;
+    const fit = Math.sqrt((PREVIEW_MS / renderMs) * (w * h) / (W * H));
+    this.previewScale = Math.min(1, Math.max(PREVIEW_MIN, 0.5 * this.previewScale + 0.5 * fit));
+  }
+
   // One thing at a time: the newest volume (older ones acknowledged unrendered), else a
   // re-render when the rig or TF changed meanwhile.
   async pump() {
@@ -229,13 +242,14 @@ export class ClientRender {
     const edit = this.editAt;
     const preview = mode === "preview";
     const viewSize = preview
-      ? this.viewSize.map((n) => Math.max(8, Math.round(n * PREVIEW_SCALE))) : this.viewSize;
+      ? this.viewSize.map((n) => Math.max(8, Math.round(n * this.previewScale))) : this.viewSize;
     const only = mode === "full" ? null : S.view[1] * this.views[0] + S.view[0];
     const out = await this.gpu.render({
       url: (dtype, shading) => this.url(dtype, shading), method: this.info.method, info: this.info,
       orbit: L.camera, tf: L.tf, base: this.base[L.tf.preset] || this.base.fire,
       views: this.views, viewSize, layout: this.layout, only, preview,
     });
+    if (preview) this.fitPreview(out.timings.render, viewSize);
     const [aw, ah] = out.atlas, [px, py, pw, ph] = out.part;
     // A preview goes to an atlas of its own size, in the tile of the view shown.
     const key = preview ? "previewCanvas" : "canvas";
