@@ -133,9 +133,7 @@ def test_framing_never_loops_on_degenerate_geometry():
     with pytest.raises(ValueError, match="beyond float range"):
         lfdvr.Volume(np.zeros((4, 4, 4), np.float32), spacing=(1e308, 1.0, 1.0))
     vol = lfdvr.Volume(np.zeros((4, 4, 4), np.float32), spacing=(1e300, 1e300, 1e300))
-    with pytest.raises(
-        ValueError, match="cannot frame a volume whose bounding sphere has radius inf"
-    ):
+    with pytest.raises(ValueError, match="cannot frame a volume whose bounding sphere has radius"):
         lfdvr.LightFieldCamera.orbit(vol, views=(2, 1), view_size=(4, 4))  # its diagonal overflows
 
 

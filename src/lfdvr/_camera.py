@@ -301,6 +301,12 @@ class LightFieldCamera:
             points = _framing.box_corners(volume)
         target = 0.5 * (points.min(axis=0) + points.max(axis=0))
         reach = float(np.linalg.norm(points - target, axis=1).max())
+        if not (np.all(np.isfinite(target)) and reach < MAX_COORDINATE):
+            raise ValueError(
+                f"cannot frame a volume whose bounding sphere has radius {reach:.3g}: the "
+                f"kernels' float32 arithmetic needs less than {MAX_COORDINATE:.0e}; rescale the "
+                "scene (spacing, origin)"
+            )
         if distance is not None and distance <= reach:
             raise ValueError(
                 f"distance {distance:g} puts the rig inside the volume's bounding sphere "
