@@ -65,6 +65,7 @@ def child(args) -> None:
     """One run under valgrind: set up, then the stages of renderer `args.child` that
     `args.stage` names (all, or only the empty-space pass)."""
     from lfdvr import _core
+    from lfdvr._params import tf_args, volume_args
     from lfdvr._render import make_job, prepare_job, run_job
 
     vol = VolumeSource(path=args.volume).get()
@@ -82,10 +83,7 @@ def child(args) -> None:
             stats = run_job(job, prepared).stats
     elif renderer == "octree" and args.stage == "ess":
         # What render_octree does before it marches: build and classify the octree.
-        lo, hi = tf.value_range
-        _core.octree(
-            vol.data, list(vol.spacing), list(vol.origin), tf.table, lo, hi, job.octree_leaf
-        )
+        _core.octree(volume_args(vol), tf_args(tf), job.octree_leaf)
     else:
         stats = run_job(job).stats
     with open(args.stats, "w") as f:

@@ -12,7 +12,7 @@ from small_scene import small_scene
 
 import lfdvr
 from lfdvr import _core
-from lfdvr._params import camera_params, march_params, volume_args
+from lfdvr._params import camera_params, march_params, tf_args, volume_args
 from lfdvr._render import make_job
 from lfdvr.backends import cpu as cpu_backend
 from lfdvr.backends import cuda
@@ -33,7 +33,7 @@ def launch_of(vol, cam, tf, brick, apron=0):
 
 
 def pool_of(vol, cam, tf, brick, apron=0):
-    return _core.pack_pool(*volume_args(vol), prepared_of(vol, cam, tf, brick), apron).view(
+    return _core.pack_pool(volume_args(vol), prepared_of(vol, cam, tf, brick), apron).view(
         vol.data.dtype
     )
 
@@ -62,7 +62,8 @@ def test_launch_params_are_the_cpus_parameters():
     )
     march = march_params(vol, 0.37, None, 0.9, True)
     table = np.zeros((11, 4), np.float32)
-    raw = _core.launch_params(*volume_args(vol), table, -0.5, 2.0, camera_params(cam), march)
+    tf = _core.TFArgs(table, -0.5, 2.0)
+    raw = _core.launch_params(volume_args(vol), tf, camera_params(cam), march)
     p = cm.records(raw, cm.LAUNCH_PARAMS)[0]
     assert (p["nx"], p["ny"], p["nz"]) == (5, 4, 3)
     assert (p["nu"], p["nv"], p["width"], p["height"]) == (4, 3, 7, 5)
@@ -82,7 +83,7 @@ def test_launch_params_are_the_cpus_parameters():
 
 def test_octree_record_carries_the_octree():
     vol, cam, tf = small_scene()
-    o = _core.octree(*volume_args(vol), tf.table, *tf.value_range, 4)
+    o = _core.octree(volume_args(vol), tf_args(tf), 4)
     r = cm.octree_record(o, 12345)
     assert r["empty"] == 12345 and r["leaf"] == 4 and r["levels"] == o["levels"] > 1
     assert r["dims"][0].tolist() == [-(-(n - 1) // 4) for n in vol.dims]

@@ -64,6 +64,29 @@ TFParams tf_from(const FloatArray& table, double lo, double hi) {
     return TFParams{table.data(), (int)table.shape(0), (float)lo, (float)(1.0 / (hi - lo))};
 }
 
+// A volume as every binding takes it (as the camera is one argument): its voxels, which
+// it keeps alive, with spacing and origin (x, y, z).
+struct VolumeArgs {
+    AnyArray data;
+    std::vector<double> spacing, origin;
+    VolumeArgs(AnyArray d, std::vector<double> s, std::vector<double> o)
+        : data(std::move(d)), spacing(std::move(s)), origin(std::move(o)) {
+        if (spacing.size() != 3 || origin.size() != 3)
+            throw std::invalid_argument("spacing and origin must have 3 values (x, y, z)");
+    }
+    VolumeRef ref() const { return volume_from(data, spacing, origin); }
+};
+
+// A transfer function as every binding takes it: its (N, 4) table over [lo, hi].
+struct TFArgs {
+    FloatArray table;
+    double lo, hi;
+    TFArgs(FloatArray t, double l, double h) : table(std::move(t)), lo(l), hi(h) {
+        if (!(hi > lo)) throw std::invalid_argument("transfer function range must have hi > lo");
+    }
+    TFParams params() const { return tf_from(table, lo, hi); }
+};
+
 nb::dict stats_dict(const RenderStats& s) {
     nb::dict d;
     d["t_ess"] = s.t_ess, d["t_order"] = s.t_order, d["t_lists"] = s.t_lists;
@@ -231,6 +254,16 @@ NB_MODULE(_core, m) {
 
     // The kernels' parameter structs, filled by name from Python
     // (lfdvr/_params.py) and read by both backends: one writer of each.
+    nb::class_<VolumeArgs>(m, "VolumeArgs", "A volume's voxels (kept alive) with spacing and origin (x, y, z).")
+        .def(nb::init<AnyArray, std::vector<double>, std::vector<double>>(), nb::arg("data"), nb::arg("spacing"),
+             nb::arg("origin"))
+        .def_prop_ro("spacing", [](const VolumeArgs& v) { return v.spacing; })
+        .def_prop_ro("origin", [](const VolumeArgs& v) { return v.origin; });
+    nb::class_<TFArgs>(m, "TFArgs", "A transfer function's (N, 4) float32 table over [lo, hi].")
+        .def(nb::init<FloatArray, double, double>(), nb::arg("table"), nb::arg("lo"), nb::arg("hi"))
+        .def_ro("lo", &TFArgs::lo)
+        .def_ro("hi", &TFArgs::hi);
+
     nb::class_<CameraParams>(m, "CameraParams", "kernels/shared.h CameraParams: the rig in its own frame.")
         .def(nb::init<>())
         .def_prop_rw(
@@ -278,10 +311,9 @@ NB_MODULE(_core, m) {
 
     m.def(
         "render",
-        [](const std::string& method, AnyArray volume, std::vector<double> spacing, std::vector<double> origin,
-           FloatArray table, double lo, double hi, const CameraParams& camera, const MarchParams& march,
-           int octree_leaf, const PreparedBricks* prepared, Progress* progress) {
-            RenderInputs in{volume_from(volume, spacing, origin), tf_from(table, lo, hi), march, camera, progress};
+        [](const std::string& method, const VolumeArgs& volume, const TFArgs& tf, const CameraParams& camera,
+           const MarchParams& march, int octree_leaf, const PreparedBricks* prepared, Progress* progress) {
+            RenderInputs in{volume.ref(), tf.params(), march, camera, progress};
             const CameraParams& c = in.camera;
             const size_t nfloat = (size_t)c.nu * c.nv * c.height * c.width * 4;
             // Every renderer writes every pixel: the pages need no zeroing.
@@ -302,9 +334,8 @@ NB_MODULE(_core, m) {
                                    {(size_t)c.nv, (size_t)c.nu, (size_t)c.height, (size_t)c.width, 4});
             return nb::make_tuple(arr, stats_dict(st));
         },
-        nb::arg("method"), nb::arg("volume"), nb::arg("spacing"), nb::arg("origin"), nb::arg("table"), nb::arg("lo"),
-        nb::arg("hi"), nb::arg("camera"), nb::arg("march"), nb::arg("octree_leaf"), nb::arg("prepared") = nb::none(),
-        nb::arg("progress") = nb::none());
+        nb::arg("method"), nb::arg("volume"), nb::arg("tf"), nb::arg("camera"), nb::arg("march"),
+        nb::arg("octree_leaf"), nb::arg("prepared") = nb::none(), nb::arg("progress") = nb::none());
 
     nb::class_<Progress>(m, "Progress", "How far a render has come: done of total work units, read from any thread.")
         .def(nb::init<>())
@@ -328,25 +359,22 @@ NB_MODULE(_core, m) {
 
     m.def(
         "prepare",
-        [](AnyArray volume, std::vector<double> spacing, std::vector<double> origin, FloatArray table, double lo,
-           double hi, const CameraParams& cam, int brick_size, int leaf_size) {
-            VolumeRef v = volume_from(volume, spacing, origin);
-            TFParams tf = tf_from(table, lo, hi);
+        [](const VolumeArgs& volume, const TFArgs& tf_args, const CameraParams& cam, int brick_size, int leaf_size) {
+            VolumeRef v = volume.ref();
+            TFParams tf = tf_args.params();
             nb::gil_scoped_release release;
             return new PreparedBricks(prepare_bricked(v, tf, cam, brick_size, leaf_size));
         },
-        nb::arg("volume"), nb::arg("spacing"), nb::arg("origin"), nb::arg("table"), nb::arg("lo"), nb::arg("hi"),
-        nb::arg("camera"), nb::arg("brick_size"), nb::arg("leaf_size") = 0);
+        nb::arg("volume"), nb::arg("tf"), nb::arg("camera"), nb::arg("brick_size"), nb::arg("leaf_size") = 0);
 
     m.def(
         "pack_pool",
-        [](AnyArray volume, std::vector<double> spacing, std::vector<double> origin, const PreparedBricks& p,
-           int apron) {
-            VolumeRef v = volume_from(volume, spacing, origin);
+        [](const VolumeArgs& volume, const PreparedBricks& p, int apron) {
+            VolumeRef v = volume.ref();
             check_prepared_for(p, v.grid);
             const PoolLayout layout = pool_layout(v.grid, p.plan, apron);
             // Bytes, viewed with the volume's dtype in Python (numpy has float16, nanobind not Half).
-            const size_t bytes = (size_t)layout.size() * volume.itemsize();
+            const size_t bytes = (size_t)layout.size() * volume.data.itemsize();
             BigBuffer<uint8_t> pool(bytes);
             {
                 nb::gil_scoped_release release;
@@ -358,20 +386,19 @@ NB_MODULE(_core, m) {
             }
             return owned_array(std::move(pool), {bytes});
         },
-        nb::arg("volume"), nb::arg("spacing"), nb::arg("origin"), nb::arg("prepared"), nb::arg("apron"),
+        nb::arg("volume"), nb::arg("prepared"), nb::arg("apron"),
         "The brick pool of a prepared plan (every non-empty brick with its apron, in render order), as "
         "bytes: the CPU's working set, for the CUDA backend to upload.");
 
     m.def(
         "launch_params",
-        [](AnyArray volume, std::vector<double> spacing, std::vector<double> origin, FloatArray table, double lo,
-           double hi, const CameraParams& camera, const MarchParams& march) {
-            RenderInputs in{volume_from(volume, spacing, origin), tf_from(table, lo, hi), march, camera};
+        [](const VolumeArgs& volume, const TFArgs& tf, const CameraParams& camera, const MarchParams& march) {
+            RenderInputs in{volume.ref(), tf.params(), march, camera};
             LaunchParams p = make_launch_params(in);
             return record_bytes(&p, 1);
         },
-        nb::arg("volume"), nb::arg("spacing"), nb::arg("origin"), nb::arg("table"), nb::arg("lo"), nb::arg("hi"),
-        nb::arg("camera"), nb::arg("march"), "kernels/cuda_launch.h LaunchParams of a render, as bytes.");
+        nb::arg("volume"), nb::arg("tf"), nb::arg("camera"), nb::arg("march"),
+        "kernels/cuda_launch.h LaunchParams of a render, as bytes.");
 
     m.def(
         "record_layouts",
@@ -393,10 +420,9 @@ NB_MODULE(_core, m) {
 
     m.def(
         "plan",
-        [](AnyArray volume, std::vector<double> spacing, std::vector<double> origin, FloatArray table, double lo,
-           double hi, const CameraParams& cam, int brick_size, int leaf_size) {
-            VolumeRef v = volume_from(volume, spacing, origin);
-            TFParams tf = tf_from(table, lo, hi);
+        [](const VolumeArgs& volume, const TFArgs& tf_args, const CameraParams& cam, int brick_size, int leaf_size) {
+            VolumeRef v = volume.ref();
+            TFParams tf = tf_args.params();
             PreparedBricks p;
             {
                 nb::gil_scoped_release release;
@@ -404,8 +430,7 @@ NB_MODULE(_core, m) {
             }
             return prepared_dict(p);
         },
-        nb::arg("volume"), nb::arg("spacing"), nb::arg("origin"), nb::arg("table"), nb::arg("lo"), nb::arg("hi"),
-        nb::arg("camera"), nb::arg("brick_size"), nb::arg("leaf_size") = 0);
+        nb::arg("volume"), nb::arg("tf"), nb::arg("camera"), nb::arg("brick_size"), nb::arg("leaf_size") = 0);
 
     m.def(
         "check_plan",
@@ -431,10 +456,9 @@ NB_MODULE(_core, m) {
 
     m.def(
         "octree",
-        [](AnyArray volume, std::vector<double> spacing, std::vector<double> origin, FloatArray table, double lo,
-           double hi, int leaf) {
-            VolumeRef v = volume_from(volume, spacing, origin);
-            TFParams tf = tf_from(table, lo, hi);
+        [](const VolumeArgs& volume, const TFArgs& tf_args, int leaf) {
+            VolumeRef v = volume.ref();
+            TFParams tf = tf_args.params();
             Octree o;
             {
                 nb::gil_scoped_release release;
@@ -451,8 +475,7 @@ NB_MODULE(_core, m) {
             d["record"] = record_bytes(&rec, 1);
             return d;
         },
-        nb::arg("volume"), nb::arg("spacing"), nb::arg("origin"), nb::arg("table"), nb::arg("lo"), nb::arg("hi"),
-        nb::arg("leaf"),
+        nb::arg("volume"), nb::arg("tf"), nb::arg("leaf"),
         "The octree baseline's empty flags per node, level after level (level 0 = leaves), and its "
         "OctreeParams record.");
 
@@ -477,14 +500,13 @@ NB_MODULE(_core, m) {
     // Distributed rendering (rank_render.cpp, lfdvr/distributed): one rank's bricks of the global grid.
     m.def(
         "render_rank",
-        [](AnyArray block, std::array<int, 3> block_lo, std::array<int, 3> shape_xyz, std::vector<double> spacing,
-           std::vector<double> origin, FloatArray table, double lo, double hi, const CameraParams& camera,
-           const MarchParams& march, int brick_size, int leaf_size, std::array<int, 3> box_lo,
-           std::array<int, 3> box_hi) {
-            VolumeRef v = volume_from(block, spacing, origin);
+        [](const VolumeArgs& block, std::array<int, 3> block_lo, std::array<int, 3> shape_xyz, const TFArgs& tf,
+           const CameraParams& camera, const MarchParams& march, int brick_size, int leaf_size,
+           std::array<int, 3> box_lo, std::array<int, 3> box_hi) {
+            VolumeRef v = block.ref();
             LocalBlock b{{block_lo[0], block_lo[1], block_lo[2]}, {v.grid.nx, v.grid.ny, v.grid.nz}};
-            v.grid = grid_from(shape_xyz[0], shape_xyz[1], shape_xyz[2], spacing, origin);
-            RenderInputs in{v, tf_from(table, lo, hi), march, camera};
+            v.grid = grid_from(shape_xyz[0], shape_xyz[1], shape_xyz[2], block.spacing, block.origin);
+            RenderInputs in{v, tf.params(), march, camera};
             in.block = &b;
             const CameraParams& c = in.camera;
             const int views = c.nu * c.nv;
@@ -509,11 +531,11 @@ NB_MODULE(_core, m) {
                 owned_array(std::move(image), {(size_t)c.nv, (size_t)c.nu, (size_t)c.height, (size_t)c.width, 4});
             return nb::make_tuple(arr, stats_dict(st), owned_array(std::move(rects), {(size_t)views, 4}));
         },
-        nb::arg("block"), nb::arg("block_lo"), nb::arg("shape_xyz"), nb::arg("spacing"), nb::arg("origin"),
-        nb::arg("table"), nb::arg("lo"), nb::arg("hi"), nb::arg("camera"), nb::arg("march"), nb::arg("brick_size"),
-        nb::arg("leaf_size"), nb::arg("box_lo"), nb::arg("box_hi"),
+        nb::arg("block"), nb::arg("block_lo"), nb::arg("shape_xyz"), nb::arg("tf"), nb::arg("camera"), nb::arg("march"),
+        nb::arg("brick_size"), nb::arg("leaf_size"), nb::arg("box_lo"), nb::arg("box_hi"),
         "One rank's bricks (box [box_lo, box_hi) of the global brick grid, x first) rendered from its block of "
-        "voxels (at voxel block_lo of a volume of shape_xyz): per view the composite of its sub-buffers, the "
+        "voxels (at voxel block_lo of a volume of shape_xyz, with the whole volume's spacing and origin): per view the "
+        "composite of its sub-buffers, the "
         "stats, and per view the pixel bounds (x0, y0, x1, y1) of its sub-buffers.");
 
     m.def(
@@ -531,13 +553,12 @@ NB_MODULE(_core, m) {
 
     m.def(
         "rank_brick_empty",
-        [](AnyArray block, std::array<int, 3> block_lo, std::array<int, 3> shape_xyz, std::vector<double> spacing,
-           std::vector<double> origin, FloatArray table, double lo, double hi, int brick_size,
-           std::array<int, 3> box_lo, std::array<int, 3> box_hi) {
-            VolumeRef v = volume_from(block, spacing, origin);
+        [](const VolumeArgs& block, std::array<int, 3> block_lo, std::array<int, 3> shape_xyz, const TFArgs& tf_args,
+           int brick_size, std::array<int, 3> box_lo, std::array<int, 3> box_hi) {
+            VolumeRef v = block.ref();
             LocalBlock b{{block_lo[0], block_lo[1], block_lo[2]}, {v.grid.nx, v.grid.ny, v.grid.nz}};
-            v.grid = grid_from(shape_xyz[0], shape_xyz[1], shape_xyz[2], spacing, origin);
-            TFParams tf = tf_from(table, lo, hi);
+            v.grid = grid_from(shape_xyz[0], shape_xyz[1], shape_xyz[2], block.spacing, block.origin);
+            TFParams tf = tf_args.params();
             std::vector<u8> e;
             {
                 nb::gil_scoped_release release;
@@ -545,8 +566,8 @@ NB_MODULE(_core, m) {
             }
             return copy_array(e);
         },
-        nb::arg("block"), nb::arg("block_lo"), nb::arg("shape_xyz"), nb::arg("spacing"), nb::arg("origin"),
-        nb::arg("table"), nb::arg("lo"), nb::arg("hi"), nb::arg("brick_size"), nb::arg("box_lo"), nb::arg("box_hi"),
+        nb::arg("block"), nb::arg("block_lo"), nb::arg("shape_xyz"), nb::arg("tf"), nb::arg("brick_size"),
+        nb::arg("box_lo"), nb::arg("box_hi"),
         "The empty flag of every brick of the global grid (brick id order), those of box [box_lo, box_hi) "
         "classified from the block, every other one 1.");
 }

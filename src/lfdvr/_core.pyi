@@ -7,6 +7,28 @@ import numpy
 from numpy.typing import NDArray
 
 
+class VolumeArgs:
+    """A volume's voxels (kept alive) with spacing and origin (x, y, z)."""
+
+    def __init__(self, data: Annotated[NDArray, dict(order='C', device='cpu', writable=False)], spacing: Sequence[float], origin: Sequence[float]) -> None: ...
+
+    @property
+    def spacing(self) -> list[float]: ...
+
+    @property
+    def origin(self) -> list[float]: ...
+
+class TFArgs:
+    """A transfer function's (N, 4) float32 table over [lo, hi]."""
+
+    def __init__(self, table: Annotated[NDArray[numpy.float32], dict(order='C', device='cpu', writable=False)], lo: float, hi: float) -> None: ...
+
+    @property
+    def lo(self) -> float: ...
+
+    @property
+    def hi(self) -> float: ...
+
 class CameraParams:
     """kernels/shared.h CameraParams: the rig in its own frame."""
 
@@ -149,7 +171,7 @@ class MarchParams:
     @shininess.setter
     def shininess(self, arg: float, /) -> None: ...
 
-def render(method: str, volume: Annotated[NDArray, dict(order='C', device='cpu', writable=False)], spacing: Sequence[float], origin: Sequence[float], table: Annotated[NDArray[numpy.float32], dict(order='C', device='cpu', writable=False)], lo: float, hi: float, camera: CameraParams, march: MarchParams, octree_leaf: int, prepared: PreparedBricks | None = None, progress: Progress | None = None) -> tuple: ...
+def render(method: str, volume: VolumeArgs, tf: TFArgs, camera: CameraParams, march: MarchParams, octree_leaf: int, prepared: PreparedBricks | None = None, progress: Progress | None = None) -> tuple: ...
 
 class Progress:
     """
@@ -182,14 +204,14 @@ class PreparedBricks:
         The brick pass's launch records for the CUDA backend (cuda_launch.h), as bytes.
         """
 
-def prepare(volume: Annotated[NDArray, dict(order='C', device='cpu', writable=False)], spacing: Sequence[float], origin: Sequence[float], table: Annotated[NDArray[numpy.float32], dict(order='C', device='cpu', writable=False)], lo: float, hi: float, camera: CameraParams, brick_size: int, leaf_size: int = 0) -> PreparedBricks: ...
+def prepare(volume: VolumeArgs, tf: TFArgs, camera: CameraParams, brick_size: int, leaf_size: int = 0) -> PreparedBricks: ...
 
-def pack_pool(volume: Annotated[NDArray, dict(order='C', device='cpu', writable=False)], spacing: Sequence[float], origin: Sequence[float], prepared: PreparedBricks, apron: int) -> NDArray[numpy.uint8]:
+def pack_pool(volume: VolumeArgs, prepared: PreparedBricks, apron: int) -> NDArray[numpy.uint8]:
     """
     The brick pool of a prepared plan (every non-empty brick with its apron, in render order), as bytes: the CPU's working set, for the CUDA backend to upload.
     """
 
-def launch_params(volume: Annotated[NDArray, dict(order='C', device='cpu', writable=False)], spacing: Sequence[float], origin: Sequence[float], table: Annotated[NDArray[numpy.float32], dict(order='C', device='cpu', writable=False)], lo: float, hi: float, camera: CameraParams, march: MarchParams) -> NDArray[numpy.uint8]:
+def launch_params(volume: VolumeArgs, tf: TFArgs, camera: CameraParams, march: MarchParams) -> NDArray[numpy.uint8]:
     """kernels/cuda_launch.h LaunchParams of a render, as bytes."""
 
 def record_layouts() -> dict:
@@ -197,11 +219,11 @@ def record_layouts() -> dict:
     Every launch record's size and fields (name, numpy format, offset, shape, C++ member) as this compiler lays them out.
     """
 
-def plan(volume: Annotated[NDArray, dict(order='C', device='cpu', writable=False)], spacing: Sequence[float], origin: Sequence[float], table: Annotated[NDArray[numpy.float32], dict(order='C', device='cpu', writable=False)], lo: float, hi: float, camera: CameraParams, brick_size: int, leaf_size: int = 0) -> dict: ...
+def plan(volume: VolumeArgs, tf: TFArgs, camera: CameraParams, brick_size: int, leaf_size: int = 0) -> dict: ...
 
 def check_plan(shape_xyz: Sequence[int], spacing: Sequence[float], origin: Sequence[float], camera: CameraParams, march: MarchParams, brick_size: int, render_order: Annotated[NDArray[numpy.int32], dict(order='C', device='cpu', writable=False)], entries: Annotated[NDArray[numpy.int32], dict(order='C', device='cpu', writable=False)], buffers: Annotated[NDArray[numpy.int32], dict(order='C', device='cpu', writable=False)], brick_empty: Annotated[NDArray[numpy.uint8], dict(order='C', device='cpu', writable=False)], max_report: int = 10) -> tuple: ...
 
-def octree(volume: Annotated[NDArray, dict(order='C', device='cpu', writable=False)], spacing: Sequence[float], origin: Sequence[float], table: Annotated[NDArray[numpy.float32], dict(order='C', device='cpu', writable=False)], lo: float, hi: float, leaf: int) -> dict:
+def octree(volume: VolumeArgs, tf: TFArgs, leaf: int) -> dict:
     """
     The octree baseline's empty flags per node, level after level (level 0 = leaves), and its OctreeParams record.
     """
@@ -223,9 +245,9 @@ def set_simd(isa: str) -> None:
     Choose the SIMD instruction set: one of simd_isas() or 'auto' (the best); the images are bitwise the same with every choice. A render in progress keeps the set it started with.
     """
 
-def render_rank(block: Annotated[NDArray, dict(order='C', device='cpu', writable=False)], block_lo: Sequence[int], shape_xyz: Sequence[int], spacing: Sequence[float], origin: Sequence[float], table: Annotated[NDArray[numpy.float32], dict(order='C', device='cpu', writable=False)], lo: float, hi: float, camera: CameraParams, march: MarchParams, brick_size: int, leaf_size: int, box_lo: Sequence[int], box_hi: Sequence[int]) -> tuple:
+def render_rank(block: VolumeArgs, block_lo: Sequence[int], shape_xyz: Sequence[int], tf: TFArgs, camera: CameraParams, march: MarchParams, brick_size: int, leaf_size: int, box_lo: Sequence[int], box_hi: Sequence[int]) -> tuple:
     """
-    One rank's bricks (box [box_lo, box_hi) of the global brick grid, x first) rendered from its block of voxels (at voxel block_lo of a volume of shape_xyz): per view the composite of its sub-buffers, the stats, and per view the pixel bounds (x0, y0, x1, y1) of its sub-buffers.
+    One rank's bricks (box [box_lo, box_hi) of the global brick grid, x first) rendered from its block of voxels (at voxel block_lo of a volume of shape_xyz, with the whole volume's spacing and origin): per view the composite of its sub-buffers, the stats, and per view the pixel bounds (x0, y0, x1, y1) of its sub-buffers.
     """
 
 def view_eyes(shape_xyz: Sequence[int], spacing: Sequence[float], origin: Sequence[float], camera: CameraParams) -> NDArray[numpy.float32]:
@@ -233,7 +255,7 @@ def view_eyes(shape_xyz: Sequence[int], spacing: Sequence[float], origin: Sequen
     Every view's camera position in index space (views x 3, float32, as the kernels compute it).
     """
 
-def rank_brick_empty(block: Annotated[NDArray, dict(order='C', device='cpu', writable=False)], block_lo: Sequence[int], shape_xyz: Sequence[int], spacing: Sequence[float], origin: Sequence[float], table: Annotated[NDArray[numpy.float32], dict(order='C', device='cpu', writable=False)], lo: float, hi: float, brick_size: int, box_lo: Sequence[int], box_hi: Sequence[int]) -> NDArray[numpy.uint8]:
+def rank_brick_empty(block: VolumeArgs, block_lo: Sequence[int], shape_xyz: Sequence[int], tf: TFArgs, brick_size: int, box_lo: Sequence[int], box_hi: Sequence[int]) -> NDArray[numpy.uint8]:
     """
     The empty flag of every brick of the global grid (brick id order), those of box [box_lo, box_hi) classified from the block, every other one 1.
     """

@@ -130,9 +130,17 @@ def brick_grid(dims, brick_size: int) -> tuple[int, int, int]:
     return tuple(max(1, -(-(n - 1) // brick_size)) for n in dims)
 
 
-def volume_args(volume: Volume) -> tuple[np.ndarray, list[float], list[float]]:
-    """(data, spacing, origin) as the core's functions take a volume."""
-    return volume.data, [float(v) for v in volume.spacing], [float(v) for v in volume.origin]
+def volume_args(volume: Volume) -> _core.VolumeArgs:
+    """The volume as the core's functions take it: its voxels, spacing and origin."""
+    return _core.VolumeArgs(
+        volume.data, [float(v) for v in volume.spacing], [float(v) for v in volume.origin]
+    )
+
+
+def tf_args(tf) -> _core.TFArgs:
+    """The transfer function as the core's functions take it: its table and value range."""
+    lo, hi = tf.value_range
+    return _core.TFArgs(tf.table, float(lo), float(hi))
 
 
 def default_brick_size(volume: Volume | None = None) -> int:

@@ -14,7 +14,7 @@ import numpy as np
 
 from . import _core
 from ._camera import LightFieldCamera
-from ._params import camera_params, march_params, volume_args
+from ._params import camera_params, march_params, tf_args, volume_args
 from ._transfer import TransferFunction
 from ._volume import Volume
 
@@ -45,10 +45,7 @@ class Plan:
 def make_plan(
     volume: Volume, camera: LightFieldCamera, tf: TransferFunction, brick_size: int
 ) -> Plan:
-    lo, hi = tf.value_range
-    d = _core.plan(
-        *volume_args(volume), tf.table, lo, hi, camera_params(camera, volume), int(brick_size)
-    )
+    d = _core.plan(volume_args(volume), tf_args(tf), camera_params(camera, volume), int(brick_size))
     return Plan(brick_size=int(brick_size), **d)
 
 
@@ -58,7 +55,8 @@ def check_plan(
     """(number of pixels whose rays the plan composites out of order, first messages)."""
     march = march_params(volume, step)
     as_i32 = lambda a: np.ascontiguousarray(a, dtype=np.int32)  # noqa: E731
-    _, spacing, origin = volume_args(volume)
+    v = volume_args(volume)
+    spacing, origin = v.spacing, v.origin
     return _core.check_plan(
         list(volume.dims),
         spacing,

@@ -29,7 +29,7 @@ from tolerances import PARITY
 
 import lfdvr
 from lfdvr import _core
-from lfdvr._params import camera_params, march_params, volume_args
+from lfdvr._params import camera_params, march_params, tf_args, volume_args
 from lfdvr.backends import webgpu_compile
 from lfdvr.viewer import Steps, volume_wire
 from lfdvr.viewer.hub import MAX_IN_FLIGHT
@@ -283,9 +283,7 @@ def test_the_pages_launch_params_equal_the_cores(page, viewer):
         cam = orbit.camera()
         tf = lfdvr.TransferFunction.preset("fire", (-0.25, 1.5))
         march = march_params(vol, **opts)
-        want = _core.launch_params(
-            *volume_args(vol), tf.table, *tf.value_range, camera_params(cam, vol), march
-        )
+        want = _core.launch_params(volume_args(vol), tf_args(tf), camera_params(cam, vol), march)
         shade = lfdvr._params.shading_values(opts.get("shading"))
         options = {
             "step": opts.get("step"),
@@ -362,7 +360,7 @@ def test_the_pages_tf_table_and_octree_flags_equal_the_cores(page, viewer):
         vol = lfdvr.Volume(data)
         tf = TFEdit("fire", rng_, points=[[0, 0], [0.5, 0], [0.6, 0.9], [0.65, 0], [1, 0]])
         table = tf.transfer_function().table
-        want = _core.octree(*volume_args(vol), table, *rng_, 8)["empty"]
+        want = _core.octree(volume_args(vol), _core.TFArgs(table, *rng_), 8)["empty"]
         b64 = base64.b64encode(volume_wire.voxel_bytes(vol)).decode()
         got = page.evaluate(
             """async ([b64, shape, dtype, table, range]) => {

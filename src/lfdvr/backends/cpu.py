@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 from .. import _core, _memory, _simd  # noqa: F401  (_simd applies LFDVR_SIMD)
-from .._params import brick_grid, volume_args
+from .._params import brick_grid, tf_args, volume_args
 from ._base import Backend
 
 ADVICE = "use fewer views or pixels, or a larger brick size"
@@ -57,13 +57,10 @@ class CpuBackend(Backend):
     def prepare(self, job):
         """The brick renderer's planning stages for one step (a _core.PreparedBricks);
         a leaf size > 0 also classifies the leaves that the render skips inside bricks."""
-        lo, hi = job.tf.value_range
         with _memory.reserve(planning_needs(job), "the CPU bricked render's planning", ADVICE):
             return _core.prepare(
-                *volume_args(job.volume),
-                job.tf.table,
-                lo,
-                hi,
+                volume_args(job.volume),
+                tf_args(job.tf),
                 job.camera,
                 job.brick_size,
                 job.leaf_size,
@@ -73,14 +70,11 @@ class CpuBackend(Backend):
         self.sampling_mode(job.sampling)
         if job.method == "bricked" and prepared is None:
             prepared = self.prepare(job)
-        lo, hi = job.tf.value_range
         with _memory.reserve(memory_needs(job, prepared), f"the CPU {job.method} render", ADVICE):
             return _core.render(
                 job.method,
-                *volume_args(job.volume),
-                job.tf.table,
-                lo,
-                hi,
+                volume_args(job.volume),
+                tf_args(job.tf),
                 job.camera,
                 job.march,
                 job.octree_leaf,

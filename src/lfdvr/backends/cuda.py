@@ -25,7 +25,7 @@ import time
 import numpy as np
 
 from .. import _core
-from .._params import brick_grid, volume_args
+from .._params import brick_grid, tf_args, volume_args
 from . import cpu as cpu_backend
 from . import cuda_compile as cc
 from . import cuda_memory as cm
@@ -200,8 +200,7 @@ def host_work(job, prepared=None, max_tex3d: int = 2048) -> HostWork:
     if method == "naive":
         pass
     elif method == "octree":
-        lo, hi = job.tf.value_range
-        work.octree = _core.octree(*volume_args(job.volume), job.tf.table, lo, hi, job.octree_leaf)
+        work.octree = _core.octree(volume_args(job.volume), tf_args(job.tf), job.octree_leaf)
         stats["octree_nodes"] = int(work.octree["empty"].size)
         stats["empty_nodes"] = int(work.octree["empty"].sum())
         stats["t_ess"] = time.perf_counter() - t0
@@ -352,8 +351,7 @@ def execute(dev, work: HostWork, job) -> tuple[np.ndarray, dict]:
     c = job.camera
     nu, nv, W, H = c.nu, c.nv, c.width, c.height
     views = nu * nv
-    lo, hi = tf.value_range
-    params = _core.launch_params(*volume_args(volume), tf.table, lo, hi, c, job.march)
+    params = _core.launch_params(volume_args(volume), tf_args(tf), c, job.march)
     out: dict = {}
     # Host packing (the brick pool or atlas) before the first event: it is part
     # of the working-set transfer, as the CPU's pool copy is, timed on the host.
@@ -363,7 +361,7 @@ def execute(dev, work: HostWork, job) -> tuple[np.ndarray, dict]:
         host_voxels = (
             cm.pack_atlas(data, work.launch, work.atlas_shape, cm.texture_dtype(data.dtype))
             if hardware
-            else _core.pack_pool(*volume_args(volume), work.prepared, work.apron).view(data.dtype)
+            else _core.pack_pool(volume_args(volume), work.prepared, work.apron).view(data.dtype)
         )
         out["pool_bytes"] = int(host_voxels.nbytes)
     elif hardware:

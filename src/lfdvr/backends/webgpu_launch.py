@@ -15,7 +15,7 @@ import time
 import numpy as np
 
 from .. import _core
-from .._params import volume_args
+from .._params import tf_args, volume_args
 from . import cuda
 from . import cuda_memory as cm
 from . import webgpu_compile as wc
@@ -149,8 +149,7 @@ def execute(g, work, job) -> tuple[np.ndarray, dict]:
     batches = view_batches(work, c, cap)
     out: dict = {"view_batches": len(batches)}
     th = time.perf_counter()
-    lo, hi = tf.value_range
-    params = _core.launch_params(*volume_args(volume), tf.table, lo, hi, c, job.march)
+    params = _core.launch_params(volume_args(volume), tf_args(tf), c, job.march)
     if hardware:
         fmt = g.texture_format(dtype_name)[0]
         tex_dtype = cm.texture_dtype(data.dtype)
@@ -162,7 +161,7 @@ def execute(g, work, job) -> tuple[np.ndarray, dict]:
         else:
             host_voxels = data.astype(tex_dtype, copy=False)
     elif method == "bricked":
-        pool = _core.pack_pool(*volume_args(volume), work.prepared, work.apron).view(data.dtype)
+        pool = _core.pack_pool(volume_args(volume), work.prepared, work.apron).view(data.dtype)
         host_voxels = wc.pack_voxels(pool)
         out["pool_bytes"] = int(pool.nbytes)
     else:

@@ -17,7 +17,7 @@ import numpy as np
 
 from .. import _core
 from .._camera import LightFieldCamera
-from .._params import BRICK_LEAF, camera_params, default_brick_size, march_params
+from .._params import BRICK_LEAF, camera_params, default_brick_size, march_params, tf_args
 from .._transfer import TransferFunction
 from .._volume import Volume, _orthonormal, _sample_array
 from .boxes import BrickBox, brick_grid
@@ -76,6 +76,11 @@ class GlobalGrid:
 
     def core_args(self) -> tuple:
         return list(self.dims), [float(v) for v in self.spacing], [float(v) for v in self.origin]
+
+    def block_args(self, block: np.ndarray) -> _core.VolumeArgs:
+        """A rank's block of voxels as the core takes it, with the whole volume's spacing
+        and origin."""
+        return _core.VolumeArgs(block, *self.core_args()[1:])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -160,14 +165,11 @@ def render_local(settings: Settings, block: np.ndarray, block_lo, box: BrickBox)
             f"block dtype {block.dtype} differs from the volume's {settings.grid.dtype}"
         )
     lo = [int(v) for v in block_lo]
-    lo_tf, hi_tf = settings.tf.value_range
     images, stats, bounds = _core.render_rank(
-        block,
+        settings.grid.block_args(block),
         lo,
-        *settings.grid.core_args(),
-        settings.tf.table,
-        lo_tf,
-        hi_tf,
+        list(settings.grid.dims),
+        tf_args(settings.tf),
         settings.camera,
         settings.march,
         settings.brick_size,
@@ -195,14 +197,11 @@ def view_eyes(settings: Settings) -> np.ndarray:
 def nonempty_bricks(volume: np.ndarray, settings: Settings) -> np.ndarray:
     """(nbz, nby, nbx) bool: the bricks of the whole volume that are not TF-empty."""
     nb = brick_grid(settings.grid.dims, settings.brick_size)
-    lo, hi = settings.tf.value_range
     flags = _core.rank_brick_empty(
-        np.ascontiguousarray(volume),
+        settings.grid.block_args(np.ascontiguousarray(volume)),
         [0, 0, 0],
-        *settings.grid.core_args(),
-        settings.tf.table,
-        lo,
-        hi,
+        list(settings.grid.dims),
+        tf_args(settings.tf),
         settings.brick_size,
         [0, 0, 0],
         list(nb),

@@ -15,6 +15,7 @@ import time
 import numpy as np
 
 from .._camera import LightFieldCamera
+from .._params import tf_args
 from .._render import LightField
 from .._transfer import TransferFunction
 from .._volume import Volume
@@ -55,14 +56,11 @@ def _nonempty_shared(volume: Volume, settings, comm) -> np.ndarray:
     nb = brick_grid(settings.grid.dims, settings.brick_size)
     size, rank = comm.Get_size(), comm.Get_rank()
     z0, z1 = nb[2] * rank // size, nb[2] * (rank + 1) // size
-    lo, hi = settings.tf.value_range
     flags = _core.rank_brick_empty(
-        volume.data,
+        settings.grid.block_args(volume.data),
         [0, 0, 0],
-        *settings.grid.core_args(),
-        settings.tf.table,
-        lo,
-        hi,
+        list(settings.grid.dims),
+        tf_args(settings.tf),
         settings.brick_size,
         [0, 0, z0],
         [nb[0], nb[1], z1],
