@@ -6,8 +6,11 @@ as a process of their own on loopback, bounded in time; lfdvr reads in this proc
 - bad input (no such variable, 2D, complex, truncated BP5 and BP4 files, a dead SST contact file,
   no writer at all) is one SourceError naming the path and the problem, and one line of
   `lfdvr render`;
+- under mpirun each rank reads only its slab of a BP5 file's steps, and the light fields
+  (with the value range and framing the ranks find together) are one process's;
 - OpenIGTLink images are placed by their IJK-to-world matrix (LPS) exactly as a Volume
-  built from that matrix, and the stream survives the sender's restart.
+  built from that matrix, the stream survives the sender's restart, and an image that
+  fails its CRC-64 is an error.
 """
 
 from __future__ import annotations
