@@ -26,35 +26,90 @@ LFDVR_INLINE F lerp(F a, F b, F t) { return V::add(a, V::mul(t, V::sub(b, a))); 
 // q(k) = q0 + (float)k * dq, as IndexRay::at.
 LFDVR_INLINE F at(F q0, F k, F dq) { return V::add(q0, V::mul(k, dq)); }
 
-// unit_pow(x, s) of sample.h in W lanes: its operations in their order.
-LFDVR_INLINE F unit_pow(F x, float s) {
-    const F zero = V::f(0.0f), one = V::f(1.0f);
-    const M tiny = V::lt(x, V::f(1.17549435e-38f));
-    const F xn = V::select(tiny, x, V::mul(x, V::f(16777216.0f)));
-    const I b = V::as_int(xn);
-    F e = V::sub(V::to_f(V::sub(V::shr23(b), V::i(127))), V::select(tiny, zero, V::f(24.0f)));
-    F m = V::as_float(V::bit_or(V::bit_and(b, V::i(0x007fffff)), V::i(0x3f800000)));
-    const M high = V::gt(m, V::f(1.41421354f));
-    m = V::select(high, m, V::mul(m, V::f(0.5f)));
-    e = V::select(high, e, V::add(e, one));
-    const F t = V::div(V::sub(m, one), V::add(m, one)), t2 = V::mul(t, t);
-    F l = V::add(V::f(0.412198573f), V::mul(t2, V::f(0.320598877f)));
-    l = V::add(V::f(0.577078009f), V::mul(t2, l));
-    l = V::add(V::f(0.961796694f), V::mul(t2, l));
-    l = V::mul(t, V::add(V::f(2.88539008f), V::mul(t2, l)));
-    const F y = V::mul(V::f(s), V::add(e, l));
-    const I n = V::floor_i(V::add(y, V::f(0.5f)));
-    const F f = V::sub(y, V::to_f(n));
-    F p = V::add(V::f(0.000154035304f), V::mul(f, V::f(1.52527336e-05f)));
-    p = V::add(V::f(0.00133335581f), V::mul(f, p));
-    p = V::add(V::f(0.00961812911f), V::mul(f, p));
-    p = V::add(V::f(0.0555041087f), V::mul(f, p));
-    p = V::add(V::f(0.240226507f), V::mul(f, p));
-    p = V::add(V::f(0.693147182f), V::mul(f, p));
-    p = V::add(one, V::mul(f, p));
-    const F r = V::select(V::ge(y, V::f(-126.0f)), zero, V::mul(p, V::as_float(V::shl23(V::add(n, V::i(127))))));
-    return V::select(V::gt(x, zero), V::f(s == 0.0f ? 1.0f : 0.0f), r);
+// unit_pow(x, s) of sample.h in the lanes of O (V, or two of V's vectors at once):
+// its operations in their order.
+template <class O>
+LFDVR_INLINE typename O::F unit_pow_of(typename O::F x, float s) {
+    typedef typename O::F F;
+    typedef typename O::I I;
+    typedef typename O::M M;
+    const F zero = O::f(0.0f), one = O::f(1.0f);
+    const M tiny = O::lt(x, O::f(1.17549435e-38f));
+    const F xn = O::select(tiny, x, O::mul(x, O::f(16777216.0f)));
+    const I b = O::as_int(xn);
+    F e = O::sub(O::to_f(O::sub(O::shr23(b), O::i(127))), O::select(tiny, zero, O::f(24.0f)));
+    F m = O::as_float(O::bit_or(O::bit_and(b, O::i(0x007fffff)), O::i(0x3f800000)));
+    const M high = O::gt(m, O::f(1.41421354f));
+    m = O::select(high, m, O::mul(m, O::f(0.5f)));
+    e = O::select(high, e, O::add(e, one));
+    const F t = O::div(O::sub(m, one), O::add(m, one)), t2 = O::mul(t, t);
+    F l = O::add(O::f(0.412198573f), O::mul(t2, O::f(0.320598877f)));
+    l = O::add(O::f(0.577078009f), O::mul(t2, l));
+    l = O::add(O::f(0.961796694f), O::mul(t2, l));
+    l = O::mul(t, O::add(O::f(2.88539008f), O::mul(t2, l)));
+    const F y = O::mul(O::f(s), O::add(e, l));
+    const I n = O::floor_i(O::add(y, O::f(0.5f)));
+    const F f = O::sub(y, O::to_f(n));
+    F p = O::add(O::f(0.000154035304f), O::mul(f, O::f(1.52527336e-05f)));
+    p = O::add(O::f(0.00133335581f), O::mul(f, p));
+    p = O::add(O::f(0.00961812911f), O::mul(f, p));
+    p = O::add(O::f(0.0555041087f), O::mul(f, p));
+    p = O::add(O::f(0.240226507f), O::mul(f, p));
+    p = O::add(O::f(0.693147182f), O::mul(f, p));
+    p = O::add(one, O::mul(f, p));
+    const F r = O::select(O::ge(y, O::f(-126.0f)), zero, O::mul(p, O::as_float(O::shl23(O::add(n, O::i(127))))));
+    return O::select(O::gt(x, zero), O::f(s == 0.0f ? 1.0f : 0.0f), r);
 }
+
+// Two independent vectors of V as one operand: an operation on it is the
+// same operation on each, next to each other in the code, so that two long
+// chains of latencies (two steps' lighting) interleave rather than follow
+// one another, further apart than the core looks ahead.
+struct V2 {
+    struct F {
+        V::F a, b;
+    };
+    struct I {
+        V::I a, b;
+    };
+    struct M {
+        V::M a, b;
+    };
+    static F f(float x) { return {V::f(x), V::f(x)}; }
+    static I i(int x) { return {V::i(x), V::i(x)}; }
+#define LFDVR_PAIR2(T, R, name) \
+    static R name(T x, T y) { return {V::name(x.a, y.a), V::name(x.b, y.b)}; }
+#define LFDVR_PAIR1(T, R, name) \
+    static R name(T x) { return {V::name(x.a), V::name(x.b)}; }
+    LFDVR_PAIR2(F, F, add)
+    LFDVR_PAIR2(F, F, sub)
+    LFDVR_PAIR2(F, F, mul)
+    LFDVR_PAIR2(F, F, div)
+    LFDVR_PAIR2(F, F, min)
+    LFDVR_PAIR2(F, F, max)
+    LFDVR_PAIR2(F, M, lt)
+    LFDVR_PAIR2(F, M, gt)
+    LFDVR_PAIR2(F, M, ge)
+    LFDVR_PAIR2(F, M, le)
+    LFDVR_PAIR2(I, I, add)
+    LFDVR_PAIR2(I, I, sub)
+    LFDVR_PAIR2(I, I, bit_and)
+    LFDVR_PAIR2(I, I, bit_or)
+    LFDVR_PAIR2(M, M, both)
+    LFDVR_PAIR1(F, F, sqrt)
+    LFDVR_PAIR1(F, F, abs)
+    LFDVR_PAIR1(F, I, as_int)
+    LFDVR_PAIR1(I, F, as_float)
+    LFDVR_PAIR1(I, F, to_f)
+    LFDVR_PAIR1(F, I, floor_i)
+    LFDVR_PAIR1(I, I, shr23)
+    LFDVR_PAIR1(I, I, shl23)
+#undef LFDVR_PAIR1
+#undef LFDVR_PAIR2
+    static F select(M m, F x, F y) { return {V::select(m.a, x.a, y.a), V::select(m.b, x.b, y.b)}; }
+};
+
+LFDVR_INLINE F unit_pow(F x, float s) { return unit_pow_of<V>(x, s); }
 
 // region_index(c, size, inv, count) of W coordinates.
 LFDVR_INLINE I region(F c, float size, float inv, I last) {
@@ -66,11 +121,12 @@ LFDVR_INLINE I region(F c, float size, float inv, I last) {
 struct Sampler {
     I hix, hiy, hiz, bx0, by0, bz0, vsy, vsz, tf_hi;
     F lo, inv_range, last;
-    F hx, hy, hz, two_sx, two_sy, two_sz, ka, kd, ks;  // shading
+    F hx, hy, hz, two_sx, two_sy, two_sz;  // shading
     // 1 / (2 spacing) where 2 spacing is a power of two (else 0): the
     // gradient's division is then this exact multiplication, the same bits.
     float inv_two_sx, inv_two_sy, inv_two_sz;
     float shininess;
+    float ka, kd, ks;
     const float* p;
     const float* t;  // the TF as pairs of entries (SimdRun::tf_pairs)
     float exponent;  // the opacity correction's
@@ -93,8 +149,8 @@ struct Sampler {
         hx = V::f((float)(s.nx - 1)), hy = V::f((float)(s.ny - 1)), hz = V::f((float)(s.nz - 1));
         two_sx = V::f(s.two_sx), two_sy = V::f(s.two_sy), two_sz = V::f(s.two_sz);
         inv_two_sx = s.inv_two_sx, inv_two_sy = s.inv_two_sy, inv_two_sz = s.inv_two_sz;
-        ka = V::f(s.shading.ka), kd = V::f(s.shading.kd), ks = V::f(s.shading.ks);
         shininess = s.shading.shininess;
+        ka = s.shading.ka, kd = s.shading.kd, ks = s.shading.ks;
         packed = sy < 32768 && sz < 32768 && s.ny < 32768 && s.nz < 32768;
         strides16 = V::i(packed ? sy | (sz << 16) : 0);
     }
@@ -323,16 +379,26 @@ struct Sampler {
 
     // shade(s, grad, dir, c) of sample.h: n.l and Blinn-Phong, in every lane.
     __attribute__((always_inline)) void light(F gx, F gy, F gz, F dx, F dy, F dz, F& r, F& g, F& b) const {
-        const F one = V::f(1.0f), zero = V::f(0.0f);
-        const F len = V::sqrt(V::add(V::add(V::mul(gx, gx), V::mul(gy, gy)), V::mul(gz, gz)));
-        const F gd = V::add(V::add(V::mul(gx, dx), V::mul(gy, dy)), V::mul(gz, dz));
-        const M lit = V::both(V::gt(len, zero), finite(len));
-        const F ndl = V::select(lit, one, V::min(V::div(V::abs(gd), len), one));
-        const F spec = V::mul(ks, unit_pow(ndl, shininess));
-        const F diff = V::add(ka, V::mul(kd, ndl));
-        r = clamp(V::add(V::mul(r, diff), spec), one);
-        g = clamp(V::add(V::mul(g, diff), spec), one);
-        b = clamp(V::add(V::mul(b, diff), spec), one);
+        light_of<V>(gx, gy, gz, dx, dy, dz, r, g, b);
+    }
+    // light() in the lanes of O (V, or V2: two steps' lighting at once).
+    template <class O>
+    __attribute__((always_inline)) void light_of(typename O::F gx, typename O::F gy, typename O::F gz, typename O::F dx,
+                                                 typename O::F dy, typename O::F dz, typename O::F& r, typename O::F& g,
+                                                 typename O::F& b) const {
+        typedef typename O::F F;
+        typedef typename O::M M;
+        const F one = O::f(1.0f), zero = O::f(0.0f);
+        const F len = O::sqrt(O::add(O::add(O::mul(gx, gx), O::mul(gy, gy)), O::mul(gz, gz)));
+        const F gd = O::add(O::add(O::mul(gx, dx), O::mul(gy, dy)), O::mul(gz, dz));
+        const M lit = O::both(O::gt(len, zero), O::le(O::abs(len), O::f(3.402823466e38f)));
+        const F ndl = O::select(lit, one, O::min(O::div(O::abs(gd), len), one));
+        const F spec = O::mul(O::f(ks), unit_pow_of<O>(ndl, shininess));
+        const F diff = O::add(O::f(ka), O::mul(O::f(kd), ndl));
+        auto clamp1 = [&](F v) __attribute__((always_inline)) { return O::min(O::max(v, zero), one); };
+        r = clamp1(O::add(O::mul(r, diff), spec));
+        g = clamp1(O::add(O::mul(g, diff), spec));
+        b = clamp1(O::add(O::mul(b, diff), spec));
     }
 
     // shade(s, gradient(b, g, q), dir, c) of sample.h in the lanes of m.
@@ -586,8 +652,9 @@ i64 sample_packet_as(const SimdRun& s, const VoxelBlock<float>& b, RayBatch& bat
     // the opacity does not depend on it) is left to `light_steps`, a few
     // steps at a time: then the chains of several steps overlap instead of
     // each one holding up its own step (4 steps at a time: faster than 2,
-    // 8 or 16 on a Zen 3). Each lane's colours still add up in step order,
-    // so the sums are the same.
+    // 8 or 16 on a Zen 3), two steps' chains interleaved in the code (V2).
+    // Each lane's colours still add up in step order, so the sums are the
+    // same.
     struct Lit {
         F gx, gy, gz, r, g, b, w;
         M visible;
@@ -596,12 +663,24 @@ i64 sample_packet_as(const SimdRun& s, const VoxelBlock<float>& b, RayBatch& bat
     Lit lit[kLit];
     int pending = 0;
     auto light_steps = [&]() __attribute__((always_inline)) {
-        for (int i = 0; i < pending; ++i) {
-            Lit& s = lit[i];
-            smp.light(s.gx, s.gy, s.gz, dx, dy, dz, s.r, s.g, s.b);
+        auto add = [&](const Lit& s) __attribute__((always_inline)) {
             R = V::select(s.visible, R, V::add(R, V::mul(s.w, s.r)));
             G = V::select(s.visible, G, V::add(G, V::mul(s.w, s.g)));
             B = V::select(s.visible, B, V::add(B, V::mul(s.w, s.b)));
+        };
+        int i = 0;
+        for (; i + 1 < pending; i += 2) {
+            Lit &s = lit[i], &t = lit[i + 1];
+            V2::F r{s.r, t.r}, g{s.g, t.g}, b{s.b, t.b};
+            smp.light_of<V2>({s.gx, t.gx}, {s.gy, t.gy}, {s.gz, t.gz}, {dx, dx}, {dy, dy}, {dz, dz}, r, g, b);
+            s.r = r.a, s.g = g.a, s.b = b.a, t.r = r.b, t.g = g.b, t.b = b.b;
+            add(s);
+            add(t);
+        }
+        if (i < pending) {
+            Lit& s = lit[i];
+            smp.light(s.gx, s.gy, s.gz, dx, dy, dz, s.r, s.g, s.b);
+            add(s);
         }
         pending = 0;
     };
