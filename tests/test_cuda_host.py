@@ -116,24 +116,24 @@ def test_launch_arrays_follow_the_plan(brick, apron):
     # Every plan entry once, grouped by render position, plan order kept within a brick.
     assert sorted(L.entry_index.tolist()) == list(range(len(plan.entries)))
     assert np.all(np.diff(L.entries["render_pos"]) >= 0)
-    ent = np.asarray(plan.entries)[L.entry_index]
-    np.testing.assert_array_equal(L.entries["view"], ent[:, 0])
-    np.testing.assert_array_equal(L.entries["buffer"], ent[:, 2])
-    np.testing.assert_array_equal(order[L.entries["render_pos"]], ent[:, 1])
-    areas = (ent[:, 5] - ent[:, 3]) * (ent[:, 6] - ent[:, 4])
+    ent = plan.entries[L.entry_index]
+    np.testing.assert_array_equal(L.entries["view"], ent["view"])
+    np.testing.assert_array_equal(L.entries["buffer"], ent["buffer"])
+    np.testing.assert_array_equal(order[L.entries["render_pos"]], ent["brick"])
+    areas = (ent["x1"] - ent["x0"]) * (ent["y1"] - ent["y0"])
     np.testing.assert_array_equal(np.diff(L.pixel_start), areas)
     for k in range(len(order)):
         assert np.all(
             L.entries["render_pos"][L.brick_entry_offset[k] : L.brick_entry_offset[k + 1]] == k
         )
     # Sub-buffers: disjoint slices of one pool, views' ranges in order.
-    buf = np.asarray(plan.buffers)
-    floats = 4 * (buf[:, 3] - buf[:, 1]) * (buf[:, 4] - buf[:, 2])
+    buf = plan.buffers
+    floats = 4 * (buf["x1"] - buf["x0"]) * (buf["y1"] - buf["y0"])
     np.testing.assert_array_equal(
         np.diff(np.append(L.buffers["offset"], L.sub_buffer_floats)), floats
     )
     for v in range(cam.views[0] * cam.views[1]):
-        assert np.all(buf[L.view_buffer_offset[v] : L.view_buffer_offset[v + 1], 0] == v)
+        assert np.all(buf[L.view_buffer_offset[v] : L.view_buffer_offset[v + 1]]["view"] == v)
 
 
 def test_pool_is_the_cpu_backends_working_set():

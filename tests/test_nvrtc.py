@@ -143,8 +143,9 @@ def test_launch_records_have_the_host_layout_on_the_device():
     # The core (g++) writes the records the kernels (NVRTC) read: every
     # record's size and every field's offset must be the same for both.
     from lfdvr import _core
+    from lfdvr._records import DEVICE_RECORDS
 
-    records = _core.record_layouts()
+    records = {k: v for k, v in _core.record_layouts().items() if k in DEVICE_RECORDS}
     ptx, _ = NVRTC.compile(
         layout_probe(records),
         cc.compile_options(cc.variant_defines("float32", False, False)),

@@ -76,7 +76,7 @@ def test_made_plan_of_this_case_is_accepted_and_matches_render():
     p = make_plan(VOL, CAM, tf, 4)
     assert p.brick_grid == (3, 1, 1)
     assert list(p.render_order) == [0, 1, 2]  # nearest the rig centre first
-    assert [e[1] for e in p.entries] == [0, 1, 2]  # front to back
+    assert p.entries["brick"].tolist() == [0, 1, 2]  # front to back
     assert check_plan(VOL, CAM, p) == (0, [])
     lf = lfdvr.render(VOL, CAM, tf, method="bricked", brick_size=4)
     assert lf.stats["sub_buffers"] == len(p.buffers)

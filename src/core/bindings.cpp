@@ -28,6 +28,7 @@ namespace {
 using AnyArray = nb::ndarray<nb::ro, nb::c_contig, nb::device::cpu>;
 using FloatArray = nb::ndarray<const float, nb::c_contig, nb::device::cpu>;
 using IntArray = nb::ndarray<const int32_t, nb::c_contig, nb::device::cpu>;
+using ByteArray = nb::ndarray<const uint8_t, nb::c_contig, nb::device::cpu>;
 
 V3 vec(const std::vector<double>& v, size_t at) { return v3((float)v[at], (float)v[at + 1], (float)v[at + 2]); }
 std::array<float, 3> arr(V3 v) { return {v.x, v.y, v.z}; }
@@ -173,33 +174,24 @@ nb::dict plan_to_dict(const Plan& p, const std::vector<u8>& empty) {
     const size_t m = p.entries.size(), s = p.buffers.size(), n = p.render_order.size();
     auto order = std::make_unique<int32_t[]>(std::max<size_t>(n, 1));
     for (size_t k = 0; k < n; ++k) order[k] = p.render_order[k];
-    auto entries = std::make_unique<int32_t[]>(std::max<size_t>(m, 1) * 7);
-    for (size_t k = 0; k < m; ++k) {
-        const PlanEntry& e = p.entries[k];
-        int32_t row[7] = {e.view, e.brick, e.buffer, e.rect.x0, e.rect.y0, e.rect.x1, e.rect.y1};
-        std::copy(row, row + 7, &entries[k * 7]);
-    }
-    auto buffers = std::make_unique<int32_t[]>(std::max<size_t>(s, 1) * 5);
-    for (size_t k = 0; k < s; ++k) {
-        const SubBuffer& b = p.buffers[k];
-        int32_t row[5] = {p.buffer_view[k], b.rect.x0, b.rect.y0, b.rect.x1, b.rect.y1};
-        std::copy(row, row + 5, &buffers[k * 5]);
-    }
+    std::vector<PlanBuffer> buffers(s);
+    for (size_t k = 0; k < s; ++k) buffers[k] = PlanBuffer{p.buffer_view[k], p.buffers[k].rect};
     auto flags = std::make_unique<uint8_t[]>(empty.size());
     std::copy(empty.begin(), empty.end(), flags.get());
     nb::dict d;
     d["brick_grid"] = nb::make_tuple(p.bricks.nb[0], p.bricks.nb[1], p.bricks.nb[2]);
     d["render_order"] = owned_array(std::move(order), {n});
-    d["entries"] = owned_array(std::move(entries), {m, 7});
-    d["buffers"] = owned_array(std::move(buffers), {s, 5});
+    d["entries"] = record_bytes(p.entries.data(), m);  // PlanEntry and PlanBuffer records (record_layouts)
+    d["buffers"] = record_bytes(buffers.data(), s);
     d["brick_empty"] = owned_array(std::move(flags), {empty.size()});
     d["sub_buffer_bytes"] = p.pool_floats * (i64)sizeof(float);
     return d;
 }
 
-// Rebuilds a Plan from the arrays of plan_to_dict (possibly edited by hand).
-Plan plan_from_arrays(const BrickGrid& bg, int views, const IntArray& order, const IntArray& entries,
-                      const IntArray& buffers) {
+// Rebuilds a Plan from the arrays of plan_to_dict (possibly edited by hand): entries and
+// buffers are PlanEntry and PlanBuffer records, as bytes.
+Plan plan_from_arrays(const BrickGrid& bg, int views, const IntArray& order, const ByteArray& entries,
+                      const ByteArray& buffers) {
     Plan p;
     p.bricks = bg;
     p.render_index.assign(bg.count(), -1);
@@ -209,18 +201,20 @@ Plan plan_from_arrays(const BrickGrid& bg, int views, const IntArray& order, con
         p.render_order.push_back(id);
         p.render_index[id] = (int)k;
     }
-    if (entries.ndim() != 2 || entries.shape(1) != 7) throw std::invalid_argument("entries must be (M, 7)");
-    if (buffers.ndim() != 2 || buffers.shape(1) != 5) throw std::invalid_argument("buffers must be (S, 5)");
-    const int32_t* b = buffers.data();
-    for (size_t k = 0; k < buffers.shape(0); ++k) {
-        p.buffer_view.push_back(b[5 * k]);
-        p.buffers.push_back(SubBuffer{PixelRect{b[5 * k + 1], b[5 * k + 2], b[5 * k + 3], b[5 * k + 4]}, 0});
+    if (entries.size() % sizeof(PlanEntry) || buffers.size() % sizeof(PlanBuffer))
+        throw std::invalid_argument("entries and buffers must be PlanEntry and PlanBuffer records");
+    const size_t m = entries.size() / sizeof(PlanEntry), s = buffers.size() / sizeof(PlanBuffer);
+    std::vector<PlanBuffer> b(s);
+    std::vector<PlanEntry> e(m);
+    if (s) std::memcpy(b.data(), buffers.data(), s * sizeof(PlanBuffer));
+    if (m) std::memcpy(e.data(), entries.data(), m * sizeof(PlanEntry));
+    for (const PlanBuffer& r : b) {
+        p.buffer_view.push_back(r.view);
+        p.buffers.push_back(SubBuffer{r.rect, 0});
     }
-    const int32_t* e = entries.data();
     p.view_entry_offset.assign(views + 1, 0);
-    for (size_t k = 0; k < entries.shape(0); ++k) {
-        PlanEntry pe{e[7 * k], e[7 * k + 1], e[7 * k + 2],
-                     PixelRect{e[7 * k + 3], e[7 * k + 4], e[7 * k + 5], e[7 * k + 6]}};
+    for (size_t k = 0; k < m; ++k) {
+        const PlanEntry& pe = e[k];
         if (pe.view < 0 || pe.view >= views || pe.brick < 0 || pe.brick >= bg.count() || pe.buffer < 0 ||
             pe.buffer >= (int)p.buffers.size())
             throw std::invalid_argument("entries: view, brick or buffer out of range");
@@ -435,7 +429,7 @@ NB_MODULE(_core, m) {
     m.def(
         "check_plan",
         [](std::vector<int> shape_xyz, std::vector<double> spacing, std::vector<double> origin, const CameraParams& cam,
-           const MarchParams& mp, int brick_size, IntArray order, IntArray entries, IntArray buffers,
+           const MarchParams& mp, int brick_size, IntArray order, ByteArray entries, ByteArray buffers,
            nb::ndarray<const uint8_t, nb::c_contig, nb::device::cpu> brick_empty, int max_report) {
             GridParams g = grid_from(shape_xyz[0], shape_xyz[1], shape_xyz[2], spacing, origin);
             BrickGrid bg = make_brick_grid(g, brick_size);

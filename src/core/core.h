@@ -85,6 +85,12 @@ struct PlanEntry {
     PixelRect rect;
 };
 
+// A sub-buffer of a plan as Python sees it: its view and rectangle.
+struct PlanBuffer {
+    int view;
+    PixelRect rect;
+};
+
 // The render plan of one time step for one rig (the pipeline's steps 3-5, docs/architecture.md).
 struct Plan {
     BrickGrid bricks;

@@ -188,6 +188,24 @@ std::vector<RecordLayout> record_layouts() {
         LFDVR_FIELD(SubBuffer, "offset", offset);
         out.push_back(r);
     }
+    // The plan's records (plan.py): its entries and sub-buffers.
+    for (const char* name : {"PlanEntry", "PlanBuffer"}) {
+        const bool entry = std::string(name) == "PlanEntry";
+        RecordLayout r{name, entry ? (long)sizeof(PlanEntry) : (long)sizeof(PlanBuffer), {}};
+        const long rect = entry ? (long)offsetof(PlanEntry, rect) : (long)offsetof(PlanBuffer, rect);
+        if (entry) {
+            LFDVR_FIELD(PlanEntry, "view", view);
+            LFDVR_FIELD(PlanEntry, "brick", brick);
+            LFDVR_FIELD(PlanEntry, "buffer", buffer);
+        } else {
+            LFDVR_FIELD(PlanBuffer, "view", view);
+        }
+        add_field<int>(r, "x0", "rect.x0", rect + (long)offsetof(PixelRect, x0));
+        add_field<int>(r, "y0", "rect.y0", rect + (long)offsetof(PixelRect, y0));
+        add_field<int>(r, "x1", "rect.x1", rect + (long)offsetof(PixelRect, x1));
+        add_field<int>(r, "y1", "rect.y1", rect + (long)offsetof(PixelRect, y1));
+        out.push_back(r);
+    }
     {
         RecordLayout r{"OctreeParams", (long)sizeof(OctreeParams), {}};
         LFDVR_FIELD(OctreeParams, "empty", empty);

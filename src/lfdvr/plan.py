@@ -15,6 +15,7 @@ import numpy as np
 from . import _core
 from ._camera import LightFieldCamera
 from ._params import camera_params, march_params, tf_args, volume_args
+from ._records import PLAN_BUFFER, PLAN_ENTRY, as_records, records
 from ._transfer import TransferFunction
 from ._volume import Volume
 
@@ -25,12 +26,15 @@ class Plan:
 
     brick_grid: bricks per axis (x, y, z); brick id = (k * nby + j) * nbx + i.
     render_order: non-empty brick ids in the global (brick-major) render order.
-    entries: (M, 7) int32 rows (view, brick, buffer, x0, y0, x1, y1), grouped by
-        view (view = row * nu + column), each view's rows front to back; the
+    entries: PLAN_ENTRY records (fields view, brick, buffer, x0, y0, x1, y1),
+        grouped by view (view = row * nu + column), each view's front to back; the
         rectangle is the brick's projection (pixels [x0, x1) x [y0, y1)).
-    buffers: (S, 5) int32 rows (view, x0, y0, x1, y1), grouped by view, each
+    buffers: PLAN_BUFFER records (view, x0, y0, x1, y1), grouped by view, each
         view's sub-buffers in compositing order.
     brick_empty: per brick id, 1 when the TF makes it empty.
+
+    The records' dtypes are the core's structs (`_records.py`); a hand-made plan may
+    give entries and buffers as integer rows of those fields in that order.
     """
 
     brick_size: int
@@ -46,6 +50,8 @@ def make_plan(
     volume: Volume, camera: LightFieldCamera, tf: TransferFunction, brick_size: int
 ) -> Plan:
     d = _core.plan(volume_args(volume), tf_args(tf), camera_params(camera, volume), int(brick_size))
+    d["entries"] = records(d["entries"], PLAN_ENTRY)
+    d["buffers"] = records(d["buffers"], PLAN_BUFFER)
     return Plan(brick_size=int(brick_size), **d)
 
 
@@ -65,8 +71,8 @@ def check_plan(
         march,
         plan.brick_size,
         as_i32(plan.render_order),
-        as_i32(plan.entries).reshape(-1, 7),
-        as_i32(plan.buffers).reshape(-1, 5),
+        as_records(plan.entries, PLAN_ENTRY).view(np.uint8),
+        as_records(plan.buffers, PLAN_BUFFER).view(np.uint8),
         np.ascontiguousarray(plan.brick_empty, dtype=np.uint8),
         max_report,
     )

@@ -16,37 +16,15 @@ import dataclasses
 
 import numpy as np
 
-from .. import _core
-
+from .._records import RECORDS, records
 
 # ------------------------------------------------------------ record layouts
-def _record_dtypes() -> dict[str, np.dtype]:
-    out = {}
-    for name, (size, fields) in _core.record_layouts().items():
-        out[name] = np.dtype(
-            {
-                "names": [f[0] for f in fields],
-                "formats": [(f[1], f[3]) if f[3] else f[1] for f in fields],
-                "offsets": [f[2] for f in fields],
-                "itemsize": size,
-            }
-        )
-    return out
-
-
-#: Every launch record's numpy dtype, by the C++ struct's name.
-RECORDS = _record_dtypes()
 LAUNCH_PARAMS, BRICK_LAUNCH, ENTRY_LAUNCH = (
     RECORDS["LaunchParams"],
     RECORDS["BrickLaunch"],
     RECORDS["EntryLaunch"],
 )
 SUB_BUFFER, OCTREE_PARAMS = RECORDS["SubBuffer"], RECORDS["OctreeParams"]
-
-
-def records(raw: np.ndarray, dtype: np.dtype) -> np.ndarray:
-    """The core's record bytes as a (writeable) structured array."""
-    return raw.view(dtype) if raw.size else np.zeros(0, dtype)
 
 
 def octree_record(octree: dict, empty_ptr: int = 0) -> np.ndarray:

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import _core
+from .._records import DEVICE_RECORDS
 
 KERNEL_DIR = Path(__file__).resolve().parent.parent / "kernels"
 
@@ -27,7 +28,7 @@ VOXEL_KINDS = {"float32": 0, "uint8": 1, "uint16": 2, "int8": 3, "int16": 4, "fl
 KIND_NAMES = ("KIND_F32", "KIND_U8", "KIND_U16", "KIND_I8", "KIND_I16", "KIND_F16")
 
 #: The records the kernels read, by their C++ name (kernels/cuda_launch.h, composite.h, octree.h).
-RECORDS = ("LaunchParams", "BrickLaunch", "EntryLaunch", "SubBuffer", "OctreeParams")
+RECORDS = DEVICE_RECORDS
 
 _SCALARS = {
     "<i4": ("i32", 1),
