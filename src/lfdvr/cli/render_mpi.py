@@ -12,26 +12,36 @@ from ..distributed import slabs
 from . import sources as stream_cli
 
 
-def _options(args) -> dict:
-    return dict(
-        step=args.step, ert=args.ert, shading=True if args.shading else None, jitter=args.jitter
-    )
-
-
 def distributed_frames(args, volumes, cam, tf, comm, count):
     """Each step rendered by all the ranks of `comm` (a collective per step, which first
     checks that the ranks agree on the input, the options and the `count` of steps); the
     frames come out on rank 0 only, the other ranks yield nothing."""
-    opts = _options(args)
-    for index, volume in enumerate(volumes):
+    return _frames(args, ({"volume": v} for v in volumes), cam, tf, comm, count)
+
+
+def slab_frames(args, steps, cam, tf, comm, count):
+    """As distributed_frames, for the ranks' slabs of each step."""
+    data = (
+        {"block": s.block.data, "block_lo": s.lo, "cells": s.cells, "grid": s.grid} for s in steps
+    )
+    return _frames(args, data, cam, tf, comm, count)
+
+
+def _frames(args, steps, cam, tf, comm, count):
+    """The frames of `steps`, each the keyword arguments that give distributed.render a
+    step's data (a whole volume, or this rank's block)."""
+    opts = dict(
+        step=args.step, ert=args.ert, shading=True if args.shading else None, jitter=args.jitter
+    )
+    for index, data in enumerate(steps):
         lf = render_distributed(
             cam,
             tf,
-            volume=volume,
             comm=comm,
             brick_size=args.brick_size,
             timeout=args.stall_timeout,
             agree_on={"steps": count},
+            **data,
             **opts,
         )
         if lf is not None:
@@ -52,27 +62,6 @@ def slab_steps(args, files, comm, limit=None):
 
     steps = slabs.SlabStream(open_source, comm, args.brick_size, ghost=1 if args.shading else 0)
     return iter(steps) if limit is None else itertools.islice(steps, limit)
-
-
-def slab_frames(args, steps, cam, tf, comm, count):
-    """As distributed_frames, for the ranks' slabs of each step."""
-    opts = _options(args)
-    for index, slab in enumerate(steps):
-        lf = render_distributed(
-            cam,
-            tf,
-            block=slab.block.data,
-            block_lo=slab.lo,
-            cells=slab.cells,
-            grid=slab.grid,
-            comm=comm,
-            brick_size=args.brick_size,
-            timeout=args.stall_timeout,
-            agree_on={"steps": count},
-            **opts,
-        )
-        if lf is not None:
-            yield Frame(index=index, timestamp=time.time(), light_field=lf, timings={})
 
 
 def world(args):

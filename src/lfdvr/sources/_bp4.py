@@ -24,6 +24,7 @@ from __future__ import annotations
 import os
 import struct
 
+from ._bp5 import read_index
 from ._common import SourceError
 
 HEADER = 64
@@ -60,13 +61,7 @@ class BP4Index:
 
     def refresh(self):
         """Reads the index again (its records are a few per step)."""
-        try:
-            with open(os.path.join(self.path, "md.idx"), "rb") as f:
-                buf = f.read()
-        except OSError as exc:
-            self._fail(f"its index md.idx cannot be read: {exc.strerror or exc}")
-        if len(buf) < HEADER:
-            self._fail(f"its index md.idx has {len(buf)} bytes, less than its 64-byte header")
+        buf = read_index(self.path, self._fail)
         self._endian = e = "<" if buf[36] == 0 else ">"
         self.active = buf[38] == 1
         whole = (len(buf) - HEADER) // RECORD

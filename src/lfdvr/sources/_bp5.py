@@ -37,6 +37,19 @@ def is_bp5(path) -> bool:
     return os.path.isfile(os.path.join(p, "md.idx")) and os.path.isfile(os.path.join(p, "mmd.0"))
 
 
+def read_index(path, fail) -> bytes:
+    """A BP4 or BP5 folder's md.idx, whole; `fail(problem)` where it cannot be read or is
+    shorter than its 64-byte header."""
+    try:
+        with open(os.path.join(os.fspath(path), "md.idx"), "rb") as f:
+            buf = f.read()
+    except OSError as exc:
+        fail(f"its index md.idx cannot be read: {exc.strerror or exc}")
+    if len(buf) < HEADER:
+        fail(f"its index md.idx has {len(buf)} bytes, less than its 64-byte header")
+    return buf
+
+
 class BP5Index:
     def __init__(self, path):
         self.path = os.fspath(path)
@@ -53,13 +66,7 @@ class BP5Index:
 
     def refresh(self):
         """Reads the records added since the last call."""
-        try:
-            with open(os.path.join(self.path, "md.idx"), "rb") as f:
-                buf = f.read()
-        except OSError as exc:
-            self._fail(f"its index md.idx cannot be read: {exc.strerror or exc}")
-        if len(buf) < HEADER:
-            self._fail(f"its index md.idx has {len(buf)} bytes, less than its 64-byte header")
+        buf = read_index(self.path, self._fail)
         self._endian = "<" if buf[36] == 0 else ">"
         self.active = buf[39] == 1
         e = self._endian
