@@ -26,7 +26,7 @@ LFDVR_INLINE F lerp(F a, F b, F t) { return V::add(a, V::mul(t, V::sub(b, a))); 
 // q(k) = q0 + (float)k * dq, as IndexRay::at.
 LFDVR_INLINE F at(F q0, F k, F dq) { return V::add(q0, V::mul(k, dq)); }
 
-// unit_pow(x, s) of sample.h in the lanes of O (V, or two of V's vectors at once):
+// unit_pow(x, s) of sample.h in the lanes of O (V, or several of V's vectors at once):
 // its operations in their order.
 template <class O>
 LFDVR_INLINE typename O::F unit_pow_of(typename O::F x, float s) {
@@ -61,26 +61,27 @@ LFDVR_INLINE typename O::F unit_pow_of(typename O::F x, float s) {
     return O::select(O::gt(x, zero), O::f(s == 0.0f ? 1.0f : 0.0f), r);
 }
 
-// Two independent vectors of V as one operand: an operation on it is the
-// same operation on each, next to each other in the code, so that two long
-// chains of latencies (two steps' lighting) interleave rather than follow
-// one another, further apart than the core looks ahead.
-struct V2 {
+// Two independent operands of B as one: an operation on it is B's on each,
+// next to each other in the code, so that independent long chains of
+// latencies (several steps' lighting) interleave rather than follow one
+// another, further apart than the core looks ahead. V4 = four of V's vectors.
+template <class B>
+struct Pair {
     struct F {
-        V::F a, b;
+        typename B::F a, b;
     };
     struct I {
-        V::I a, b;
+        typename B::I a, b;
     };
     struct M {
-        V::M a, b;
+        typename B::M a, b;
     };
-    static F f(float x) { return {V::f(x), V::f(x)}; }
-    static I i(int x) { return {V::i(x), V::i(x)}; }
+    static F f(float x) { return {B::f(x), B::f(x)}; }
+    static I i(int x) { return {B::i(x), B::i(x)}; }
 #define LFDVR_PAIR2(T, R, name) \
-    static R name(T x, T y) { return {V::name(x.a, y.a), V::name(x.b, y.b)}; }
+    static R name(T x, T y) { return {B::name(x.a, y.a), B::name(x.b, y.b)}; }
 #define LFDVR_PAIR1(T, R, name) \
-    static R name(T x) { return {V::name(x.a), V::name(x.b)}; }
+    static R name(T x) { return {B::name(x.a), B::name(x.b)}; }
     LFDVR_PAIR2(F, F, add)
     LFDVR_PAIR2(F, F, sub)
     LFDVR_PAIR2(F, F, mul)
@@ -106,8 +107,9 @@ struct V2 {
     LFDVR_PAIR1(I, I, shl23)
 #undef LFDVR_PAIR1
 #undef LFDVR_PAIR2
-    static F select(M m, F x, F y) { return {V::select(m.a, x.a, y.a), V::select(m.b, x.b, y.b)}; }
+    static F select(M m, F x, F y) { return {B::select(m.a, x.a, y.a), B::select(m.b, x.b, y.b)}; }
 };
+typedef Pair<Pair<V>> V4;
 
 LFDVR_INLINE F unit_pow(F x, float s) { return unit_pow_of<V>(x, s); }
 
@@ -381,7 +383,7 @@ struct Sampler {
     __attribute__((always_inline)) void light(F gx, F gy, F gz, F dx, F dy, F dz, F& r, F& g, F& b) const {
         light_of<V>(gx, gy, gz, dx, dy, dz, r, g, b);
     }
-    // light() in the lanes of O (V, or V2: two steps' lighting at once).
+    // light() in the lanes of O (V, or V4: four steps' lighting at once).
     template <class O>
     __attribute__((always_inline)) void light_of(typename O::F gx, typename O::F gy, typename O::F gz, typename O::F dx,
                                                  typename O::F dy, typename O::F dz, typename O::F& r, typename O::F& g,
@@ -651,15 +653,16 @@ i64 sample_packet_as(const SimdRun& s, const VoxelBlock<float>& b, RayBatch& bat
     // a long chain of latencies, but none that the next step waits on, as
     // the opacity does not depend on it) is left to `light_steps`, a few
     // steps at a time: then the chains of several steps overlap instead of
-    // each one holding up its own step (4 steps at a time: faster than 2,
-    // 8 or 16 on a Zen 3), two steps' chains interleaved in the code (V2).
+    // each one holding up its own step (4 steps at a time, their chains
+    // interleaved in the code: faster on a Zen 3 than 2, 8 or 16, or than
+    // 2 or 8 interleaved).
     // Each lane's colours still add up in step order, so the sums are the
     // same.
     struct Lit {
         F gx, gy, gz, r, g, b, w;
         M visible;
     };
-    constexpr int kLit = shaded ? 4 : 1;
+    constexpr int kLit = 4;  // flat packets defer nothing (pending stays 0)
     Lit lit[kLit];
     int pending = 0;
     auto light_steps = [&]() __attribute__((always_inline)) {
@@ -668,20 +671,22 @@ i64 sample_packet_as(const SimdRun& s, const VoxelBlock<float>& b, RayBatch& bat
             G = V::select(s.visible, G, V::add(G, V::mul(s.w, s.g)));
             B = V::select(s.visible, B, V::add(B, V::mul(s.w, s.b)));
         };
-        int i = 0;
-        for (; i + 1 < pending; i += 2) {
-            Lit &s = lit[i], &t = lit[i + 1];
-            V2::F r{s.r, t.r}, g{s.g, t.g}, b{s.b, t.b};
-            smp.light_of<V2>({s.gx, t.gx}, {s.gy, t.gy}, {s.gz, t.gz}, {dx, dx}, {dy, dy}, {dz, dz}, r, g, b);
-            s.r = r.a, s.g = g.a, s.b = b.a, t.r = r.b, t.g = g.b, t.b = b.b;
-            add(s);
-            add(t);
+        if (pending == 4) {  // a full batch: the four steps' lighting interleaved (V4)
+            auto four = [&](F Lit::* f) __attribute__((always_inline)) {
+                return V4::F{{lit[0].*f, lit[1].*f}, {lit[2].*f, lit[3].*f}};
+            };
+            auto all = [](F x) __attribute__((always_inline)) { return V4::F{{x, x}, {x, x}}; };
+            V4::F r = four(&Lit::r), g = four(&Lit::g), b = four(&Lit::b);
+            smp.light_of<V4>(four(&Lit::gx), four(&Lit::gy), four(&Lit::gz), all(dx), all(dy), all(dz), r, g, b);
+            auto put = [&](F Lit::* f, const V4::F& v) __attribute__((always_inline)) {
+                lit[0].*f = v.a.a, lit[1].*f = v.a.b, lit[2].*f = v.b.a, lit[3].*f = v.b.b;
+            };
+            put(&Lit::r, r), put(&Lit::g, g), put(&Lit::b, b);
+        } else {
+            for (int i = 0; i < pending; ++i)
+                smp.light(lit[i].gx, lit[i].gy, lit[i].gz, dx, dy, dz, lit[i].r, lit[i].g, lit[i].b);
         }
-        if (i < pending) {
-            Lit& s = lit[i];
-            smp.light(s.gx, s.gy, s.gz, dx, dy, dz, s.r, s.g, s.b);
-            add(s);
-        }
+        for (int i = 0; i < pending; ++i) add(lit[i]);
         pending = 0;
     };
     // One step: cur's samples integrated, next's fetched. The loop
