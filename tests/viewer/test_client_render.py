@@ -485,7 +485,8 @@ def test_dragging_draws_the_view_shown_first_then_every_view(gpu_page, viewer):
     W, H = viewer.server.orbit.view_size
     reduced = [size for view, size in only if view == shown and size[0] < W and size[1] < H]
     assert reduced, "no reduced render of the view shown alone"
-    assert reduced[0] == [W // 2, H // 2], "the first preview is at half size"
+    first = [max(8, int(W * 0.25 + 0.5)), max(8, int(H * 0.25 + 0.5))]
+    assert reduced[0] == first, "the first preview is at a quarter of the view size"
     assert only[-1] == [None, [W, H]], "the whole light field at full size after the drag"
     np.testing.assert_allclose(light_field(page), server_render(viewer, page), atol=PARITY, rtol=0)
     page.evaluate(

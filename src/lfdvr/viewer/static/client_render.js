@@ -13,7 +13,7 @@ import { GpuUnavailable, openGpu } from "./gpu_render.js";
 const MAGIC = "LFVV";
 const HOLD_MS = 800;  // a local edit wins over the server's echo of older values this long
 const REFINE_MS = 300;  // while the user drags only the view shown is drawn; all of them after this
-const PREVIEW_SCALE = 0.5;  // of the view size, while the user drags (the server's REDUCED_SCALE), at first
+const PREVIEW_SCALE = 0.25;  // of the view size: a page's first preview, before its device is timed
 const PREVIEW_MS = 50;  // what a preview's render may take: its size follows the device's speed
 const PREVIEW_MIN = 0.125;  // the smallest preview, of the view size
 const SLOW_MS = 150;  // an edit is drawn in the view shown first where every view takes longer
