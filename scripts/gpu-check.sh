@@ -11,9 +11,9 @@
 #   tests  the CUDA tests (pytest -k "cuda or nvrtc": CUDA vs CPU parity, host, NVRTC)
 #   bench  lfdvr bench --preset gpu --backend cuda: naive, octree, bricked, bricked-paper,
 #          256^3 and 512^3 FP32 supernova, 1K^2 and 4K^2 total, 32^2 views, 64^3 bricks
-#   ncu    bench/gpu_ncu.py: L2/L1 hit rates and DRAM bytes per renderer, 2K^2, 32^2 views, 64^3 bricks
+#   ncu    profiling/gpu_ncu.py: L2/L1 hit rates and DRAM bytes per renderer, 2K^2, 32^2 views, 64^3 bricks
 #   webgpu the WebGPU backend on the GPU's Vulkan driver (LFDVR_WEBGPU_ADAPTER=hardware): its
-#          tests (parity, analytic, non-finite, its own), then bench/backend_ratios.py with CUDA
+#          tests (parity, analytic, non-finite, its own), then profiling/backend_ratios.py with CUDA
 #          and WebGPU side by side, naive/octree/bricked, 512^3, 32x32 views, 1K^2 and 4K^2
 #
 # A GPU machine without a package registry needs the wgpu wheels and the Vulkan loader
@@ -125,7 +125,7 @@ webgpu_stage() {
   "$PY" -c "import sys; from lfdvr.backends import cuda; sys.exit(0 if cuda.available() else 1)" \
     && backends=cuda,webgpu
   for total in 1024 4096; do
-    stage "webgpu-bench-$total" 90 "$PY" bench/backend_ratios.py --backends "$backends" --size 512 \
+    stage "webgpu-bench-$total" 90 "$PY" profiling/backend_ratios.py --backends "$backends" --size 512 \
       --views 32x32 --total "${total}x${total}" --repeats 3 --out "$OUT/backends-$total.json"
   done
   unset LFDVR_WEBGPU_ADAPTER
@@ -147,7 +147,7 @@ else
     # SIGTERM from timeout makes lfdvr bench write the runs it finished.
     stage bench 180 "$PY" -m lfdvr.cli bench --preset gpu --backend cuda --studies "$STUDIES" \
       --no-peer --no-plots --out "$OUT/bench"
-    stage ncu 120 "$PY" bench/gpu_ncu.py --size "$NCU_SIZE" --total "$NCU_TOTAL" --views 32 --brick-size 64 \
+    stage ncu 120 "$PY" profiling/gpu_ncu.py --size "$NCU_SIZE" --total "$NCU_TOTAL" --views 32 --brick-size 64 \
       --timeout 30 --out "$OUT/ncu.json"
   else
     log "no working CUDA device: bench and ncu skipped"
@@ -192,7 +192,7 @@ if (out / "tests.xml").is_file():
 PYEOF
   # The bench's and ncu's own tables, from their files.
   [[ -f $OUT/bench/results.json ]] && "$PY" -m lfdvr.bench "$OUT/bench/results.json"
-  [[ -f $OUT/ncu.json ]] && { echo; echo "ncu (hit rates only, never durations)"; "$PY" bench/gpu_ncu.py --show "$OUT/ncu.json"; }
+  [[ -f $OUT/ncu.json ]] && { echo; echo "ncu (hit rates only, never durations)"; "$PY" profiling/gpu_ncu.py --show "$OUT/ncu.json"; }
   for f in "$OUT"/backends-*.json; do
     [[ -f $f ]] && "$PY" -c "
 import json, sys

@@ -20,8 +20,9 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def _driver(name):
-    """A profiling driver of bench/ (scripts, not a package) as a module."""
-    spec = importlib.util.spec_from_file_location(f"bench_{name}", ROOT / "bench" / f"{name}.py")
+    """A profiling driver of profiling/ (scripts, not a package) as a module."""
+    path = ROOT / "profiling" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(f"profiling_{name}", path)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod
@@ -286,7 +287,7 @@ def test_stream_overlap_measures_both_sources():
 
 # ------------------------------------------------------------ the profiling drivers
 def test_renderer_names_are_the_same_everywhere():
-    """bench/ and the docs name the harness's renderers, and no others."""
+    """profiling/ and the docs name the harness's renderers, and no others."""
     for name in ("cachegrind", "gpu_ncu"):
         choices = next(a.choices for a in _driver(name).parser()._actions if a.dest == "renderers")
         assert list(choices) == list(RENDERERS), name
@@ -297,7 +298,7 @@ def test_renderer_names_are_the_same_everywhere():
         ROOT / "docs" / "benchmarks.md",
         ROOT / "docs" / "cuda.md",
         ROOT / "scripts" / "gpu-check.sh",
-        *sorted((ROOT / "bench").glob("*.py")),
+        *sorted((ROOT / "profiling").glob("*.py")),
     ]:
         for word in re.findall(r"\bbricked-[a-z]+", path.read_text()):
             assert word in RENDERERS, (path.name, word)

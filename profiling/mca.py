@@ -1,7 +1,7 @@
 """Static analysis of the CPU's hot loops with llvm-mca (Debian's `llvm` package).
 
-    python bench/mca.py                        # the host's core model (-mcpu=native)
-    python bench/mca.py --mcpu znver3 --avx512-mcpu icelake-server --timeline
+    python profiling/mca.py                        # the host's core model (-mcpu=native)
+    python profiling/mca.py --mcpu znver3 --avx512-mcpu icelake-server --timeline
 
 Compiles src/core/simd_run.cpp to assembly as CMakeLists.txt builds it, with
 LFDVR_MCA defined: simd_kernels.inc then marks the bodies of the listing

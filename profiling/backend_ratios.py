@@ -2,8 +2,8 @@
 """Backends side by side in one run: the same light fields rendered by each backend in
 turn, interleaved, so that both see the same machine state.
 
-    python bench/backend_ratios.py                               # cpu vs webgpu, 96^3, Portrait/4
-    python bench/backend_ratios.py --backends cpu,cuda,webgpu --size 512 --views 32x32 \\
+    python profiling/backend_ratios.py                         # cpu vs webgpu, 96^3, Portrait/4
+    python profiling/backend_ratios.py --backends cpu,cuda,webgpu --size 512 --views 32x32 \\
         --total 1024x1024 --out results/backends.json
 
 For every renderer (naive, octree, bricked) it prints the median wall time per light

@@ -2,9 +2,9 @@
 """The live viewer end to end: a supernova stream rendered, encoded, sent and drawn in
 headless Chromium on this machine.
 
-    python bench/viewer_bench.py                      # 96^3, 8x6 views of 128^2, CPU
-    python bench/viewer_bench.py --backend cuda --out results/viewer_gpu.json
-    python bench/viewer_bench.py --compare            # the page's WebGPU render vs server frames
+    python profiling/viewer_bench.py                   # 96^3, 8x6 views of 128^2, CPU
+    python profiling/viewer_bench.py --backend cuda --out results/viewer_gpu.json
+    python profiling/viewer_bench.py --compare         # the page's WebGPU render vs server frames
 
 Reports light fields drawn per second in the browser, the latency from the end of
 the render on the server to the pixels drawn in the page (both on one clock:
@@ -145,7 +145,7 @@ def main(argv=None) -> int:
 
     result = {
         "date": time.strftime("%Y-%m-%d"),
-        "command": "python bench/viewer_bench.py "
+        "command": "python profiling/viewer_bench.py "
         + " ".join(sys.argv[1:] if argv is None else argv),
         "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
         "backend": args.backend,
@@ -338,7 +338,7 @@ def compare(args, argv) -> int:
         handle.close()
     result = {
         "date": time.strftime("%Y-%m-%d"),
-        "command": "python bench/viewer_bench.py "
+        "command": "python profiling/viewer_bench.py "
         + " ".join(sys.argv[1:] if argv is None else argv),
         "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
         "adapter": adapter,

@@ -1,8 +1,8 @@
 """Last-level cache misses of the naive, octree and bricked CPU renderers under cachegrind.
 
-    python bench/cachegrind.py --size 128 --views 8x8 --total 256x256 --brick-size 32 \
+    python profiling/cachegrind.py --size 128 --views 8x8 --total 256x256 --brick-size 32 \
         --out results/cg
-    python bench/cachegrind.py --renderers octree bricked bricked-paper
+    python profiling/cachegrind.py --renderers octree bricked bricked-paper
 
 The renderers are those of `lfdvr bench` (the same names, volume source, rig
 and transfer function: lfdvr.bench.runner).

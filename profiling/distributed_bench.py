@@ -1,7 +1,7 @@
 """1 rank vs 2 ranks of the distributed render, one OpenMP thread each, the time split into
 render, exchange, composite and gather; fits the cost model of docs/distributed.md.
 
-    .venv/bin/python bench/distributed_bench.py            # runs mpirun -n 1 and -n 2 itself
+    .venv/bin/python profiling/distributed_bench.py            # runs mpirun -n 1 and -n 2 itself
 
 (It sets OMP_NUM_THREADS=1 and, for root, Open MPI's OMPI_ALLOW_RUN_AS_ROOT flags.)
 """

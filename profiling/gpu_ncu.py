@@ -1,9 +1,9 @@
 #!/usr/bin/env python3
 """Cache hit rates and DRAM traffic of each CUDA renderer, from Nsight Compute.
 
-    python bench/gpu_ncu.py --size 512 --total 2048 --views 32 --brick-size 64 \\
+    python profiling/gpu_ncu.py --size 512 --total 2048 --views 32 --brick-size 64 \\
         --out results/ncu.json
-    python bench/gpu_ncu.py --show results/ncu.json      # the table of an earlier run
+    python profiling/gpu_ncu.py --show results/ncu.json      # the table of an earlier run
 
 Runs every renderer of `lfdvr bench` (the same names, volume, rig and transfer
 function; lfdvr.bench.runner) once under `ncu` (one process each; the volume

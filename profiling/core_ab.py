@@ -1,7 +1,7 @@
 """Two builds of the core module timed against each other, render by render.
 
-    python bench/core_ab.py A.so B.so --size 256 --views 16 --total 1024 --rounds 9
-    python bench/core_ab.py A.so B.so --quilt --rounds 5          # the VTK peer's quilt rig
+    python profiling/core_ab.py A.so B.so --size 256 --views 16 --total 1024 --rounds 9
+    python profiling/core_ab.py A.so B.so --quilt --rounds 5          # the VTK peer's quilt rig
 
 Each round runs one child process per build, alternating which goes first;
 a child loads its `_core` module file in place of the installed one, renders
