@@ -64,6 +64,19 @@ def test_a_ct_is_suggested_a_ct_preset_in_its_own_units(tmp_path, capsys):
     assert f"suggested:   --tf ct-soft-tissue: values from {values.min()} to {values.max()}" in out
 
 
+def test_an_mr_with_a_few_negative_voxels_is_not_taken_for_a_ct(capsys):
+    # nibabel's own T1 MR: values from -610 to 30393, 1st percentile about 1200.
+    nib = pytest.importorskip("nibabel")
+    from nibabel.testing import data_path
+
+    path = f"{data_path}/anatomical.nii"
+    assert nib.load(path).get_fdata().min() < -500
+    assert main(["info", path]) == 0
+    out = capsys.readouterr().out
+    assert "suggested:   --tf mr-default --range " in out
+    assert "MR-like" in out
+
+
 def test_a_sequence_of_files_and_an_unoriented_array(tmp_path, capsys):
     for i in range(4):
         np.save(tmp_path / f"t_{i}.npy", np.full((4, 5, 6), i, np.float32))

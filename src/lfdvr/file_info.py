@@ -81,8 +81,11 @@ def suggest(info: dict, stats: dict) -> tuple[str, tuple[float, float] | None, s
     lo, hi = stats["min"], stats["max"]
     if lo is None:
         return "fire", None, "no voxel is finite"
+    p = stats["percentiles"]
     integers = np.dtype(info["dtype"]).kind in "iu" or float(lo).is_integer()
-    if integers and lo <= -500 and hi >= 300:
+    # A CT in Hounsfield units: air (-1000) or lung in at least 1 % of its voxels. An MR
+    # can have a few negative voxels too (filtering, bias correction), but not that many.
+    if integers and lo <= -500 and hi >= 300 and p[1.0] <= -200:
         points = MODALITY["ct-soft-tissue"][0]
         return (
             "ct-soft-tissue",
@@ -91,18 +94,18 @@ def suggest(info: dict, stats: dict) -> tuple[str, tuple[float, float] | None, s
             f"preset spans {points[0][0]:g} to {points[-1][0]:g} HU, ct-bone and ct-lung "
             "are there too",
         )
-    p = stats["percentiles"]
     rng, whence = (p[1.0], p[99.0]), "the 1st to 99th percentiles"
     if not rng[1] > rng[0] and stats.get("above_p1"):
         rng = stats["above_p1"]
         whence = "the 1st to 99th percentiles of the voxels above the background"
     if not rng[1] > rng[0]:
         rng, whence = ((lo, hi) if hi > lo else (lo, lo + 1.0)), "the whole value range"
-    if info["oriented"] and lo > -0.01 * max(abs(hi), 1.0):
+    if info["oriented"] and p[1.0] > -0.01 * max(abs(hi), 1.0):
         return (
             "mr-default",
             rng,
-            f"an oriented scan of non-negative values, MR-like; the range is {whence}",
+            f"an oriented scan of (99 % or more) non-negative values, MR-like; the range is "
+            f"{whence}",
         )
     return "fire", rng, f"the range is {whence}"
 
