@@ -267,6 +267,32 @@ def test_pydicom_slice_stacked(tmp_path, name):
     np.testing.assert_allclose(v.data[1], raw)
 
 
+def test_pydicom_warnings_of_values_off_the_standard_are_not_shown(tmp_path):
+    """A UID that breaks the standard's rules (a component with a leading zero): pydicom
+    warns of it in every slice, lfdvr reads the series without a word."""
+    import warnings
+
+    pydicom = pytest.importorskip("pydicom")
+    from pydicom.uid import generate_uid
+
+    ds = pydicom.dcmread(pydicom_file("CT_small.dcm"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ds.FrameOfReferenceUID = "1.2.0123"
+    for k in range(2):
+        ds.SOPInstanceUID = generate_uid()
+        ds.ImagePositionPatient = [0.0, 0.0, 2.0 * k]
+        ds.save_as(str(tmp_path / f"s{k}.dcm"))
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        for _ in pydicom.dcmread(tmp_path / "s0.dcm").iterall():  # every value decoded
+            pass
+        assert seen, "pydicom no longer warns of this file: the test shows nothing"
+        seen.clear()
+        assert read_volume(tmp_path).shape[0] == 2
+    assert not [w for w in seen if "pydicom" in w.filename], [str(w.message) for w in seen]
+
+
 def test_rtdose_grid_frame_offsets():
     pydicom = pytest.importorskip("pydicom")
     p = pydicom_file("rtdose.dcm")

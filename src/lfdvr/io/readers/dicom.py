@@ -23,6 +23,7 @@ codec is not installed (the package to install is named).
 from __future__ import annotations
 
 import os
+import warnings
 
 import numpy as np
 
@@ -450,6 +451,14 @@ def _describe(series):
 
 
 def open_dicom(path, dataset=None, **_):
+    # pydicom warns of values that break the standard's rules but not the image (a
+    # malformed UID or date): a line of its source per value would bury lfdvr's own.
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", category=UserWarning, module=r"pydicom(\.|$)")
+        return _open_dicom(path, dataset)
+
+
+def _open_dicom(path, dataset):
     pydicom = require("pydicom", "DICOM")
     path = os.fspath(path)
     if os.path.isfile(path):
