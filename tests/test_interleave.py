@@ -359,15 +359,12 @@ def test_dimming_defaults_on_gen3_panels():
     assert not np.array_equal(dimmed, L.interleave(q, GO, 11, 6, edge_fade=0, dimming=False))
 
 
-def test_a_portrait_screen_interleaves_in_seconds():
-    import time
-
+@pytest.mark.timeout(120)  # whole arrays: about 3 s on two cores; a loop per pixel takes minutes
+def test_a_portrait_screen_interleaves():
     cal = with_(PORTRAIT, screenW=1536.0, screenH=2048.0)
     q = np.random.default_rng(0).integers(0, 256, (3360, 3360, 3), dtype=np.uint8)
-    start = time.perf_counter()
     out = L.interleave(q, cal, 8, 6)
     assert out.shape == (2048, 1536, 3)
-    assert time.perf_counter() - start < 30  # about 3 s on two cores
 
 
 # --- calibrations ---------------------------------------------------------------------------

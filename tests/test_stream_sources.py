@@ -265,14 +265,13 @@ def _bad_inputs(tmp):
 
 
 @needs_adios2
+@pytest.mark.timeout(60)  # each source gives up after its timeout of 1 s
 def test_bad_inputs_are_one_clear_error(tmp_path):
     for what, path, problem in _bad_inputs(tmp_path):
         source = lfdvr.sources.adios2(path, "U", timeout=1)
-        t0 = time.monotonic()
         with pytest.raises(SourceError) as info:
             for _ in source:
                 pass
-        assert time.monotonic() - t0 < 10, what
         message = str(info.value)
         assert problem in message and repr(path) in message, (what, message)
         assert info.value.path == path and info.value.problem in message

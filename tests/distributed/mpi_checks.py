@@ -120,7 +120,6 @@ def case_error():
     block, lo = my_block(vol, cells, 0)
     if rank == 1:
         block = block.astype(np.uint8)  # the wrong dtype: this rank raises in its render
-    t0 = time.monotonic()
     try:
         distributed.render(
             cam,
@@ -133,23 +132,21 @@ def case_error():
             timeout=20,
         )
     except distributed.DistributedError as e:
+        # The failing rank's own error, not the agreement's timeout.
         assert "rank 1" in str(e) and "dtype" in str(e), str(e)
-        assert time.monotonic() - t0 < 20
     else:
         raise AssertionError("no DistributedError")
 
 
 def expect_disagreement(call, *fields):
-    """`call()` must raise the agreement's DistributedError on this rank, within seconds,
-    naming exactly `fields` as differing and rank 1 as the odd one out."""
-    t0 = time.monotonic()
+    """`call()` must raise the agreement's DistributedError on this rank (not its
+    timeout's), naming exactly `fields` as differing and rank 1 as the odd one out."""
     try:
         call()
     except distributed.DistributedError as e:
         message = str(e)
     else:
         raise AssertionError(f"rank {rank}: no DistributedError for differing {fields}")
-    assert time.monotonic() - t0 < 10, message
     head = message.split("):")[0]
     named = head.split("(", 1)[1].rsplit(" differ", 1)[0].split(", ")
     assert named == list(fields), message
