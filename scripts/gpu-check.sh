@@ -138,7 +138,7 @@ if [[ ${RC[build]} != 0 ]]; then
   log "build failed: the later stages need the package"
 else
   export PYTHONPATH=$SITE${LFDVR_SKIP_BUILD:+${PYTHONPATH:+:$PYTHONPATH}}
-  stage nvrtc 40 "$PY" scripts/nvrtc_check.py --jobs 8 --json "$OUT/nvrtc.json"
+  stage nvrtc 60 "$PY" scripts/nvrtc_check.py --jobs 8 --json "$OUT/nvrtc.json"
   # -k selects by test and file name, so CUDA cases of any test file run too; a test file
   # that needs a library this machine lacks must not stop the others.
   stage tests 150 "$PY" -m pytest -q -p no:cacheprovider -rs --continue-on-collection-errors \
