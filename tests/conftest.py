@@ -37,6 +37,17 @@ def rng():
     return np.random.default_rng(1234)
 
 
+@pytest.fixture
+def bridge_url(monkeypatch):
+    """A Looking Glass Bridge stand-in on loopback (test_bridge.StandIn), as lfdvr's Bridge URL."""
+    from test_bridge import serve_stand_in
+
+    url, stop = serve_stand_in()
+    monkeypatch.setenv("LFDVR_BRIDGE_URL", url)
+    yield url
+    stop()
+
+
 # ------------------------------------------------------------- test variants
 @pytest.fixture(scope="session")
 def emulator_builds(tmp_path_factory):

@@ -95,14 +95,6 @@ def serve_stand_in():
     return f"http://127.0.0.1:{server.server_address[1]}", stop
 
 
-@pytest.fixture
-def bridge_url(monkeypatch):
-    url, stop = serve_stand_in()
-    monkeypatch.setenv("LFDVR_BRIDGE_URL", url)
-    yield url
-    stop()
-
-
 def test_calibration_comes_from_bridge(bridge_url, tmp_path, capsys):
     b = Bridge()
     (d,) = b.displays()

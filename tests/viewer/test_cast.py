@@ -6,17 +6,9 @@ from __future__ import annotations
 
 import pytest
 from conftest import small_viewer
-from test_bridge import CALIBRATION, StandIn, serve_stand_in
+from test_bridge import CALIBRATION, StandIn
 
 from lfdvr.io.writers import read_quilt_metadata
-
-
-@pytest.fixture
-def bridge_url(monkeypatch):
-    url, stop = serve_stand_in()
-    monkeypatch.setenv("LFDVR_BRIDGE_URL", url)
-    yield url
-    stop()
 
 
 def opened(page, handle):
