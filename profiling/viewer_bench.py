@@ -173,10 +173,14 @@ def main(argv=None) -> int:
     for name, ok in goals:
         print(f"  {'met' if ok else 'NOT met'}: {name}")
     if args.out:
-        os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
-        with open(args.out, "w") as f:
-            json.dump(result, f, indent=2)
+        write_json(args.out, result)
     return 0
+
+
+def write_json(path: str, result: dict) -> None:
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    with open(path, "w") as f:
+        json.dump(result, f, indent=2)
 
 
 # --- client (WebGPU in the page) vs server frames -----------------------------------------------
@@ -363,9 +367,7 @@ def compare(args, argv) -> int:
     for name, key in rows:
         print(f"{name:34}{str(client[key]):>40}{str(server[key]):>20}")
     if args.out:
-        os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
-        with open(args.out, "w") as f:
-            json.dump(result, f, indent=2)
+        write_json(args.out, result)
     return 0
 
 
